@@ -1,0 +1,193 @@
+"""File input/output: atomic writes, safe reads, hashes.
+
+Nothing is ever left half-written: every writer goes to a temporary file in the destination folder
+and is renamed into place (``os.replace`` is atomic on POSIX), so a killed process leaves either
+the old file or the new one, never a torn one. YAML is only read with ``yaml.safe_load``.
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import yaml
+
+from .errors import fail
+
+__all__ = [
+    "atomic_path", "write_bytes", "write_text", "write_json", "write_yaml", "write_npz",
+    "write_png", "read_yaml", "read_json", "read_image", "read_mask", "sha256_file",
+]
+
+
+@contextlib.contextmanager
+def atomic_path(dest: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``dest``; on success it is renamed onto ``dest``.
+
+    On any exception the temporary file is removed and ``dest`` is left untouched.
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> d = pathlib.Path(tempfile.mkdtemp())
+        >>> with atomic_path(d / "x.txt") as tmp:
+        ...     _ = tmp.write_text("hi")
+        >>> (d / "x.txt").read_text()
+        'hi'
+    """
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp" + dest.suffix, dir=dest.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, dest)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+        raise
+
+
+def write_bytes(dest: str | Path, data: bytes) -> Path:
+    """Atomically write ``data`` to ``dest``."""
+    with atomic_path(dest) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+    return Path(dest)
+
+
+def write_text(dest: str | Path, text: str) -> Path:
+    """Atomically write UTF-8 ``text`` to ``dest``."""
+    return write_bytes(dest, text.encode("utf-8"))
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_json(dest: str | Path, obj: Any) -> Path:
+    """Atomically write ``obj`` as indented JSON (numpy scalars and arrays converted)."""
+    return write_text(dest, json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
+
+
+def write_yaml(dest: str | Path, obj: Any) -> Path:
+    """Atomically write ``obj`` as block-style YAML."""
+    return write_text(dest, yaml.safe_dump(obj, sort_keys=False, default_flow_style=None, width=100))
+
+
+def write_npz(dest: str | Path, **arrays: np.ndarray) -> Path:
+    """Atomically write a compressed ``.npz`` (load it with ``np.load(..., allow_pickle=False)``)."""
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return write_bytes(dest, buf.getvalue())
+
+
+def write_png(dest: str | Path, image: np.ndarray) -> Path:
+    """Atomically write an ``(H, W)`` or ``(H, W, 3|4)`` uint8/uint16 array as PNG."""
+    from skimage import io as skio
+
+    with atomic_path(Path(dest)) as tmp:
+        skio.imsave(tmp, image, check_contrast=False, extension=".png")
+    return Path(dest)
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read YAML safely (``yaml.safe_load``); errors name the file and the line."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise fail("file not found", path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise fail(f"cannot read ({exc})", path) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise fail(f"{line}malformed YAML ({problem})", path) from None
+
+
+def read_json(path: str | Path) -> Any:
+    """Read JSON; errors name the file and the line."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise fail("file not found", path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise fail(f"cannot read ({exc})", path) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise fail(f"line {exc.lineno}: malformed JSON ({exc.msg})", path) from None
+
+
+def read_image(path: str | Path, record: str | None = None, field: str = "image") -> np.ndarray:
+    """Read an RGB image as ``(H, W, 3)`` uint8 (greyscale is broadcast, alpha dropped)."""
+    from skimage import io as skio
+
+    path = Path(path)
+    if not path.is_file():
+        raise fail(f"file not found: {path}", None, record, field)
+    try:
+        img = skio.imread(path)
+    except Exception as exc:  # truncated or not an image: imageio/PIL raise many types
+        raise fail(f"cannot decode image {path} ({type(exc).__name__}: {exc})", None, record, field) from None
+    img = np.asarray(img)
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] not in (3, 4):
+        raise fail(f"image {path} has shape {img.shape}, expected (H, W, 3)", None, record, field)
+    img = img[..., :3]
+    if img.dtype != np.uint8:
+        if img.dtype == np.uint16:
+            img = (img >> 8).astype(np.uint8)
+        else:
+            raise fail(f"image {path} has dtype {img.dtype}, expected uint8", None, record, field)
+    return np.ascontiguousarray(img)
+
+
+def read_mask(path: str | Path, record: str | None = None, field: str = "mask") -> np.ndarray:
+    """Read a class-id mask as ``(H, W)`` int32 (an 8/16-bit single-channel PNG)."""
+    from skimage import io as skio
+
+    path = Path(path)
+    if not path.is_file():
+        raise fail(f"file not found: {path}", None, record, field)
+    try:
+        m = np.asarray(skio.imread(path))
+    except Exception as exc:
+        raise fail(f"cannot decode mask {path} ({type(exc).__name__}: {exc})", None, record, field) from None
+    if m.ndim == 3 and m.shape[2] in (3, 4) and np.all(m[..., 0:1] == m[..., :3]):
+        m = m[..., 0]
+    if m.ndim != 2:
+        raise fail(f"mask {path} has shape {m.shape}, expected (H, W) class ids", None, record, field)
+    return m.astype(np.int32)
+
+
+def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while True:
+            block = fh.read(chunk)
+            if not block:
+                break
+            h.update(block)
+    return h.hexdigest()
