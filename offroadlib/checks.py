@@ -1,0 +1,36 @@
+"""Argument checks at the door of public functions (one helper, used everywhere)."""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+__all__ = ["check_shape"]
+
+
+def check_shape(x: Any, shape: Sequence[int | str | None], name: str = "input") -> None:
+    """Raise ``ValueError`` unless ``x.shape`` matches ``shape``.
+
+    ``shape`` entries: an int (exact), ``None`` or a letter (any size), and a trailing ``"..."``
+    for any further dimensions. The message says what was expected and what came.
+
+    Examples:
+        >>> import numpy as np
+        >>> check_shape(np.zeros((5, 3)), ("N", 3), "points")
+        >>> check_shape(np.zeros((5, 2)), ("N", 3), "points")
+        Traceback (most recent call last):
+        ...
+        ValueError: points: expected shape (N, 3), got (5, 2)
+    """
+    got = tuple(getattr(x, "shape", ()))
+    spec = list(shape)
+    ellipsis = bool(spec) and spec[-1] == "..."
+    if ellipsis:
+        spec = spec[:-1]
+    ok = len(got) >= len(spec) if ellipsis else len(got) == len(spec)
+    if ok:
+        for g, s in zip(got, spec):
+            if isinstance(s, int) and g != s:
+                ok = False
+                break
+    if not ok:
+        want = "(" + ", ".join(str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise ValueError(f"{name}: expected shape {want}, got {got}")
