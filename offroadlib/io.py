@@ -98,10 +98,10 @@ def write_npz(dest: str | Path, **arrays: np.ndarray) -> Path:
 
 def write_png(dest: str | Path, image: np.ndarray) -> Path:
     """Atomically write an ``(H, W)`` or ``(H, W, 3|4)`` uint8/uint16 array as PNG."""
-    from skimage import io as skio
+    import imageio.v3 as iio
 
     with atomic_path(Path(dest)) as tmp:
-        skio.imsave(tmp, image, check_contrast=False, extension=".png")
+        iio.imwrite(tmp, np.ascontiguousarray(image), extension=".png")
     return Path(dest)
 
 
