@@ -1,0 +1,103 @@
+"""Augmentation of 6-channel samples with one parameter draw per sample for both halves (paper III-B3).
+
+Random horizontal flip, random vertical flip (the authors' code), random greyscale (p 0.2) and colour
+jitter of brightness, contrast, saturation (0.4 each), hue optional (off by default, as in the paper;
+0.4 in the authors' code). The draw (:func:`draw_params`, seeded by a ``torch.Generator``) is kept
+apart from its application (:func:`apply_params`), so a notebook can print exactly what was applied,
+and the foreground and background of a sample always get the same transform: the sample is viewed as
+a 2-frame clip ``(B, 2, 3, S, S)`` and every per-sample parameter is broadcast over both frames (the
+same result as kornia's ``VideoSequential(same_on_frame=True)``, but with explicit, replayable draws).
+The pixel operations are kornia's (``kornia.enhance``: the same functions ``ColorJitter`` uses, with
+torchvision semantics: multiplicative brightness, contrast about the mean grey, saturation against
+the grey image); the colour steps run in a fixed order brightness, contrast, saturation, hue.
+Works on CPU and CUDA tensors alike (parameters are drawn on the CPU and moved to the input's device).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from kornia import enhance
+from kornia.color import rgb_to_grayscale
+
+from .errors import OffroadError
+
+__all__ = ["AugmentConfig", "draw_params", "apply_params", "augment"]
+
+
+@dataclass
+class AugmentConfig:
+    """Augmentation settings (probabilities in [0, 1], jitter strengths >= 0; hue <= 0.5)."""
+
+    hflip: float = 0.5
+    vflip: float = 0.5
+    grey: float = 0.2
+    brightness: float = 0.4
+    contrast: float = 0.4
+    saturation: float = 0.4
+    hue: float = 0.0
+
+    def __post_init__(self) -> None:
+        for k in ("hflip", "vflip", "grey"):
+            if not 0.0 <= getattr(self, k) <= 1.0:
+                raise OffroadError(f"augment {k} is a probability in [0, 1], got {getattr(self, k)}")
+        for k in ("brightness", "contrast", "saturation"):
+            if getattr(self, k) < 0:
+                raise OffroadError(f"augment {k} must be >= 0, got {getattr(self, k)}")
+        if not 0.0 <= self.hue <= 0.5:
+            raise OffroadError(f"augment hue must lie in [0, 0.5], got {self.hue}")
+
+
+def draw_params(batch: int, cfg: AugmentConfig, generator: torch.Generator) -> dict[str, torch.Tensor]:
+    """One parameter draw per sample, on the CPU.
+
+    Returns:
+        dict of ``(B,)`` tensors: ``hflip``, ``vflip``, ``grey`` (bool), ``brightness``, ``contrast``,
+        ``saturation`` (factors in [1 - s, 1 + s]), ``hue`` (turns in [-h, h]).
+
+    Examples:
+        >>> p = draw_params(3, AugmentConfig(), torch.Generator().manual_seed(0))
+        >>> sorted(p), tuple(p["brightness"].shape)
+        (['brightness', 'contrast', 'grey', 'hflip', 'hue', 'saturation', 'vflip'], (3,))
+    """
+    u = torch.rand((7, batch), generator=generator)
+    def fac(row: torch.Tensor, s: float) -> torch.Tensor:
+        return 1.0 + (2.0 * row - 1.0) * s
+    return {
+        "hflip": u[0] < cfg.hflip, "vflip": u[1] < cfg.vflip, "grey": u[2] < cfg.grey,
+        "brightness": fac(u[3], cfg.brightness), "contrast": fac(u[4], cfg.contrast),
+        "saturation": fac(u[5], cfg.saturation), "hue": (2.0 * u[6] - 1.0) * cfg.hue,
+    }
+
+
+def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Apply ``params`` to ``x`` ``(B, 3k, S, S)`` in [0, 1] (k = 1 or 2 halves), the same on every half.
+
+    Returns:
+        ``(B, 3k, S, S)`` tensor on ``x``'s device.
+    """
+    if x.ndim != 4 or x.shape[1] % 3:
+        raise OffroadError(f"augment input must be (B, 3k, S, S), got {tuple(x.shape)}")
+    b, c, h, w = x.shape
+    if b == 0:
+        return x
+    p = {k: v.to(x.device) for k, v in params.items()}
+    v = x.reshape(b, c // 3, 3, h, w)  # (B, halves, 3, S, S): one 'clip' per sample
+    def per(t: torch.Tensor) -> torch.Tensor:  # (B,) -> (B, halves) broadcast over both halves
+        return t[:, None].expand(b, c // 3).reshape(-1).to(x.dtype)
+    v = torch.where(p["hflip"][:, None, None, None, None], v.flip(-1), v)
+    v = torch.where(p["vflip"][:, None, None, None, None], v.flip(-2), v)
+    f = v.reshape(-1, 3, h, w)  # (B * halves, 3, S, S)
+    f = enhance.adjust_brightness_accumulative(f, per(p["brightness"]))
+    f = enhance.adjust_contrast_with_mean_subtraction(f, per(p["contrast"]))
+    f = enhance.adjust_saturation_with_gray_subtraction(f, per(p["saturation"]))
+    if bool((p["hue"] != 0).any()):
+        f = enhance.adjust_hue(f, per(p["hue"]) * 2.0 * torch.pi)
+    f = torch.where(per(p["grey"].float())[:, None, None, None] > 0.5, rgb_to_grayscale(f).expand_as(f), f)
+    return f.clamp(0.0, 1.0).reshape(b, c, h, w)
+
+
+def augment(x: torch.Tensor, cfg: AugmentConfig, generator: torch.Generator) -> tuple[torch.Tensor, dict]:
+    """Draw and apply: returns the augmented ``(B, 3k, S, S)`` tensor and the params used."""
+    params = draw_params(x.shape[0], cfg, generator)
+    return apply_params(x, params), params
