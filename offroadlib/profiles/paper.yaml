@@ -1,0 +1,34 @@
+# paper: the paper's settings (Gao et al. 2021, and the authors' code where the paper is silent):
+# 224 px encoder input, background 192/256/320 px at 1920 px width (scaled to the image), 16
+# negatives, K = 6, stride 3 on the bottom half, 50/100/80 training frames for A/B/C. Meant for a GPU;
+# on a CPU it starts and runs, but training takes hours.
+name: paper
+description: "The paper's settings (224 input, 16 negatives, K=6, stride 3, 50/100/80 training frames), 640x360 frames; meant for a GPU."
+data:
+  seed: 0
+  width: 640
+  height: 360
+  subsets: {A: 250, B: 300, C: 280}
+  train_frames: {A: 50, B: 100, C: 80}
+parameters:
+  seed: 0
+  device: auto
+  variant: BG256
+  input_size: 224
+  n_negatives: 16
+  batch_size: 16
+  steps: 20000
+  lr: 0.1
+  temperature: 0.07
+  feature_dim: 128
+  K: 6
+  k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
+  stride: 3
+  segmentation_path: fast
+  n_seg_frames: 20
+  map_cell_m: 0.25
+  map_size_m: 80.0
+  cross_variants: [base, base_DA, BG192, BG256, BG320]
+  cross_steps: 20000
+  real_data_dir: ../shared/data
+  real_steps: 5000

@@ -1,0 +1,33 @@
+# quick: the default of `make study`: the whole study, synthetic data generation included, in
+# <= 15 minutes on 2 CPU cores. Smaller images, encoder input and fewer steps than the paper; the
+# cross-scene variants train shorter than the main model (the report shows each training's length).
+name: quick
+description: "make study: 320x180 synthetic frames, 64 px encoder input, short CPU training; the whole study in <= 15 min on 2 cores."
+data:
+  seed: 0
+  width: 320
+  height: 180
+  subsets: {A: 40, B: 40, C: 40}
+  train_frames: {A: 10, B: 20, C: 16}   # the paper's 50/100/80 divided by 5
+parameters:
+  seed: 0
+  device: auto
+  variant: BG256
+  input_size: 64
+  n_negatives: 16
+  batch_size: 16
+  steps: 300
+  lr: 0.1
+  temperature: 0.07
+  feature_dim: 128
+  K: 6
+  k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
+  stride: 6
+  segmentation_path: fast
+  n_seg_frames: 6
+  map_cell_m: 0.5
+  map_size_m: 60.0
+  cross_variants: [base, base_DA, BG192, BG256, BG320]
+  cross_steps: 120
+  real_data_dir: ../shared/data
+  real_steps: 150

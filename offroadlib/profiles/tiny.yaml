@@ -1,0 +1,32 @@
+# tiny: for CI. A few small frames, a few training steps; the whole study in ~3-4 minutes on 2 cores.
+# The numbers it gives only show that every step runs end to end, not how well the method works.
+name: tiny
+description: "CI profile: a few 160x96 frames per subset, a few training steps; checks that every notebook runs, not accuracy."
+data:                       # synthetic subsets, generated into --data when absent
+  seed: 0
+  width: 160
+  height: 96
+  subsets: {A: 8, B: 6, C: 6}         # frames per subset
+  train_frames: {A: 3, B: 2, C: 2}    # frames carrying training anchors (the rest: test frames)
+parameters:                 # plain values handed to the notebooks (each takes those it declares)
+  seed: 0
+  device: auto
+  variant: BG256            # the main model of notebooks 02-06 (base, base_DA, BG192, BG256, BG320)
+  input_size: 32            # encoder input (paper 224)
+  n_negatives: 4            # paper 16
+  batch_size: 4
+  steps: 6
+  lr: 0.1
+  temperature: 0.07
+  feature_dim: 16
+  K: 4                      # paper 6
+  k_sweep: [2, 3, 4]
+  stride: 8                 # segmentation window stride (paper 3)
+  segmentation_path: fast   # fast (dense) | exact (one window per stride block, the paper's)
+  n_seg_frames: 2
+  map_cell_m: 0.5
+  map_size_m: 40.0
+  cross_variants: [base, BG256]
+  cross_steps: 4
+  real_data_dir: ../shared/data
+  real_steps: 4

@@ -1,0 +1,44 @@
+"""``python -m offroadlib study``: run the numbered notebooks as a parameterised report.
+
+Examples::
+
+    python -m offroadlib study --profile quick --data data --out runs/quick
+    python -m offroadlib study --profile tiny --out runs/tiny --set steps=5 --only 02 03 --resume
+    python -m offroadlib study --profile quick --only-data --data data
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", default="quick", help="quick | paper | tiny, or a profile YAML file")
+    parser.add_argument("--manifest", nargs="+", default=[], metavar="M",
+                        help="your own manifests (instead of the synthetic subsets); the first one trains")
+    parser.add_argument("--data", default="data", help="folder of the synthetic subsets (generated when absent)")
+    parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a profile parameter (repeatable); data.KEY for the data section")
+    parser.add_argument("--out", default=None, help="run folder (default runs/<profile>)")
+    parser.add_argument("--resume", action="store_true",
+                        help="skip notebooks whose source, parameters and inputs are unchanged")
+    parser.add_argument("--only", nargs="+", default=None, metavar="NOTEBOOK",
+                        help="run only these notebooks (names or number prefixes, e.g. 04)")
+    parser.add_argument("--only-data", action="store_true", help="only generate the synthetic data, then exit")
+    parser.add_argument("--notebooks", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--no-report", action="store_true", help="do not write report.html")
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import runner
+
+    profile = runner.apply_overrides(runner.load_profile(args.profile), args.sets)
+    if args.only_data:
+        runner.prepare_data(profile["data"], args.data)
+        return 0
+    out = Path(args.out) if args.out else Path("runs") / str(profile["name"])
+    return runner.run_study(profile, out, data_dir=args.data, manifests=args.manifest, resume=args.resume,
+                            only=args.only, notebooks_dir=args.notebooks or runner.DEFAULT_NOTEBOOKS,
+                            report=not args.no_report, log=lambda s: print(s, flush=True))

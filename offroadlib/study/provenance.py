@@ -1,0 +1,70 @@
+"""Provenance of a run: git commit and dirty flag, package versions, platform, manifest hashes.
+
+Written once per run to ``<run>/provenance.json`` so that a number in a report can be traced to the
+code and data that produced it.
+"""
+from __future__ import annotations
+
+import platform
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Iterable
+
+__all__ = ["PACKAGES", "git_state", "package_versions", "manifest_hashes", "collect"]
+
+# distribution names whose versions every run records
+PACKAGES = ("torch", "kornia", "numpy", "scipy", "scikit-learn", "scikit-image", "open3d-cpu", "open3d",
+            "matplotlib", "papermill", "nbconvert", "pydantic")
+
+
+def git_state(repo: str | Path) -> dict[str, Any]:
+    """``{"commit": sha or None, "dirty": bool or None}`` of the git work tree at ``repo``.
+
+    ``dirty`` is True when tracked files differ from the commit (untracked files are ignored).
+    Both are None when ``repo`` is not inside a git work tree or git is missing.
+    """
+    def _git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True, check=True,
+                              timeout=30).stdout.strip()
+    try:
+        commit = _git("rev-parse", "HEAD")
+        dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit, "dirty": dirty}
+
+
+def package_versions(names: Iterable[str] = PACKAGES) -> dict[str, str]:
+    """Installed versions of ``names`` (absent distributions are left out).
+
+    Examples:
+        >>> "numpy" in package_versions(["numpy"])
+        True
+    """
+    out = {}
+    for n in names:
+        try:
+            out[n] = metadata.version(n)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def manifest_hashes(paths: Iterable[str | Path]) -> dict[str, str]:
+    """``{manifest path: Manifest.data_hash()}`` (hash of the manifest and every file it names)."""
+    from ..manifest import load_manifest
+
+    return {str(p): load_manifest(p).data_hash() for p in paths}
+
+
+def collect(repo: str | Path, manifests: Iterable[str | Path] = ()) -> dict[str, Any]:
+    """Everything ``provenance.json`` records (see the module docstring)."""
+    return {
+        "git": git_state(repo),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "packages": package_versions(),
+        "manifests": manifest_hashes(manifests),
+    }

@@ -1,0 +1,320 @@
+"""Run the numbered notebooks of the study with papermill, in order, into one run folder.
+
+A profile (``offroadlib/profiles/<name>.yaml``) holds ``data`` (how to generate the synthetic
+subsets) and ``parameters`` (plain values handed to the notebooks). Each notebook receives the
+parameters its ``parameters`` cell declares, plus ``run_dir`` and ``manifests``. ``--set key=value``
+overrides a parameter (value parsed as a YAML scalar); an unknown key is an error.
+
+Resume: every notebook gets a key = SHA-256 of its source, the parameters it receives, the data
+hashes of the manifests, and the key of the notebook before it (so a change reruns that notebook
+and every later one). ``state.json`` records the key of each notebook that finished.
+"""
+from __future__ import annotations
+
+import ast
+import hashlib
+import json
+import math
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable, Iterable, Optional, Sequence
+
+import yaml
+
+from ..errors import fail
+from ..io import read_yaml, write_yaml, write_json
+from . import provenance
+from .rundir import RunDir
+
+__all__ = ["NOTEBOOKS", "EXPECTED_METRICS", "PROFILES", "REPO_ROOT", "load_profile", "apply_overrides",
+           "notebook_parameters", "discover_notebooks", "resume_keys", "prepare_data", "check_metrics",
+           "run_study"]
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_NOTEBOOKS = REPO_ROOT / "notebooks"
+PROFILES = ("quick", "paper", "tiny")
+NOTEBOOKS = ("01_annotations", "02_training", "03_clustering", "04_segmentation", "05_lidar_analysis",
+             "06_mapping", "07_cross_scene", "08_real_data")
+# keys every notebook must write to metrics/<nb>.json (all finite numbers); checked by tests/test_study.py
+EXPECTED_METRICS: dict[str, tuple[str, ...]] = {
+    "01_annotations": ("n_frames", "n_train_frames", "n_test_frames", "n_anchors", "anchors_per_frame"),
+    "02_training": ("final_loss", "first_loss", "steps", "train_seconds", "query_pos_sim", "query_neg_sim"),
+    "03_clustering": ("K", "anchor_accuracy_train", "anchor_accuracy_test", "anchor_accuracy_other"),
+    "04_segmentation": ("miou", "pixel_accuracy", "ari", "nmi", "miou_random_init", "miou_handcrafted"),
+    "05_lidar_analysis": ("n_points_labelled", "height_mean_spread"),
+    "06_mapping": ("map_accuracy_flat", "map_accuracy_lidar", "conf_right_lidar", "conf_wrong_lidar"),
+    "07_cross_scene": ("mean_other_base", "mean_other_BG256", "mean_other_handcrafted"),
+    "08_real_data": ("available",),
+}
+INJECTED = ("run_dir", "manifests")  # parameters the runner sets itself
+
+
+# --- profiles and overrides ----------------------------------------------------------------------
+def load_profile(name: str) -> dict[str, Any]:
+    """Load profile ``name`` (quick, paper, tiny) or a YAML file path.
+
+    Returns:
+        ``{"name", "description", "data": {...}, "parameters": {...}}``.
+    Raises:
+        OffroadError: unknown profile, or a file without a ``parameters`` mapping.
+    Examples:
+        >>> p = load_profile("tiny")
+        >>> p["name"], isinstance(p["parameters"]["seed"], int)
+        ('tiny', True)
+    """
+    path = Path(name)
+    if name in PROFILES:
+        path = Path(str(resources.files("offroadlib") / "profiles" / f"{name}.yaml"))
+    elif not path.is_file():
+        raise fail(f"unknown profile '{name}' (choose from {', '.join(PROFILES)} or give a YAML file)")
+    prof = read_yaml(path) or {}
+    if not isinstance(prof.get("parameters"), dict):
+        raise fail("profile has no 'parameters' mapping", path)
+    prof.setdefault("name", path.stem)
+    prof.setdefault("data", {})
+    return prof
+
+
+def apply_overrides(profile: dict[str, Any], sets: Iterable[str]) -> dict[str, Any]:
+    """Return a copy of ``profile`` with ``key=value`` overrides applied.
+
+    ``key`` is a parameter name, or ``data.<key>[.<key>...]`` for the data section. Values are
+    parsed as YAML scalars (``steps=20`` -> int, ``lr=1e-3`` -> float, ``x=[1, 2]`` -> list).
+
+    Raises:
+        OffroadError: a malformed item or a key the profile does not have (the error names it).
+    Examples:
+        >>> p = {"parameters": {"steps": 10, "K": 6}, "data": {"width": 320}}
+        >>> q = apply_overrides(p, ["steps=20", "data.width=160"])
+        >>> q["parameters"]["steps"], q["data"]["width"], p["parameters"]["steps"]
+        (20, 160, 10)
+    """
+    out = json.loads(json.dumps(profile))
+    for item in sets:
+        if "=" not in item:
+            raise fail(f"--set '{item}': expected key=value")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError:
+            value = raw
+        if isinstance(value, str):  # YAML 1.1 reads 1e-3 as a string
+            try:
+                value = float(value) if value.strip().lower() not in ("nan", "inf", "-inf") else value
+            except ValueError:
+                pass
+        parts = key.split(".")
+        node = out["parameters"]
+        if parts[0] == "data" and len(parts) > 1:
+            node, parts = out["data"], parts[1:]
+        for p in parts[:-1]:
+            if not isinstance(node, dict) or p not in node:
+                raise fail(f"--set: unknown key '{key}'")
+            node = node[p]
+        if not isinstance(node, dict) or parts[-1] not in node:
+            known = ", ".join(sorted(out["parameters"]))
+            raise fail(f"--set: unknown key '{key}' (parameters: {known}; or data.<key>)")
+        node[parts[-1]] = value
+    return out
+
+
+# --- notebooks -----------------------------------------------------------------------------------
+def notebook_parameters(path: str | Path) -> dict[str, Any]:
+    """Names and default values declared in a notebook's ``parameters``-tagged cell.
+
+    Raises:
+        OffroadError: no parameters cell, or a value that is not a plain literal.
+    """
+    import nbformat
+
+    path = Path(path)
+    nb = nbformat.read(path, as_version=4)
+    cells = [c for c in nb.cells if c.cell_type == "code" and "parameters" in c.get("metadata", {}).get("tags", [])]
+    if not cells:
+        raise fail("notebook has no cell tagged 'parameters'", path)
+    params = {}
+    for node in ast.parse(cells[0].source).body:
+        if not (isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name)):
+            raise fail(f"parameters cell line {node.lineno}: only 'name = literal' lines are allowed", path)
+        try:
+            params[node.targets[0].id] = ast.literal_eval(node.value)
+        except ValueError:
+            raise fail(f"parameters cell line {node.lineno}: '{node.targets[0].id}' is not a plain value", path) from None
+    return params
+
+
+def discover_notebooks(folder: str | Path) -> list[Path]:
+    """The numbered notebooks ``NN_name.ipynb`` of ``folder``, in order."""
+    folder = Path(folder)
+    found = sorted(p for p in folder.glob("[0-9][0-9]_*.ipynb") if not p.name.startswith("."))
+    if not found:
+        raise fail("no numbered notebooks (NN_name.ipynb) found", folder)
+    return found
+
+
+def _select(paths: list[Path], only: Optional[Sequence[str]]) -> set[str]:
+    names = [p.stem for p in paths]
+    if not only:
+        return set(names)
+    chosen = set()
+    for o in only:
+        hits = [n for n in names if n == o or n.startswith(o.removesuffix(".ipynb"))]
+        if not hits:
+            raise fail(f"--only: no notebook '{o}' (have: {', '.join(names)})")
+        chosen.update(hits)
+    return chosen
+
+
+def resume_keys(paths: list[Path], params: dict[str, dict[str, Any]], data_hashes: dict[str, str]) -> dict[str, str]:
+    """Resume key per notebook: hash of its bytes, its parameters, the data hashes and the previous key."""
+    keys, prev = {}, ""
+    data = json.dumps(sorted(data_hashes.values()))
+    for p in paths:
+        h = hashlib.sha256(p.read_bytes())
+        h.update(json.dumps({k: v for k, v in params[p.stem].items() if k != "run_dir"}, sort_keys=True,
+                            default=str).encode())
+        h.update(data.encode())
+        h.update(prev.encode())
+        keys[p.stem] = prev = h.hexdigest()
+    return keys
+
+
+# --- data ----------------------------------------------------------------------------------------
+def prepare_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Callable[[str], None] = print) -> list[Path]:
+    """Generate the synthetic subsets the profile names into ``data_dir/<subset>/`` (when absent).
+
+    ``data_cfg``: ``{"seed", "width", "height", "subsets": {"A": frames, ...}}``. A subset folder that
+    was generated with other settings (recorded in ``study_generation.json``) is regenerated; a
+    manifest without that record (the user's own data) is used as it is.
+
+    Returns:
+        The manifest paths, in the order of ``subsets``.
+    """
+    from ..io import read_json
+
+    data_dir = Path(data_dir)
+    out = []
+    for subset, frames in (data_cfg.get("subsets") or {}).items():
+        folder = data_dir / subset
+        manifest = folder / "manifest.yaml"
+        record = folder / "study_generation.json"
+        want = {"subset": subset, "frames": int(frames), "seed": int(data_cfg.get("seed", 0)),
+                "width": int(data_cfg.get("width", 640)), "height": int(data_cfg.get("height", 360))}
+        if manifest.is_file() and (not record.is_file() or read_json(record) == want):
+            log(f"data {subset}: using {manifest}")
+        else:
+            from ..synth import generate
+
+            t0 = time.perf_counter()
+            log(f"data {subset}: generating {frames} frames at {want['width']}x{want['height']} ...")
+            manifest = Path(generate(subset, want["frames"], want["seed"], folder, width=want["width"],
+                                     height=want["height"]))
+            write_json(record, want)
+            log(f"data {subset}: done in {time.perf_counter() - t0:.1f} s -> {manifest}")
+        out.append(manifest)
+    return out
+
+
+def check_metrics(merged: dict[str, Any], names: Iterable[str]) -> list[str]:
+    """Expected keys that are missing or not finite numbers, as ``"nb: key"`` strings."""
+    bad = []
+    for n in names:
+        got = merged.get(n, {})
+        for k in EXPECTED_METRICS.get(n, ()):
+            v = got.get(k)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                bad.append(f"{n}: {k}")
+    return bad
+
+
+# --- the run -------------------------------------------------------------------------------------
+def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "data",
+              manifests: Sequence[str | Path] = (), resume: bool = False, only: Optional[Sequence[str]] = None,
+              notebooks_dir: str | Path = DEFAULT_NOTEBOOKS, report: bool = True,
+              log: Callable[[str], None] = print) -> int:
+    """Run the study; return 0 when every selected notebook finished, 1 when one failed.
+
+    Args:
+        profile: a profile from :func:`load_profile` (overrides already applied).
+        out: the run folder.
+        data_dir: where the synthetic subsets live or are generated (ignored with ``manifests``).
+        manifests: the user's own manifests (instead of the synthetic subsets).
+        resume: skip notebooks whose resume key matches ``state.json``.
+        only: run only these notebooks (names or prefixes like ``"04"``).
+        notebooks_dir: the folder of numbered notebooks.
+        report: write ``report.html`` at the end.
+    """
+    import papermill as pm
+    from papermill.exceptions import PapermillExecutionError
+
+    run = RunDir(Path(out).resolve())
+    run.root.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    mpaths = [Path(m).resolve() for m in manifests] or [m.resolve() for m in prepare_data(profile["data"], data_dir, log)]
+    data_seconds = time.perf_counter() - t_start
+    paths = discover_notebooks(notebooks_dir)
+    selected = _select(paths, only)
+    base = dict(profile["parameters"], run_dir=str(run.root), manifests=[str(m) for m in mpaths])
+    params = {}
+    for p in paths:
+        declared = notebook_parameters(p)
+        params[p.stem] = {k: v for k, v in base.items() if k in declared}
+    hashes = provenance.manifest_hashes(mpaths)
+    write_yaml(run.config, {"profile": profile.get("name"), "data": profile.get("data"),
+                            "seeds": {"parameters": base.get("seed"), "data": profile.get("data", {}).get("seed")},
+                            "parameters": base, "notebooks": [p.stem for p in paths]})
+    write_json(run.provenance, dict(provenance.collect(REPO_ROOT, []), manifests=hashes))
+    keys = resume_keys(paths, params, hashes)
+    state = run.read_state()
+    names = [p.stem for p in paths]
+    rc = 0
+    log(f"study '{profile.get('name')}' -> {run.root} ({len(selected)} of {len(paths)} notebooks)")
+    for i, p in enumerate(paths, 1):
+        name = p.stem
+        tag = f"[{i}/{len(paths)}] {name}"
+        if name not in selected:
+            continue
+        prev = state.get(name, {})
+        if resume and prev.get("key") == keys[name] and prev.get("status") == "ok" and run.notebook(name).is_file():
+            log(f"{tag}: unchanged, skipped")
+            continue
+        log(f"{tag}: running ...")
+        run.notebook(name).parent.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        state[name] = {"key": keys[name], "status": "running"}
+        run.write_state(state)
+        try:
+            pm.execute_notebook(str(p), str(run.notebook(name)), parameters=params[name], kernel_name="python3",
+                                cwd=str(run.root), progress_bar=False, log_output=False)
+            error = None
+        except PapermillExecutionError as exc:
+            error = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
+        except Exception as exc:  # a dead kernel, a missing kernel spec, an unreadable notebook
+            error = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
+        elapsed = time.perf_counter() - t0
+        if error is None and not run.metrics_file(name).is_file():
+            error = f"the notebook wrote no {run.metrics_file(name).relative_to(run.root)}"
+        state[name] = {"key": keys[name], "status": "ok" if error is None else "failed",
+                       "seconds": round(elapsed, 2)}
+        if error is not None:
+            state[name]["error"] = error
+        run.write_state(state)
+        if error is not None:
+            log(f"{tag}: FAILED after {elapsed:.1f} s\n  {error}")
+            rc = 1
+            break
+        log(f"{tag}: ok ({elapsed:.1f} s)")
+    merged = run.merge_metrics(names)
+    missing = check_metrics(merged, [n for n in names if state.get(n, {}).get("status") == "ok"])
+    if missing:
+        log("warning: missing or non-finite metrics: " + ", ".join(missing))
+    total = time.perf_counter() - t_start
+    if report:
+        from .report import build_report
+
+        build_report(run, names, profile, timings={"data_seconds": data_seconds, "total_seconds": total})
+        log(f"report: {run.report}")
+    log(f"{'done' if rc == 0 else 'stopped'} in {total:.1f} s (data {data_seconds:.1f} s)")
+    return rc

@@ -1,0 +1,160 @@
+"""The study runner: profiles, overrides, papermill execution, resume, failure, report, provenance.
+
+The runner tests use a set of three tiny dummy notebooks (seconds each); the end-to-end test runs the
+real notebooks with the tiny profile (a few minutes) and checks every expected metric.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import nbformat
+import pytest
+import yaml
+
+from offroadlib.cli import main
+from offroadlib.errors import OffroadError
+from offroadlib.study import runner
+from offroadlib.study.rundir import RunDir
+
+BODY = """
+import json, pathlib
+out = pathlib.Path(run_dir) / "metrics" / "{name}.json"
+out.parent.mkdir(parents=True, exist_ok=True)
+if {fail_expr}:
+    raise ValueError("boom in {name}")
+prev = sorted(p.name for p in out.parent.glob("*.json"))
+out.write_text(json.dumps({{"value": {value_expr}, "seen": len(prev)}}))
+"""
+
+
+def _nb(folder: Path, name: str, params: str, fail_expr: str, value_expr: str) -> None:
+    nb = nbformat.v4.new_notebook()
+    p = nbformat.v4.new_code_cell(params)
+    p.metadata["tags"] = ["parameters"]
+    nb.cells = [nbformat.v4.new_markdown_cell(f"# {name}"), p,
+                nbformat.v4.new_code_cell(BODY.format(name=name, fail_expr=fail_expr, value_expr=value_expr))]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, folder / f"{name}.ipynb")
+
+
+@pytest.fixture()
+def dummy(tmp_path):
+    nbs = tmp_path / "nbs"
+    nbs.mkdir()
+    _nb(nbs, "01_first", 'run_dir = ""\nseed = 0\nx = 1', "False", "x * 10 + seed")
+    _nb(nbs, "02_second", 'run_dir = ""\ny = 2\nexplode = False', "explode", "y * 100")
+    _nb(nbs, "03_third", 'run_dir = ""\nseed = 0', "False", "seed - 1")
+    profile = {"name": "dummy", "description": "three dummy notebooks", "data": {},
+               "parameters": {"seed": 3, "x": 4, "y": 5, "explode": False}}
+    return nbs, profile, tmp_path / "run"
+
+
+def _run(nbs, profile, out, sets=(), **kw):
+    logs: list[str] = []
+    prof = runner.apply_overrides(profile, sets)
+    rc = runner.run_study(prof, out, notebooks_dir=nbs, log=logs.append, **kw)
+    return rc, "\n".join(logs)
+
+
+def test_overrides_parse_yaml_scalars_and_reject_unknown_keys():
+    p = {"parameters": {"steps": 10, "lr": 0.1, "name": "a", "ks": [2, 3]}, "data": {"subsets": {"A": 4}}}
+    q = runner.apply_overrides(p, ["steps=20", "lr=1e-3", "name=b", "ks=[4, 5]", "data.subsets.A=7"])
+    assert q["parameters"] == {"steps": 20, "lr": 1e-3, "name": "b", "ks": [4, 5]}
+    assert q["data"]["subsets"]["A"] == 7 and p["parameters"]["steps"] == 10
+    with pytest.raises(OffroadError, match="unknown key 'stepz'"):
+        runner.apply_overrides(p, ["stepz=3"])
+    with pytest.raises(OffroadError, match="expected key=value"):
+        runner.apply_overrides(p, ["steps"])
+
+
+@pytest.mark.parametrize("name", runner.PROFILES)
+def test_profiles_load_and_cover_the_notebook_parameters(name):
+    prof = runner.load_profile(name)
+    assert prof["name"] == name and set(prof["data"]["subsets"]) == {"A", "B", "C"}
+    for nb in sorted(runner.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")):
+        declared = set(runner.notebook_parameters(nb)) - set(runner.INJECTED)
+        missing = declared - set(prof["parameters"])
+        assert not missing, f"{nb.name} declares parameters the {name} profile lacks: {missing}"
+
+
+def test_paper_profile_has_the_papers_settings():
+    p = runner.load_profile("paper")["parameters"]
+    assert p["input_size"] == 224 and p["n_negatives"] == 16 and p["K"] == 6 and p["stride"] == 3
+    assert runner.load_profile("paper")["data"]["train_frames"] == {"A": 50, "B": 100, "C": 80}
+
+
+def test_run_resume_and_change(dummy):
+    nbs, profile, out = dummy
+    rc, log = _run(nbs, profile, out)
+    assert rc == 0, log
+    run = RunDir(out)
+    merged = json.loads(run.metrics.read_text())
+    assert merged == {"01_first": {"value": 43, "seen": 0}, "02_second": {"value": 500, "seen": 1},
+                      "03_third": {"value": 2, "seen": 2}}
+    for n in merged:
+        assert run.notebook(n).is_file() and "running ..." in log and f"{n}: ok" in log
+    cfg = yaml.safe_load(run.config.read_text())
+    assert cfg["parameters"]["seed"] == 3 and cfg["seeds"]["parameters"] == 3
+    prov = json.loads(run.provenance.read_text())
+    assert {"torch", "numpy", "papermill"} <= set(prov["packages"]) and "commit" in prov["git"]
+    html = run.report.read_text()
+    assert "01_first" in html and "03_third" in html and "Key numbers" in html and "import json" not in html
+
+    mtimes = {n: run.notebook(n).stat().st_mtime_ns for n in merged}
+    rc, log = _run(nbs, profile, out, resume=True)
+    assert rc == 0 and log.count("unchanged, skipped") == 3, log
+    assert all(run.notebook(n).stat().st_mtime_ns == t for n, t in mtimes.items())
+
+    rc, log = _run(nbs, profile, out, sets=["y=7"], resume=True)
+    assert rc == 0, log
+    assert "01_first: unchanged, skipped" in log and "02_second: ok" in log and "03_third: ok" in log
+    assert json.loads(run.metrics.read_text())["02_second"]["value"] == 700
+
+    rc, log = _run(nbs, profile, out, sets=["y=7"], only=["03"])
+    assert rc == 0 and "03_third: ok" in log and "02_second" not in log.replace("03_third", "")
+
+
+def test_failing_notebook_stops_the_run_and_keeps_earlier_outputs(dummy):
+    nbs, profile, out = dummy
+    rc, log = _run(nbs, profile, out, sets=["explode=true"])
+    assert rc == 1
+    assert "02_second: FAILED" in log and "ValueError: boom in 02_second" in log
+    assert "Traceback" not in log and "03_third" not in log
+    run = RunDir(out)
+    assert run.notebook("01_first").is_file() and run.metrics_file("01_first").is_file()
+    assert not run.notebook("03_third").exists()
+    state = run.read_state()
+    assert state["01_first"]["status"] == "ok" and state["02_second"]["status"] == "failed"
+    assert list(json.loads(run.metrics.read_text())) == ["01_first"]
+    # the fix: resume reruns only the failed notebook and the rest
+    rc, log = _run(nbs, profile, out, resume=True)
+    assert rc == 0 and "01_first: unchanged" in log and "02_second: ok" in log and "03_third: ok" in log
+
+
+def test_cli_names_the_failing_notebook_and_exits_1(dummy, tmp_path, capsys):
+    nbs, profile, out = dummy
+    prof_file = tmp_path / "dummy.yaml"
+    prof_file.write_text(yaml.safe_dump(profile))
+    rc = main(["study", "--profile", str(prof_file), "--out", str(out), "--notebooks", str(nbs),
+               "--set", "explode=1", "--no-report"])
+    cap = capsys.readouterr()
+    assert rc == 1 and "02_second: FAILED" in cap.out and "boom in 02_second" in cap.out
+    rc = main(["study", "--profile", str(prof_file), "--out", str(out), "--notebooks", str(nbs), "--set", "nope=1"])
+    cap = capsys.readouterr()
+    assert rc == 1 and "unknown key 'nope'" in cap.err and "Traceback" not in cap.err
+
+
+def test_parameters_cell_must_hold_plain_values(tmp_path):
+    _nb(tmp_path, "01_bad", 'run_dir = ""\nsteps = 2 * 3', "False", "1")
+    with pytest.raises(OffroadError, match="'steps' is not a plain value"):
+        runner.notebook_parameters(tmp_path / "01_bad.ipynb")
+
+
+def test_check_metrics_flags_missing_and_nan():
+    merged = {"02_training": {k: 1.0 for k in runner.EXPECTED_METRICS["02_training"]}}
+    assert runner.check_metrics(merged, ["02_training"]) == []
+    merged["02_training"]["final_loss"] = math.nan
+    del merged["02_training"]["steps"]
+    assert runner.check_metrics(merged, ["02_training"]) == ["02_training: final_loss", "02_training: steps"]
