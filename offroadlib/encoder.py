@@ -4,7 +4,7 @@ The layout follows AlexNet as the authors' code uses it (CMC's half-width AlexNe
 five conv layers (11x11/4, 5x5, 3x3, 3x3, 3x3; 96, 256, 384, 384, 256 channels at ``width=1``) with
 max-pooling after conv 1, 2 and 5, then two hidden fully connected layers (4096 at ``width=1``) and a
 linear projection to ``dim``. ``width`` scales every layer (0.5 = the authors' half AlexNet). The first
-layer takes 6 channels (foreground + background) or 3. The conv stack runs at any input size >= 64;
+layer takes 6 channels (foreground + background) or 3. The conv stack runs at any input size >= 32 (below 64 the last pool is dropped);
 the flattened size is computed at construction for the given ``input_size`` (64 on CPU, 224 as in the
 paper's code).
 
@@ -34,7 +34,7 @@ class PatchEncoder(nn.Module):
         in_channels: 6 (foreground + background) or 3.
         dim: output dimension D.
         width: channel multiplier (0.5 = half AlexNet).
-        input_size: S the model is built for (>= 64).
+        input_size: S the model is built for (>= 32; 64 CPU default, 224 paper).
     Raises:
         OffroadError: bad arguments.
 
@@ -48,20 +48,23 @@ class PatchEncoder(nn.Module):
 
     def __init__(self, in_channels: int = 6, dim: int = 128, width: float = 0.5, input_size: int = 64) -> None:
         super().__init__()
-        if in_channels not in (3, 6) or dim < 1 or not width > 0 or input_size < 64:
-            raise OffroadError(f"PatchEncoder needs in_channels 3 or 6, dim >= 1, width > 0, input_size >= 64; "
+        if in_channels not in (3, 6) or dim < 1 or not width > 0 or input_size < 32:
+            raise OffroadError(f"PatchEncoder needs in_channels 3 or 6, dim >= 1, width > 0, input_size >= 32; "
                                f"got {in_channels}, {dim}, {width}, {input_size}")
         self.in_channels, self.dim, self.width, self.input_size = in_channels, dim, width, input_size
         c = [max(8, int(round(n * width))) for n in (96, 256, 384, 384, 256)]
         hidden = max(16, int(round(4096 * width)))
-        self.conv = nn.Sequential(
-            *_conv(in_channels, c[0], 11, 4, 2), nn.MaxPool2d(3, 2),
-            *_conv(c[0], c[1], 5, 1, 2), nn.MaxPool2d(3, 2),
-            *_conv(c[1], c[2], 3, 1, 1), *_conv(c[2], c[3], 3, 1, 1), *_conv(c[3], c[4], 3, 1, 1),
-            nn.MaxPool2d(3, 2),
-        )
+        layers = [*_conv(in_channels, c[0], 11, 4, 2), nn.MaxPool2d(3, 2, ceil_mode=True),
+                  *_conv(c[0], c[1], 5, 1, 2), nn.MaxPool2d(3, 2, ceil_mode=True),
+                  *_conv(c[1], c[2], 3, 1, 1), *_conv(c[2], c[3], 3, 1, 1), *_conv(c[3], c[4], 3, 1, 1)]
         with torch.no_grad():
-            flat = self.conv(torch.zeros(1, in_channels, input_size, input_size)).numel()
+            n = nn.Sequential(*layers).eval()(torch.zeros(1, in_channels, input_size, input_size)).shape[-1]
+        if n >= 3:  # the last pool needs a 3x3 map (absent below 64 px input)
+            layers.append(nn.MaxPool2d(3, 2, ceil_mode=True))
+        self.conv = nn.Sequential(*layers)
+        with torch.no_grad():  # eval: the probe must not touch BatchNorm's running statistics
+            flat = self.conv.eval()(torch.zeros(1, in_channels, input_size, input_size)).numel()
+        self.conv.train()
         self.fc = nn.Sequential(
             nn.Linear(flat, hidden, bias=False), nn.BatchNorm1d(hidden), nn.ReLU(inplace=True),
             nn.Linear(hidden, hidden, bias=False), nn.BatchNorm1d(hidden), nn.ReLU(inplace=True),

@@ -1,0 +1,132 @@
+"""Checkpoints and model files, written atomically and read without unpickling arbitrary objects.
+
+- ``checkpoint.pt``: a plain dict of tensors, numbers, strings, lists and dicts (weights, optimiser
+  state, RNG states, epoch, step, history, config, manifest hashes, git commit), written with
+  ``torch.save`` to a temporary file and ``os.replace``-d into place; read back only with
+  ``torch.load(weights_only=True)``, which refuses any pickled object that is not such plain data
+  (a crafted payload raises :class:`~offroadlib.errors.OffroadError` before anything runs).
+- ``model.safetensors`` + ``model.json``: the final weights (safetensors holds tensors only) and the
+  training config, everything :func:`load_model` needs.
+"""
+from __future__ import annotations
+
+import pickle
+import subprocess
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from .errors import OffroadError, fail
+from .io import atomic_path, read_json, write_json
+
+__all__ = ["save_checkpoint", "load_checkpoint", "save_model", "load_model", "rng_state", "set_rng_state",
+           "git_commit", "CHECKPOINT_FORMAT"]
+
+CHECKPOINT_FORMAT = "offroadlib-checkpoint-1"
+
+
+def git_commit() -> Optional[str]:
+    """The repository's HEAD commit (``None`` outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                             capture_output=True, text=True, timeout=10)
+        return out.stdout.strip() or None if out.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def rng_state(np_rng: np.random.Generator, torch_gen: torch.Generator) -> dict[str, Any]:
+    """RNG states as plain data: numpy bit-generator state (ints), torch generators (uint8 tensors), python."""
+    import random
+
+    py = random.getstate()
+    return {"numpy": np_rng.bit_generator.state, "torch_cpu": torch.get_rng_state(),
+            "augment": torch_gen.get_state(), "python": [py[0], list(py[1]), py[2]]}
+
+
+def set_rng_state(state: dict[str, Any], np_rng: np.random.Generator, torch_gen: torch.Generator) -> None:
+    """Restore what :func:`rng_state` saved (in place)."""
+    import random
+
+    np_rng.bit_generator.state = state["numpy"]
+    torch.set_rng_state(state["torch_cpu"])
+    torch_gen.set_state(state["augment"])
+    py = state["python"]
+    random.setstate((py[0], tuple(py[1]), py[2]))
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Atomically ``torch.save`` a plain-data ``payload`` (a ``format`` key is added)."""
+    with atomic_path(path) as tmp:
+        torch.save({"format": CHECKPOINT_FORMAT, **payload}, tmp)
+    return Path(path)
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a checkpoint with ``torch.load(weights_only=True)``.
+
+    Raises:
+        OffroadError: missing file, a payload that is not plain data (refused unexecuted), or a foreign format.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise fail("checkpoint not found", path)
+    try:
+        ck = torch.load(path, map_location=map_location, weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, AttributeError, ValueError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise fail(f"refused to load: not a plain-data checkpoint (weights_only load failed: {first})", path) from None
+    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
+        raise fail(f"not an offroadlib checkpoint (expected format '{CHECKPOINT_FORMAT}')", path)
+    return ck
+
+
+def save_model(out_dir: str | Path, model: torch.nn.Module, config: dict[str, Any],
+               extra: Optional[dict[str, Any]] = None) -> tuple[Path, Path]:
+    """Write ``model.safetensors`` (weights) and ``model.json`` (config + ``extra``) atomically."""
+    out_dir = Path(out_dir)
+    st, js = out_dir / "model.safetensors", out_dir / "model.json"
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    with atomic_path(st) as tmp:
+        save_file(tensors, str(tmp), metadata={"format": "offroadlib-model-1"})
+    write_json(js, {"format": "offroadlib-model-1", "config": config, **(extra or {})})
+    return st, js
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu"):
+    """Load a trained encoder safely: a run folder, its ``model.safetensors`` or its ``checkpoint.pt``.
+
+    Returns:
+        ``(PatchEncoder in eval mode, TrainConfig)``.
+    Raises:
+        OffroadError: no model there, or an unsafe / malformed file.
+    """
+    from .train import TrainConfig, build_model
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "model.safetensors" if (path / "model.safetensors").is_file() else path / "checkpoint.pt"
+    if path.suffix == ".safetensors":
+        meta_path = path.with_suffix(".json")
+        meta = read_json(meta_path)
+        if not isinstance(meta, dict) or "config" not in meta:
+            raise fail("model.json has no 'config'", meta_path)
+        try:
+            state = load_file(str(path))
+        except Exception as exc:  # safetensors raises its own error types on corrupt files
+            raise fail(f"cannot read safetensors ({type(exc).__name__}: {exc})", path) from None
+        cfg_dict = meta["config"]
+    else:
+        ck = load_checkpoint(path)
+        state, cfg_dict = ck["model"], ck["config"]
+    cfg = TrainConfig.from_dict(cfg_dict)
+    model = build_model(cfg)
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as exc:
+        raise fail(f"weights do not match the config's encoder ({str(exc).splitlines()[0]})", path) from None
+    return model.to(device).eval(), cfg
+

@@ -1,0 +1,306 @@
+"""Training loop of the patch encoder (paper III-B): sample, compose, augment, encode, InfoNCE, Adam.
+
+One step: draw ``batch_size`` queries with a positive and ``n_neg`` negatives each
+(:mod:`~offroadlib.sampling`), compose the ``(B * (2 + n), C, S, S)`` samples in one batched
+crop-and-resize (:mod:`~offroadlib.patches`), augment them with one draw per sample shared by both
+halves (:mod:`~offroadlib.augment`), encode all of them in one forward pass and take InfoNCE
+(:mod:`~offroadlib.losses`). Every epoch a checkpoint is written atomically; ``resume=True``
+continues exactly (same weights bit for bit on CPU as an uninterrupted run).
+
+The optimiser is Adam (the paper does not name one; the authors' SGD lr 0.1 needs many more epochs
+than a CPU budget allows). Defaults are the quick CPU profile (see :class:`TrainConfig`).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+import torch
+
+from .augment import AugmentConfig, apply_params, draw_params
+from .checkpoint import load_checkpoint, load_model, rng_state, save_checkpoint, save_model, set_rng_state, git_commit
+from .device import resolve_device
+from .encoder import PatchEncoder
+from .errors import OffroadError
+from .io import write_json, write_text
+from .losses import MIN_TAU, info_nce
+from .manifest import Manifest
+from .patches import compose, to_image_tensor
+from .sampling import AnchorTable
+
+__all__ = ["TrainConfig", "TrainData", "TrainResult", "build_model", "prepare", "train", "profile_step",
+           "load_model", "RESUMABLE_CHANGES"]
+
+# config keys a resumed run may change (anything else must match the checkpoint)
+RESUMABLE_CHANGES = ("epochs", "device", "num_threads")
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run depends on (saved in every checkpoint and in ``model.json``).
+
+    Sizes are pixels of the source frames (defaults for 640 px wide frames); ``bg_scale=None`` turns
+    the background off (3-channel input). ``jitter`` is the max positive/negative centre offset (px).
+    """
+
+    fg_size: float = 32.0
+    bg_scale: Optional[float] = 4.0
+    input_size: int = 64
+    n_neg: int = 16
+    jitter: float = 10.0
+    batch_size: int = 32
+    steps_per_epoch: int = 50
+    epochs: int = 4
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    tau: float = 0.07
+    dim: int = 128
+    width: float = 0.5
+    augment: bool = True
+    hflip: float = 0.5
+    vflip: float = 0.5
+    grey: float = 0.2
+    brightness: float = 0.4
+    contrast: float = 0.4
+    saturation: float = 0.4
+    hue: float = 0.0
+    seed: int = 0
+    device: str = "auto"
+    bf16: bool = False
+    num_threads: Optional[int] = None
+
+    def __post_init__(self) -> None:
+        if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):
+            raise OffroadError(f"need fg_size > 0 and bg_scale >= 1 or None, got {self.fg_size}, {self.bg_scale}")
+        for k in ("input_size", "n_neg", "batch_size", "steps_per_epoch", "epochs", "dim"):
+            if int(getattr(self, k)) < 1:
+                raise OffroadError(f"train config {k} must be >= 1, got {getattr(self, k)}")
+        if not self.lr > 0 or self.jitter < 0 or not self.width > 0 or self.weight_decay < 0:
+            raise OffroadError("train config needs lr > 0, jitter >= 0, width > 0, weight_decay >= 0")
+        if not self.tau > MIN_TAU:
+            raise OffroadError(f"temperature tau must be > {MIN_TAU}, got {self.tau}")
+        self.augment_config()  # validates probabilities and strengths
+
+    @property
+    def in_channels(self) -> int:
+        return 3 if self.bg_scale is None else 6
+
+    def augment_config(self) -> AugmentConfig:
+        return AugmentConfig(self.hflip, self.vflip, self.grey, self.brightness, self.contrast, self.saturation, self.hue)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        """Build from a dict; unknown keys raise :class:`OffroadError` naming them."""
+        names = {f.name for f in fields(cls)}
+        bad = sorted(set(d) - names)
+        if bad:
+            raise OffroadError(f"unknown train config key(s) {bad} (known: {', '.join(sorted(names))})")
+        return cls(**d)
+
+
+@dataclass
+class TrainData:
+    """Frames prepared for training: ``images`` ``(F, 3, H, W)`` float (a list when sizes differ)."""
+
+    images: Any
+    table: AnchorTable
+    frames: list[tuple[int, str]]  # (manifest index, frame id) per image
+    manifest_hashes: list[str]
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass
+class TrainResult:
+    model: PatchEncoder
+    history: list[dict[str, float]]
+    paths: dict[str, Path]
+    config: TrainConfig
+    log: dict[str, Any]
+
+
+def build_model(cfg: TrainConfig) -> PatchEncoder:
+    return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)
+
+
+def prepare(manifests: Manifest | Sequence[Manifest], split: Optional[str] = "train",
+            device: torch.device | str = "cpu", hashes: bool = True) -> TrainData:
+    """Load the annotated frames of ``split`` once (all annotated frames when a manifest has no splits)."""
+    ms = [manifests] if isinstance(manifests, Manifest) else list(manifests)
+    ims, boxes, labels, refs, notes = [], [], [], [], []
+    for mi, m in enumerate(ms):
+        frames = m.frames_with_anchors(split)
+        if split is not None and not any(f.split for f in m.frames):
+            frames = m.frames_with_anchors(None)
+            notes.append(f"{m.path}: no frame has a split; training on all {len(frames)} annotated frames")
+        for f in frames:  # one load per frame at set-up
+            ims.append(to_image_tensor(m.load_image(f), device))
+            boxes.append(f.anchor_boxes())
+            labels.append(f.anchor_labels())
+            refs.append((mi, f.id))
+    if not ims:
+        raise OffroadError(f"no annotated frames with split '{split}' in {[str(m.path) for m in ms]}")
+    table = AnchorTable(boxes, labels)
+    if table.skipped_frames:
+        notes.append(f"skipped {len(table.skipped_frames)} frame(s) whose anchors carry a single label")
+    same = len({tuple(t.shape) for t in ims}) == 1
+    return TrainData(torch.stack(ims) if same else ims, table, refs,
+                     [m.data_hash() if hashes else "" for m in ms], notes)
+
+
+def _step_inputs(data: TrainData, cfg: TrainConfig, rng: np.random.Generator, gen: torch.Generator,
+                 device: torch.device, timing: Optional[dict] = None) -> torch.Tensor:
+    """Draw, compose and augment one batch: ``(B * (2 + n), C, S, S)``."""
+    t0 = time.perf_counter()
+    d = data.table.draw(cfg.batch_size, cfg.n_neg, cfg.jitter, rng)
+    centers = torch.from_numpy(d.centers.reshape(-1, 2)).to(device)
+    x = compose(data.images, centers, torch.from_numpy(d.frame.reshape(-1)).to(device), cfg.fg_size,
+                cfg.bg_scale, cfg.input_size)
+    t1 = _sync(device)
+    if cfg.augment:
+        x = apply_params(x, draw_params(x.shape[0], cfg.augment_config(), gen))
+    t2 = _sync(device)
+    if timing is not None:
+        timing["sample_s"] += t1 - t0
+        timing["augment_s"] += t2 - t1
+    return x
+
+
+def _sync(device: torch.device) -> float:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    return time.perf_counter()
+
+
+def _loss(model: PatchEncoder, x: torch.Tensor, cfg: TrainConfig, device: torch.device) -> torch.Tensor:
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
+        z = model(x).float().reshape(cfg.batch_size, 2 + cfg.n_neg, -1)  # (B, 2 + n, D)
+    return info_nce(z[:, 0], z[:, 1], z[:, 2:], cfg.tau)
+
+
+def _setup(cfg: TrainConfig) -> tuple[torch.device, PatchEncoder, torch.optim.Optimizer, np.random.Generator,
+                                      torch.Generator]:
+    if cfg.num_threads:
+        torch.set_num_threads(int(cfg.num_threads))
+    device = resolve_device(cfg.device)
+    torch.manual_seed(cfg.seed)
+    model = build_model(cfg).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    return device, model, opt, np.random.default_rng(cfg.seed), torch.Generator().manual_seed(cfg.seed + 1)
+
+
+def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
+          split: str = "train", progress: bool = True) -> TrainResult:
+    """Train an encoder; write ``checkpoint.pt`` (every epoch), ``model.safetensors``/``.json``, ``loss.csv``,
+    ``train_log.json`` in ``out_dir``.
+
+    Args:
+        manifests: one or more manifests; frames with anchors of ``split`` are used.
+        cfg: the run's config. On resume only ``epochs``, ``device``, ``num_threads`` may differ.
+        resume: continue from ``out_dir/checkpoint.pt``.
+    Returns:
+        :class:`TrainResult` (model in eval mode, per-step history, paths, config, log).
+    Raises:
+        OffroadError: no usable frames, resume without or with an incompatible checkpoint.
+    """
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    device, model, opt, rng, gen = _setup(cfg)
+    data = prepare(manifests, split, device)
+    for n in data.notes:
+        print(f"note: {n}", file=sys.stderr)
+    history: list[dict[str, float]] = []
+    epoch_s: list[float] = []
+    start_epoch, step = 0, 0
+    ck_path = out / "checkpoint.pt"
+    if resume:
+        ck = load_checkpoint(ck_path, map_location=device)
+        old = {k: v for k, v in ck["config"].items() if k not in RESUMABLE_CHANGES}
+        new = {k: v for k, v in cfg.to_dict().items() if k not in RESUMABLE_CHANGES}
+        diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+        if diff:
+            raise OffroadError(f"{ck_path}: cannot resume, config differs in {diff}")
+        if ck["manifest_hashes"] != data.manifest_hashes:
+            raise OffroadError(f"{ck_path}: cannot resume, the manifests' data hashes differ from the checkpoint's")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        set_rng_state(ck["rng"], rng, gen)
+        start_epoch, step, history, epoch_s = ck["epoch"], ck["step"], list(ck["history"]), list(ck["epoch_s"])
+    t_run = time.perf_counter()
+    for epoch in range(start_epoch, cfg.epochs):
+        model.train()
+        t_ep = time.perf_counter()
+        bar = tqdm(range(cfg.steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress,
+                   leave=False, file=sys.stderr)
+        for _ in bar:
+            x = _step_inputs(data, cfg, rng, gen, device)
+            loss = _loss(model, x, cfg, device)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+            history.append({"step": step, "epoch": epoch + 1, "loss": float(loss.detach()),
+                            "lr": float(opt.param_groups[0]["lr"])})
+            bar.set_postfix(loss=f"{history[-1]['loss']:.4f}")
+        epoch_s.append(time.perf_counter() - t_ep)
+        save_checkpoint(ck_path, {
+            "model": model.state_dict(), "optimizer": opt.state_dict(), "rng": rng_state(rng, gen),
+            "epoch": epoch + 1, "step": step, "history": history, "epoch_s": epoch_s, "config": cfg.to_dict(),
+            "manifest_hashes": data.manifest_hashes, "git_commit": git_commit()})
+    total = time.perf_counter() - t_run
+    model.eval()
+    paths = {"checkpoint": ck_path, "loss_csv": out / "loss.csv", "log": out / "train_log.json"}
+    paths["model"], paths["model_json"] = save_model(out, model, cfg.to_dict(), {
+        "manifest_hashes": data.manifest_hashes, "git_commit": git_commit(), "frames": data.frames})
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=["step", "epoch", "loss", "lr"], lineterminator="\n")
+    w.writeheader()
+    w.writerows(history)
+    write_text(paths["loss_csv"], buf.getvalue())
+    patches = cfg.batch_size * (2 + cfg.n_neg)
+    steps_here = (cfg.epochs - start_epoch) * cfg.steps_per_epoch
+    log = {"total_s": total, "epoch_s": epoch_s, "resumed_from_epoch": start_epoch if resume else None,
+           "queries_per_s": cfg.batch_size * steps_here / total if total > 0 else None,
+           "samples_per_s": patches * steps_here / total if total > 0 else None,
+           "device": str(device), "torch_threads": torch.get_num_threads(), "n_frames": len(data.frames),
+           "n_anchors": len(data.table), "skipped_frames": len(data.table.skipped_frames), "notes": data.notes,
+           "final_loss": history[-1]["loss"] if history else None, "config": cfg.to_dict(),
+           "git_commit": git_commit(), "manifest_hashes": data.manifest_hashes}
+    write_json(paths["log"], log)
+    return TrainResult(model, history, paths, cfg, log)
+
+
+def profile_step(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, steps: int = 20,
+                 split: str = "train", warmup: int = 2) -> dict[str, float]:
+    """Split a training step's time: ``sample_s`` (draw + crop), ``augment_s``, ``forward_backward_s``
+    (incl. the optimiser step), mean seconds per step over ``steps`` after ``warmup``; ``samples_per_s``
+    counts composed patches (``B * (2 + n)``) per second of a whole step."""
+    device, model, opt, rng, gen = _setup(cfg)
+    data = prepare(manifests, split, device, hashes=False)
+    model.train()
+    t = {"sample_s": 0.0, "augment_s": 0.0, "forward_backward_s": 0.0}
+    for i in range(warmup + steps):
+        if i == warmup:
+            t = dict.fromkeys(t, 0.0)
+        x = _step_inputs(data, cfg, rng, gen, device, t)
+        t0 = time.perf_counter()
+        loss = _loss(model, x, cfg, device)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        t["forward_backward_s"] += _sync(device) - t0
+    per = {k: v / steps for k, v in t.items()}
+    per["step_s"] = sum(per.values())
+    per["samples_per_s"] = cfg.batch_size * (2 + cfg.n_neg) / per["step_s"]
+    per["device"] = str(device)
+    return per
