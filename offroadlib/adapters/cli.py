@@ -1,0 +1,69 @@
+"""``python -m offroadlib import rugd|rellis3d|orfd|folder --root DIR --out MANIFEST``.
+
+``--out`` ending in ``.yaml`` is the manifest path; its data folder ``<out_dir>/<stem>/`` receives
+the images (hard-linked or copied) and converted files. Otherwise ``--out`` is a folder holding
+``manifest.yaml``. ``--groups [TABLE]`` also writes ``<stem>_groups.yaml``: masks as traversability
+groups (shipped table, or TABLE), for scoring K = 6 clusters.
+"""
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+__all__ = ["add_arguments", "run"]
+
+KINDS = ("rugd", "rellis3d", "orfd", "folder")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("kind", choices=KINDS, help="dataset layout")
+    p.add_argument("--root", required=True, help="dataset folder")
+    p.add_argument("--out", required=True, help="manifest path (.yaml) or output folder")
+    p.add_argument("--split", help="split CSV: a 'file' or 'sequence' column and a split column "
+                                   "(train/dev -> train, test/val/holdout -> test)")
+    p.add_argument("--split-column", help="split column of --split (default: split, rugd_conventional_split, recommended_use)")
+    p.add_argument("--test-sequences", default="", help="comma-separated sequences held out as test (others train)")
+    p.add_argument("--groups", nargs="?", const="", default=None, metavar="TABLE",
+                   help="also write <out>_groups.yaml with masks mapped to groups (shipped table unless TABLE)")
+    p.add_argument("--keep-no-return", action="store_true", help="rellis3d: keep all-zero (no return) LiDAR points")
+    p.add_argument("--distortion", default="rellis",
+                   help="rellis3d: 'rellis' (the dataset's published plumb-bob k1 k2 p1 p2 k3), 'none', or 5 comma-separated values")
+    p.add_argument("--masks", help="folder: folder of masks matched by file stem (id PNGs)")
+    p.add_argument("--dataset", default="folder", help="folder: dataset name written to the manifest")
+    p.add_argument("--pattern", default="**/*", help="folder: glob below --root selecting the images")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .groups import grouped_manifest, load_groups
+
+    tests = tuple(s for s in args.test_sequences.split(",") if s)
+    common = dict(split=args.split, split_column=args.split_column, test_sequences=tests)
+    if args.kind == "rugd":
+        from .rugd import import_rugd
+
+        m = import_rugd(args.root, args.out, **common)
+    elif args.kind == "rellis3d":
+        from .rellis3d import import_rellis3d
+
+        m = import_rellis3d(args.root, args.out, keep_no_return=args.keep_no_return,
+                            distortion=args.distortion, **common)
+    elif args.kind == "orfd":
+        from .orfd import import_orfd
+
+        m = import_orfd(args.root, args.out, **common)
+    else:
+        from .folder import import_folder
+
+        m = import_folder(args.root, args.out, masks=args.masks, dataset=args.dataset, pattern=args.pattern, **common)
+    splits = Counter(f.split or "-" for f in m.frames)
+    seqs = sorted({f.sequence for f in m.frames if f.sequence})
+    print(f"wrote {m.path}: {len(m.frames)} frames ({', '.join(f'{k} {v}' for k, v in sorted(splits.items()))}), "
+          f"{len(seqs)} sequences, {len(m.classes or [])} classes, {sum(f.mask is not None for f in m.frames)} masks")
+    if args.groups is not None:
+        table = load_groups(args.groups or None)
+        out = m.path.with_name(m.path.stem + "_groups.yaml")
+        g = grouped_manifest(m, table, out)
+        print(f"wrote {g.path}: classes = {len(g.classes)} groups ({', '.join(c.name for c in g.classes)}), "
+              f"ignore id {table.ignore_id}")
+    return 0
