@@ -291,7 +291,7 @@ def backproject_ground(uv: Any, cam: CameraModel, ground_z: float = 0.0, max_ran
     o = vfc[:3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (ground_z - o[2]) / d[:, 2]
-    xyz = o + t[:, None] * d
+        xyz = o + t[:, None] * d
     dist = np.hypot(xyz[:, 0] - o[0], xyz[:, 1] - o[1])
     valid = np.isfinite(t) & (t > 0) & (d[:, 2] < 0) & (dist <= max_range)
     xyz[~valid] = np.nan

@@ -1,0 +1,167 @@
+"""Tests of offroadlib.geometry: transforms, quaternions, projection, back-projection."""
+import numpy as np
+import pytest
+
+from offroadlib import geometry as g
+from offroadlib.manifest import Calibration, Pose
+
+RNG = np.random.default_rng(0)
+
+
+def _cam(dist=None, pitch=8.0, w=160, h=90):
+    K = np.array([[90.0, 0, 79.5], [0, 92.0, 44.5], [0, 0, 1]])
+    return g.CameraModel(K=K, width=w, height=h, distortion=dist,
+                         camera_from_vehicle=g.camera_from_vehicle_looking_forward(1.6, 0.5, pitch))
+
+
+def _rand_quats(n):
+    q = RNG.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def test_quaternion_known_value_and_manifest_agreement():
+    r = g.quat_to_matrix([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])   # +90 deg about z: x -> y
+    np.testing.assert_allclose(r @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    for q in _rand_quats(20):
+        m = Pose(position=(1, 2, 3), quaternion=tuple(q)).as_matrix()
+        np.testing.assert_allclose(g.quat_to_matrix(q), m[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(g.pose_matrix([1, 2, 3], q), m, atol=1e-12)
+
+
+def test_quaternion_round_trip_both_ways():
+    q = _rand_quats(50)
+    r = g.quat_to_matrix(q)
+    assert r.shape == (50, 3, 3)
+    q2 = g.matrix_to_quat(r)
+    assert np.all(q2[:, 0] >= 0)
+    np.testing.assert_allclose(q2, q * np.sign(q[:, :1]), atol=1e-10)
+    np.testing.assert_allclose(g.matrix_to_quat(g.make_transform(r[0], [1, 2, 3])), q2[0], atol=1e-12)
+
+
+def test_quaternion_errors():
+    with pytest.raises(ValueError, match="zero norm"):
+        g.quat_to_matrix([0, 0, 0, 0])
+    with pytest.raises(ValueError, match="expected shape"):
+        g.quat_to_matrix([1, 0, 0])
+
+
+def test_invert_and_transform_points():
+    t = g.pose_matrix([1.0, -2.0, 0.5], _rand_quats(1)[0])
+    np.testing.assert_allclose(t @ g.invert_transform(t), np.eye(4), atol=1e-12)
+    p = RNG.normal(size=(7, 4))
+    homog = (t @ np.c_[p[:, :3], np.ones(7)].T).T[:, :3]
+    np.testing.assert_allclose(g.transform_points(t, p), homog, atol=1e-12)   # extra column ignored
+    assert g.transform_points(t, np.zeros((0, 3))).shape == (0, 3)
+    bad = np.eye(4)
+    bad[0, 0] = 2
+    with pytest.raises(ValueError, match="not rigid"):
+        g.invert_transform(bad)
+    with pytest.raises(ValueError, match=r"\(N, 3\+\)"):
+        g.transform_points(t, np.zeros((5, 2)))
+
+
+def test_camera_axes_convention():
+    cam = _cam(pitch=0.0)
+    # a point 10 m ahead and 1 m to the left of the vehicle, at camera height: left of centre, on the horizon row
+    pc = g.transform_points(cam.camera_from_vehicle, [[10.5, 1.0, 1.6]])
+    np.testing.assert_allclose(pc, [[-1.0, 0.0, 10.0]], atol=1e-12)
+    uv, front, inside = g.project_points(pc, cam)
+    assert front[0] and inside[0]
+    np.testing.assert_allclose(uv, [[79.5 - 9.0, 44.5]], atol=1e-9)
+
+
+def test_distortion_known_value_and_inverse():
+    d = np.array([0.1, 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(g.distort_normalized(np.array([[0.1, 0.2]]), d), [[0.1005, 0.201]], atol=1e-12)
+    d = np.array([-0.134313, -0.025905, 0.002181, 0.00084, 0.0])   # RELLIS camera
+    xy = RNG.uniform(-0.4, 0.4, (200, 2))
+    np.testing.assert_allclose(g.undistort_normalized(g.distort_normalized(xy, d), d), xy, atol=1e-9)
+    assert g.distort_normalized(xy, None) is xy
+
+
+@pytest.mark.parametrize("dist", [None, [-0.2, 0.05, 0.001, -0.002, 0.0]])
+def test_project_backproject_ground_round_trip(dist):
+    cam = _cam(dist)
+    xy = np.c_[RNG.uniform(3, 30, 500), RNG.uniform(-8, 8, 500)]
+    pts = np.c_[xy, np.zeros(500)]
+    uv, front, inside = g.project_points(g.transform_points(cam.camera_from_vehicle, pts), cam)
+    assert front.all() and inside.sum() > 100
+    back, ok = g.backproject_ground(uv[inside], cam)
+    assert ok.all()
+    np.testing.assert_allclose(back, pts[inside], atol=1e-6)
+
+
+def test_projection_drops_behind_and_outside_explicitly():
+    cam = _cam()
+    pc = np.array([[0, 0, 5.0], [0, 0, -5.0], [0, 0, 0.0], [100, 0, 5.0], [0, 0, 1e-4]])
+    uv, front, inside = g.project_points(pc, cam)
+    assert front.tolist() == [True, False, False, True, False]
+    assert inside.tolist() == [True, False, False, False, False]
+    assert np.isnan(uv[1]).all() and np.isfinite(uv[3]).all()
+    uv, front, inside = g.project_points(np.zeros((0, 3)), cam)
+    assert uv.shape == (0, 2) and front.shape == (0,)
+
+
+def test_pixel_edges_use_centre_convention():
+    cam = _cam(pitch=0.0)
+    # u = -0.49 and u = W - 0.51 are inside; u = -0.51 is not
+    u = np.array([-0.49, cam.width - 0.51, -0.51])
+    pc = np.c_[(u - cam.K[0, 2]) / cam.K[0, 0], np.zeros(3), np.ones(3)]
+    assert g.project_points(pc, cam)[2].tolist() == [True, True, False]
+
+
+def test_distortion_fold_back_is_outside():
+    cam = _cam([-0.1, 0.0, 0.0, 0.0, 0.0])
+    # 71 degrees off axis: x (1 - 0.1 x^2) folds it back into the image; it must count as outside
+    pc = np.array([[2.87, 0.0, 1.0]])
+    uv, front, inside = g.project_points(pc, cam)
+    assert 0 <= uv[0, 0] < cam.width and not inside[0]
+
+
+def test_backproject_ground_horizon_and_range():
+    cam = _cam(pitch=0.0)
+    uv = np.array([[79.5, 10.0], [79.5, 44.5], [79.5, 80.0], [79.5, 46.0]])   # above, on, below horizon, far
+    xyz, ok = g.backproject_ground(uv, cam, max_range=50.0)
+    assert ok.tolist() == [False, False, True, False]
+    np.testing.assert_allclose(xyz[2], [0.5 + 1.6 * 92.0 / 35.5, 0.0, 0.0], atol=1e-9)
+    assert np.isnan(xyz[0]).all()
+    xyz, ok = g.backproject_ground(uv[2:3], cam, ground_z=-0.4)
+    np.testing.assert_allclose(xyz[0], [0.5 + 2.0 * 92.0 / 35.5, 0.0, -0.4], atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["z", "range"])
+def test_backproject_depth_recovers_flat_ground(kind):
+    cam = _cam([-0.1, 0.01, 0.0, 0.0, 0.0])
+    uv = g.pixel_grid(cam.width, cam.height)
+    ground, ok = g.backproject_ground(uv, cam)
+    pc = g.transform_points(cam.camera_from_vehicle, ground[ok])
+    depth = np.zeros((cam.height, cam.width))
+    val = pc[:, 2] if kind == "z" else np.linalg.norm(pc, axis=1)
+    depth[uv[ok, 1].astype(int), uv[ok, 0].astype(int)] = val
+    pts, pix = g.backproject_depth(depth, cam, kind=kind)
+    assert len(pts) == ok.sum()
+    np.testing.assert_allclose(pts[:, 2], 0.0, atol=1e-6)
+    np.testing.assert_allclose(pts, ground[ok], atol=1e-6)
+    assert pix.dtype == np.int64
+    pts2, pix2 = g.backproject_depth(depth, cam, kind=kind, stride=2, row_start=60)
+    assert np.all(pix2[:, 1] >= 60) and np.all(pix2 % 2 == 0)
+    with pytest.raises(ValueError, match="expected shape"):
+        g.backproject_depth(depth[:10], cam)
+    with pytest.raises(ValueError, match="kind"):
+        g.backproject_depth(depth, cam, kind="disparity")
+
+
+def test_camera_model_from_manifest_calibration():
+    lfv = g.make_transform(np.eye(3), [-0.2, 0.0, -1.9])
+    calib = Calibration(image_size=(160, 90), K=[[90, 0, 79.5], [0, 92, 44.5], [0, 0, 1]],
+                        distortion=[0.0, 0.0, 0.0, 0.0],
+                        camera_from_vehicle=g.camera_from_vehicle_looking_forward(1.6).tolist(),
+                        lidar_from_vehicle=lfv.tolist())
+    cam = g.camera_model(calib)
+    assert (cam.width, cam.height) == (160, 90) and cam.distortion is None   # all-zero distortion dropped
+    p_lidar = np.array([[5.0, 1.0, -1.0]])
+    direct = g.transform_points(cam.camera_from_vehicle, g.transform_points(g.invert_transform(lfv), p_lidar))
+    np.testing.assert_allclose(g.transform_points(cam.camera_from_lidar, p_lidar), direct, atol=1e-12)
+    assert g.camera_model(cam) is cam
+    with pytest.raises(ValueError, match="distortion"):
+        g.CameraModel(K=cam.K, width=10, height=10, camera_from_vehicle=np.eye(4), distortion=[1, 2])
