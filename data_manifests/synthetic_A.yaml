@@ -1,0 +1,14 @@
+# Recipe for the synthetic subset A (read by offroadlib.synth.generate_from_recipe and the study runner).
+description: narrow roads with bushes aside
+subset: A
+frames: 100
+seed: 0
+width: 640
+height: 360
+annotated_fraction: 0.1
+test_fraction: 0.1
+anchors_per_frame: 20
+box_size: 32
+beams: 32
+azimuths: 1024
+lidar: true

@@ -1,0 +1,14 @@
+# Recipe for the synthetic subset B (read by offroadlib.synth.generate_from_recipe and the study runner).
+description: wide, open scenes
+subset: B
+frames: 100
+seed: 1
+width: 640
+height: 360
+annotated_fraction: 0.1
+test_fraction: 0.1
+anchors_per_frame: 20
+box_size: 32
+beams: 32
+azimuths: 1024
+lidar: true

@@ -1,0 +1,154 @@
+"""Write a synthetic dataset (images, masks, LiDAR, labels, anchors, ground-truth map) and its manifest.
+
+Layout of ``out_dir``::
+
+    manifest.yaml  gt_map.png  images/000000.png  masks/000000.png  lidar/000000.bin  lidar/000000.label
+
+Same arguments, same bytes: every random draw comes from ``numpy.random.default_rng([seed, ...])``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..annotate import simulate_anchors
+from ..errors import fail
+from ..io import read_yaml, write_bytes, write_png
+from ..manifest import (Anchor, Calibration, ClassInfo, Frame, GroundTruthMap, Manifest, Pose, load_manifest,
+                        save_manifest)
+from . import rig
+from .lidar_sim import simulate_scan
+from .render import render_frame, world_from_sensor
+from .styles import CLASSES, SKY_ID, get_style
+from .world import build_world
+
+__all__ = ["generate", "generate_from_recipe", "choose_splits", "horizon_row", "RECIPE_KEYS"]
+
+FRAME_STEP = 1.0        # metres per frame
+SPEED = 3.0             # metres per second (timestamps)
+RECIPE_KEYS = {"subset", "frames", "seed", "width", "height", "annotated_fraction", "test_fraction",
+               "anchors_per_frame", "box_size", "beams", "azimuths", "lidar", "description"}
+
+
+def choose_splits(frames: int, seed: int, train_fraction: float, test_fraction: float) -> list[str | None]:
+    """Seeded, disjoint train / test frame subsets; ``(F,)`` list of ``'train' | 'test' | None``.
+
+    Examples:
+        >>> s = choose_splits(20, 0, 0.1, 0.1)
+        >>> s.count("train"), s.count("test"), s.count(None)
+        (2, 2, 16)
+    """
+    rng = np.random.default_rng([seed, 3])
+    perm = rng.permutation(frames)
+    n_tr = int(round(train_fraction * frames)) if train_fraction > 0 else 0
+    n_te = int(round(test_fraction * frames)) if test_fraction > 0 else 0
+    n_tr = max(n_tr, 1 if train_fraction > 0 and frames else 0)
+    n_te = min(max(n_te, 1 if test_fraction > 0 and frames > n_tr else 0), frames - n_tr)
+    out: list[str | None] = [None] * frames
+    for i in perm[:n_tr]:
+        out[int(i)] = "train"
+    for i in perm[n_tr:n_tr + n_te]:
+        out[int(i)] = "test"
+    return out
+
+
+def horizon_row(K: np.ndarray, world_from_camera: np.ndarray, width: int) -> float:
+    """Lowest image row of the horizon (where world-horizontal rays land) over the image width."""
+    r = world_from_camera[:3, :3]
+    u = np.array([0.0, width - 1.0])
+    a = r[2, 0] * (u - K[0, 2]) / K[0, 0] + r[2, 2]
+    if abs(r[2, 1]) < 1e-9:
+        return 0.0
+    v = K[1, 2] - K[1, 1] * a / r[2, 1]
+    return float(v.max())
+
+
+def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: int = 640, height: int = 360,
+             annotated_fraction: float = 0.1, test_fraction: float = 0.1, anchors_per_frame: int = 20,
+             box_size: int | None = None, beams: int = 32, azimuths: int = 1024, lidar: bool = True,
+             progress: bool = True) -> Path:
+    """Generate subset ``subset`` (``'A' | 'B' | 'C'``) into ``out_dir``; returns the manifest path.
+
+    Args:
+        frames: number of frames (one per ``FRAME_STEP`` metres of drive).
+        width, height: image size; ``box_size`` defaults to 32 px per 640 px of width.
+        annotated_fraction, test_fraction: shares of frames given training / evaluation anchors (disjoint).
+        beams, azimuths: LiDAR resolution; ``lidar=False`` skips the scans.
+
+    Raises:
+        OffroadError: bad arguments.
+    """
+    style = get_style(subset)
+    if frames < 1 or width < 16 or height < 16:
+        raise fail(f"need frames >= 1 and an image of at least 16x16, got frames={frames}, {width}x{height}")
+    if not (0 <= annotated_fraction <= 1 and 0 <= test_fraction <= 1 and annotated_fraction + test_fraction <= 1):
+        raise fail("annotated_fraction and test_fraction must lie in [0, 1] and sum to at most 1")
+    out = Path(out_dir)
+    box = int(box_size) if box_size else max(8, int(round(32 * width / 640)))
+    world = build_world(style, seed, length=frames * FRAME_STEP + 5.0)
+    poses = rig.trajectory(world, frames, np.random.default_rng([seed, 5]), step=FRAME_STEP)
+    K = rig.intrinsics(width, height)
+    cam_v, lid_v = rig.camera_from_vehicle(), rig.lidar_from_vehicle()
+    splits = choose_splits(frames, seed, annotated_fraction, test_fraction)
+    recs: list[Frame] = []
+    it: Any = range(frames)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc=f"synth {subset}", unit="frame")
+    for i in it:
+        fid = f"{i:06d}"
+        rng = np.random.default_rng([seed, 100, i])
+        w_cam = world_from_sensor(poses[i], cam_v)
+        img, mask, _ = render_frame(world, K, w_cam, width, height, rng, seed=seed)
+        write_png(out / "images" / f"{fid}.png", img)
+        write_png(out / "masks" / f"{fid}.png", mask)
+        rec: dict[str, Any] = dict(id=fid, image=f"images/{fid}.png", mask=f"masks/{fid}.png",
+                                   timestamp=round(i * FRAME_STEP / SPEED, 6), sequence=f"{subset}{seed}",
+                                   pose=Pose(matrix=poses[i].tolist()))
+        if lidar:
+            pts, lab = simulate_scan(world, world_from_sensor(poses[i], lid_v), rng, beams=beams, azimuths=azimuths)
+            write_bytes(out / "lidar" / f"{fid}.bin", pts.astype("<f4").tobytes())
+            write_bytes(out / "lidar" / f"{fid}.label", lab.astype("<u4").tobytes())
+            rec.update(lidar=f"lidar/{fid}.bin", lidar_labels=f"lidar/{fid}.label")
+        if splits[i] is not None:
+            y0 = int(np.clip(np.ceil(horizon_row(K, w_cam, width)), 0, height))
+            boxes, labels = simulate_anchors(mask, n=anchors_per_frame, box_size=box, rng=rng,
+                                             ignore_ids=(SKY_ID,), region=(0, y0, width, height))
+            rec.update(split=splits[i], anchors=[Anchor(box=tuple(float(v) for v in b), label=int(l))
+                                                 for b, l in zip(boxes, labels)])
+        recs.append(Frame(**rec))
+    write_png(out / "gt_map.png", world.classes)
+    man = Manifest(
+        dataset="synthetic", subset=subset,
+        calibration=Calibration(image_size=(width, height), K=K.tolist(), distortion=[0.0] * 5,
+                                camera_from_vehicle=cam_v.tolist(), lidar_from_vehicle=lid_v.tolist()),
+        classes=[ClassInfo(id=c, name=n, color=col) for c, n, col in CLASSES],
+        ignore_ids=[SKY_ID],
+        ground_truth_map=GroundTruthMap(path="gt_map.png", origin=(float(world.origin[0]), float(world.origin[1])),
+                                        resolution=float(world.res)),
+        frames=recs,
+    )
+    path = save_manifest(man, out / "manifest.yaml")
+    load_manifest(path)  # re-validate what was written (files exist, boxes inside the image)
+    return path
+
+
+def generate_from_recipe(recipe_path: str | Path, out_dir: str | Path, **overrides: Any) -> Path:
+    """Generate the dataset a recipe YAML describes (see ``data_manifests/synthetic_*.yaml``) into ``out_dir``.
+
+    ``overrides`` replace recipe values (e.g. ``frames=6`` for a test). Returns the manifest path.
+    """
+    recipe = read_yaml(recipe_path)
+    if not isinstance(recipe, dict) or "subset" not in recipe:
+        raise fail("a synthetic recipe is a mapping with at least 'subset'", recipe_path)
+    bad = set(recipe) - RECIPE_KEYS
+    if bad:
+        raise fail(f"unknown recipe keys {sorted(bad)} (known: {sorted(RECIPE_KEYS)})", recipe_path)
+    args = {k: v for k, v in recipe.items() if k != "description"}
+    args.update(overrides)
+    args.setdefault("frames", 100)
+    args.setdefault("seed", 0)
+    return generate(out_dir=out_dir, **args)

@@ -1,0 +1,226 @@
+"""The synthetic 3D world: a heightfield with a class per cell, raised vegetation and a road to follow.
+
+Grid convention (same as the manifest's ``ground_truth_map``): ``grid[row, col]``, row index grows with
+world y, column with world x; cell (r, c) covers ``origin + (c, r) * res`` to ``+ res``.
+
+Each class has an elevation profile and a surface roughness, so LiDAR heights separate them:
+paved road flat and smooth; hard earth slightly rough; soft earth / leaves and grass bumpier;
+stones small blobs; mud low and smooth with flat puddles; bushes 0.6-1.8 m domes; trees 4-10 m crowns.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from .styles import CLASS_IDS as C
+from .styles import Style
+from .textures import fractal_noise
+
+__all__ = ["World", "build_world", "PROFILES"]
+
+# class -> (mean elevation above bare ground in m, roughness std in m, roughness correlation in cells)
+PROFILES: dict[str, tuple[float, float, float]] = {
+    "paved_road": (0.00, 0.003, 1.0),
+    "hard_earth": (0.01, 0.012, 2.0),
+    "soft_earth": (0.04, 0.035, 2.0),
+    "grass": (0.10, 0.040, 0.7),
+    "stones": (0.08, 0.060, 1.5),
+    "mud": (-0.04, 0.010, 4.0),
+}
+
+
+@dataclass
+class World:
+    """A rasterised world. Grids are ``(R, Cn)``: ``height`` (m, top surface), ``ground`` (m, bare
+    terrain under vegetation), ``classes`` uint8 ids, ``tone`` (R, Cn, 2) float32 low-frequency colour
+    mixing fields, ``normals`` (R, Cn, 3) float32 unit surface normals, ``puddle`` bool."""
+
+    origin: np.ndarray            # (2,) world x, y of the corner of cell (0, 0)
+    res: float
+    height: np.ndarray
+    ground: np.ndarray
+    classes: np.ndarray
+    tone: np.ndarray
+    normals: np.ndarray
+    puddle: np.ndarray
+    centre_x: np.ndarray          # (L,) x samples of the road centreline
+    centre_y: np.ndarray          # (L,) its y
+    style: Style
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.height.shape
+
+    def cell(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest cell indices (row, col) of world points and an in-grid flag; all (N,)."""
+        c = np.floor((x - self.origin[0]) / self.res).astype(np.int64)
+        r = np.floor((y - self.origin[1]) / self.res).astype(np.int64)
+        ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
+        return np.clip(r, 0, self.shape[0] - 1), np.clip(c, 0, self.shape[1] - 1), ok
+
+    def height_at(self, x: np.ndarray, y: np.ndarray, bilinear: bool = True, grid: np.ndarray | None = None
+                  ) -> np.ndarray:
+        """Height ``(N,)`` of the top surface (or of ``grid``) at world points; outside the grid: -inf."""
+        g = self.height if grid is None else grid
+        fx = (x - self.origin[0]) / self.res - 0.5
+        fy = (y - self.origin[1]) / self.res - 0.5
+        if not bilinear:
+            r, c, ok = self.cell(x, y)
+            return np.where(ok, g[r, c], -np.inf)
+        c0 = np.floor(fx).astype(np.int64)
+        r0 = np.floor(fy).astype(np.int64)
+        ax = (fx - c0).astype(np.float32)
+        ay = (fy - r0).astype(np.float32)
+        R, Cn = self.shape
+        ok = (r0 >= 0) & (r0 < R - 1) & (c0 >= 0) & (c0 < Cn - 1)
+        r0 = np.clip(r0, 0, R - 2)
+        c0 = np.clip(c0, 0, Cn - 2)
+        h = ((g[r0, c0] * (1 - ax) + g[r0, c0 + 1] * ax) * (1 - ay)
+             + (g[r0 + 1, c0] * (1 - ax) + g[r0 + 1, c0 + 1] * ax) * ay)
+        return np.where(ok, h, -np.inf)
+
+    def centreline(self, x: np.ndarray) -> np.ndarray:
+        """Road centre y at world x, ``(N,)``."""
+        return np.interp(x, self.centre_x, self.centre_y)
+
+
+def _smoothstep(a: float, b: float, x: np.ndarray) -> np.ndarray:
+    t = np.clip((x - a) / (b - a), 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+def _layout(style: Style, d: np.ndarray, along: np.ndarray, hw: np.ndarray, n: dict, rng: np.random.Generator
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Class grid ``(R, Cn)`` uint8, tree-zone mask and bush-zone mask from the lateral distance ``d`` to the
+    road centre, the half width ``hw`` and noise fields ``n``."""
+    ad = np.abs(d)
+    cls = np.full(d.shape, C["grass"], np.uint8)
+    road = ad < hw
+    shoulder = (ad >= hw) & (ad < hw + 0.6 + 0.4 * n["a"])
+    s = style.name
+    if s == "A":
+        surface = np.where(n["along"] > 0.3, C["paved_road"], C["hard_earth"])
+        cls[road] = surface[road]
+        cls[shoulder] = np.where(n["b"][shoulder] > 0.0, C["soft_earth"], C["grass"])
+        cls[shoulder & (n["f"] > 1.6)] = C["stones"]
+        bush = (ad > hw + 0.9 + 0.5 * n["a"]) & (n["c"] > -0.6)
+        trees = ad > hw + 5.0
+        cls[road & (n["f"] > 1.7)] = C["mud"]          # puddles on the road
+    elif s == "B":
+        surface = np.where(n["along"] > -0.6, C["paved_road"], C["hard_earth"])
+        cls[road] = surface[road]
+        cls[shoulder] = C["hard_earth"]
+        field_ = ~road & ~shoulder
+        cls[field_ & (n["b"] > 0.9)] = C["soft_earth"]
+        cls[field_ & (n["f"] > 1.9)] = C["stones"]
+        cls[(ad > hw) & (ad < hw + 3) & (n["e"] > 1.4)] = C["mud"]
+        bush = (ad > hw + 4.0) & (n["c"] > 1.0)
+        trees = ad > hw + 14.0
+    else:  # C: woodland paths and flatland without road structure
+        flat = n["along"] > 0.5                           # segments of open flatland
+        cls[:] = np.where(n["b"] > -0.2, C["soft_earth"], C["grass"])
+        path = road & ~flat
+        cls[path] = np.where(n["e"][path] > 0.6, C["mud"], C["hard_earth"])
+        cls[flat & (n["e"] > 1.0)] = C["mud"]
+        cls[(~road) & (n["f"] > 1.8)] = C["stones"]      # fallen wood and mossy stones
+        bush = (~flat) & (ad > hw + 0.8) & (n["c"] > 0.2)
+        bush |= flat & (ad > hw + 6) & (n["c"] > 1.5)
+        trees = ((~flat) & (ad > hw + 1.8)) | (flat & (ad > 20))
+    return cls, trees, bush
+
+
+def build_world(style: Style, seed: int, length: float, res: float = 0.1, half_width: float = 40.0,
+                margin: float = 80.0) -> World:
+    """Build the world of one subset along a road of ``length`` metres starting at x = 0.
+
+    The grid spans x in [-15, length + margin] and y in [-half_width, half_width].
+    """
+    rng = np.random.default_rng([seed, 7])
+    x0, x1 = -15.0, length + margin
+    nx, ny = int(round((x1 - x0) / res)), int(round(2 * half_width / res))
+    origin = np.array([x0, -half_width])
+    xs = x0 + (np.arange(nx) + 0.5) * res
+    ys = -half_width + (np.arange(ny) + 0.5) * res
+    # road centreline: two meanders
+    ph = rng.uniform(0, 2 * np.pi, 2)
+    cx = np.linspace(x0, x1, 2000)
+    cy = (style.road_amplitude * np.sin(2 * np.pi * cx / style.road_wavelength + ph[0])
+          + 0.4 * style.road_amplitude * np.sin(2 * np.pi * cx / (0.37 * style.road_wavelength) + ph[1]))
+    cy -= np.interp(0.0, cx, cy)  # the drive starts at y = 0
+    yc = np.interp(xs, cx, cy)
+    slope = np.gradient(yc, xs)
+    d = (ys[:, None] - yc[None, :]) / np.sqrt(1 + slope[None, :] ** 2)       # (ny, nx) lateral distance
+    along_1d = ndimage.gaussian_filter1d(rng.standard_normal(nx), 12.0 / res)   # varies over ~30 m
+    along_1d = (along_1d - along_1d.mean()) / (along_1d.std() + 1e-6)
+    hw_1d = style.road_half_width + style.road_width_var * np.tanh(
+        ndimage.gaussian_filter1d(rng.standard_normal(nx), 80) * 20)
+    shape = (ny, nx)
+    n = {k: fractal_noise(shape, rng, cell=cell, octaves=oct_) for k, cell, oct_ in
+         (("a", 30, 3), ("b", 60, 4), ("c", 45, 4), ("e", 25, 3), ("f", 8, 2))}
+    n["along"] = np.broadcast_to(along_1d[None, :], shape)
+    hw = np.broadcast_to(hw_1d[None, :], shape)
+    cls, tree_zone, bush_zone = _layout(style, d, n["along"], hw, n, rng)
+
+    # bare terrain: hills, flattened across the road
+    hills = style.hills * fractal_noise(shape, rng, cell=250, octaves=3)
+    road_level = np.interp(xs, xs, hills[np.clip(np.searchsorted(ys, yc), 0, ny - 1), np.arange(nx)])
+    road_level = ndimage.gaussian_filter1d(road_level, 30)
+    camber = 0.03 * np.tanh(ndimage.gaussian_filter1d(rng.standard_normal(nx), 60) * 15)
+    flat_w = np.exp(-(d / (hw + 3.0)) ** 2)
+    ground = (hills * (1 - flat_w) + (road_level[None, :] + camber[None, :] * d) * flat_w).astype(np.float32)
+
+    # class elevation profiles and roughness
+    top = ground.copy()
+    names = {v: k for k, v in C.items()}
+    for cid in np.unique(cls):
+        name = names[int(cid)]
+        if name not in PROFILES:
+            continue
+        mean, std, corr = PROFILES[name]
+        sel = cls == cid
+        rough = fractal_noise(shape, rng, cell=corr * 2, octaves=2) if corr > 1 else rng.standard_normal(shape)
+        top[sel] += mean + std * rough[sel]
+    puddle = (cls == C["mud"]) & (n["e"] > 1.2) if style.name != "A" else (cls == C["mud"]) & (n["f"] > 1.9)
+    top[puddle] = (ground[puddle] - 0.06)
+
+    # bushes: domes over the bush zone
+    bush = bush_zone & (cls != C["paved_road"])
+    inside = ndimage.distance_transform_edt(bush) * res
+    bh = 1.2 + 0.4 * n["a"]
+    bush_h = bh * _smoothstep(0.0, 0.8, inside) + 0.12 * fractal_noise(shape, rng, cell=3, octaves=2)
+    bush_h = np.maximum(bush_h, 0.25)
+    cls[bush] = C["bush"]
+    top[bush] = ground[bush] + bush_h[bush]
+
+    # trees: discrete crowns at random positions inside the tree zone
+    area = float(tree_zone.sum()) * res * res
+    density = {"A": 0.04, "B": 0.01, "C": 0.10}[style.name]
+    k = rng.poisson(area * density)
+    zr, zc = np.nonzero(tree_zone)
+    if k and zr.size:
+        pick = rng.choice(zr.size, size=min(k, zr.size), replace=False)
+        seeds = np.zeros(shape, bool)
+        seeds[zr[pick], zc[pick]] = True
+        radius = np.zeros(shape, np.float32)
+        theight = np.zeros(shape, np.float32)
+        radius[seeds] = rng.uniform(0.9, 2.4, seeds.sum())
+        theight[seeds] = rng.uniform(4.0, 10.0, seeds.sum())
+        dist, (ir, ic) = ndimage.distance_transform_edt(~seeds, return_indices=True)
+        dist = dist * res
+        rad = radius[ir, ic]
+        tree = dist < rad
+        prof = np.sqrt(np.clip(1 - (dist / np.maximum(rad, 1e-3)) ** 4, 0, 1))
+        tree_h = theight[ir, ic] * (0.55 + 0.45 * prof) + 0.3 * fractal_noise(shape, rng, cell=4, octaves=2)
+        cls[tree] = C["tree"]
+        top[tree] = ground[tree] + tree_h[tree]
+
+    gy, gx = np.gradient(top, res)
+    nrm = np.stack([-gx, -gy, np.ones_like(gx)], axis=-1)
+    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    tone = np.stack([fractal_noise(shape, rng, cell=40, octaves=4), fractal_noise(shape, rng, cell=6, octaves=3)],
+                    axis=-1)
+    return World(origin=origin, res=res, height=top.astype(np.float32), ground=ground, classes=cls,
+                 tone=tone.astype(np.float32), normals=nrm.astype(np.float32), puddle=puddle,
+                 centre_x=cx, centre_y=cy, style=style)
