@@ -1,0 +1,105 @@
+"""Tests for offroadlib.evaluate on a tiny hand-built manifest (and the real encoder when present)."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from offroadlib.baselines import handcrafted_embed_fn, random_encoder
+from offroadlib.cluster import assign
+from offroadlib.errors import OffroadError
+from offroadlib.evaluate import (anchor_features, encoder_embed_fn, evaluate_anchors, evaluate_segmentation,
+                                 train_centres)
+from offroadlib.io import write_png
+from offroadlib.manifest import Anchor, Calibration, ClassInfo, Frame, Manifest, load_manifest, save_manifest
+
+H, W = 64, 96
+
+
+def _scene(rng, split_at):
+    """Bottom half: class 0 smooth grey | class 1 textured green | class 2 red; top half: 9 = ignored sky."""
+    img = np.zeros((H, W, 3), np.uint8)
+    mask = np.full((H, W), 9, np.int32)
+    img[: H // 2] = (120, 160, 230)
+    a, b = split_at
+    img[H // 2:, :a] = (128, 128, 128)
+    img[H // 2:, a:b] = np.where(rng.random((H // 2, b - a, 1)) < 0.5, (20, 90, 20), (90, 200, 90))
+    img[H // 2:, b:] = (190, 40, 40)
+    mask[H // 2:, :a], mask[H // 2:, a:b], mask[H // 2:, b:] = 0, 1, 2
+    img = np.clip(img.astype(int) + rng.integers(-6, 7, img.shape), 0, 255).astype(np.uint8)
+    return img, mask, [(a // 2, 0), ((a + b) // 2, 1), ((b + W) // 2, 2)]
+
+
+@pytest.fixture(scope="module")
+def manifest(tmp_path_factory) -> Manifest:
+    root = tmp_path_factory.mktemp("evalset")
+    rng = np.random.default_rng(0)
+    frames = []
+    for i, (split, cut) in enumerate([("train", (30, 60)), ("train", (36, 70)), ("test", (26, 62)), ("test", (40, 66))]):
+        img, mask, cols = _scene(rng, cut)
+        write_png(root / f"images/{i}.png", img)
+        write_png(root / f"masks/{i}.png", mask.astype(np.uint8))
+        # labels are per-frame ids: permute them per frame to check nothing assumes global ids
+        perm = rng.permutation(3)
+        anchors = [Anchor(box=(max(0, x - 4), y, 8, 8), label=int(perm[c])) for x, c in cols for y in (36, 48)]
+        frames.append(Frame(id=f"f{i}", image=f"images/{i}.png", mask=f"masks/{i}.png", split=split, anchors=anchors))
+    m = Manifest(dataset="synthetic", calibration=Calibration(image_size=(W, H)), ignore_ids=[9],
+                 classes=[ClassInfo(id=c, name=n, color=(0, 0, 0)) for c, n in enumerate(["road", "grass", "red"])],
+                 frames=frames)
+    save_manifest(m, root / "manifest.yaml")
+    return load_manifest(root / "manifest.yaml")
+
+
+def test_handcrafted_pipeline_scores_clean_scene(manifest):
+    fn = handcrafted_embed_fn(fg_size=8, bg_scale=None)
+    centres, train = train_centres(fn, manifest, k=3, seed=0)
+    assert fn.fitted and centres.shape == (3, fn.dim) and len(train.labels) == 12
+    assert set(train.frame_ids) == {"f0", "f1"}
+    res = evaluate_anchors(fn, centres, manifest=manifest, split="test")
+    assert res["n_frames"] == 2 and res["accuracy"] == 1.0 and res["ari"] == 1.0
+    seg = evaluate_segmentation(fn, manifest, None, centres, roi="bottom_half", stride=4)
+    assert seg["n_frames"] == 2 and seg["frame_ids"] == ["f2", "f3"]
+    assert seg["miou"] > 0.8 and seg["accuracy"] > 0.9
+    assert set(seg["per_class_iou"]) == {0, 1, 2}          # sky (9) ignored, never scored
+    assert seg["n_pixels"] == 2 * (H // 2) * W              # only the ROI is evaluated
+    assert sorted(seg["mapping"].values()) == [0, 1, 2]
+    assert len(seg["segmentations"]) == 2 and seg["seconds_per_frame"] > 0
+
+
+def test_shuffled_centres_give_worse_anchor_scores_than_fitted(manifest):
+    fn = handcrafted_embed_fn(fg_size=8, bg_scale=None)
+    centres, _ = train_centres(fn, manifest, k=3, seed=0)
+    test = anchor_features(fn, manifest, "test")
+    rng = np.random.default_rng(0)
+    bad = rng.normal(size=centres.shape)
+    good = evaluate_anchors(test, centres)
+    worse = evaluate_anchors(test.features, bad, test.labels, test.frame_index)
+    assert worse["accuracy"] < good["accuracy"]
+    with pytest.raises(OffroadError, match="labels="):
+        evaluate_anchors(test.features, centres)
+
+
+def test_evaluate_segmentation_errors(manifest):
+    fn = handcrafted_embed_fn(fg_size=8, bg_scale=None)
+    with pytest.raises(OffroadError, match="no frame"):
+        evaluate_segmentation(fn, manifest, [], np.eye(3, fn.dim))
+
+
+def test_random_encoder_embed_fn_through_segment_exact(manifest):
+    """Integration with the real encoder: labels equal argmax over directly embedded windows."""
+    from offroadlib.embed import embed_boxes
+    from offroadlib.segment import segment_exact, window_centers
+    from offroadlib.train import TrainConfig
+
+    cfg = TrainConfig(fg_size=16, bg_scale=2.0, input_size=32, width=0.25, dim=16)
+    model = random_encoder(cfg, seed=0)
+    fn = encoder_embed_fn(model, cfg, batch=64)
+    centres, anchors = train_centres(fn, manifest, k=3, seed=0)
+    assert anchors.features.shape == (12, 16)
+    frame = manifest.frame("f2")
+    img = manifest.load_image(frame)
+    seg = segment_exact(fn, img, centres, stride=8, batch=50)
+    c, g = window_centers(H, W, "bottom_half", 8, 16)
+    lab, _, _ = assign(embed_boxes(model, img, c, cfg), centres)
+    np.testing.assert_array_equal(seg.labels, g.fill(lab, -1))
+    res = evaluate_segmentation(fn, manifest, ["f2"], centres, stride=8)
+    assert 0 <= res["miou"] <= 1 and res["n_frames"] == 1
