@@ -114,10 +114,11 @@ def import_orfd(root: str | Path, out: str | Path, split: Optional[str | Path] =
             dw, dh = image_size(dpath)
             if (dw, dh) != (w, h):
                 raise fail(f"depth is {dw}x{dh}, images are {w}x{h}", dpath)
-            place_file(img, stage / "images" / f"{fid}.png")
-            place_file(dpath, stage / "depth" / f"{fid}.png")
-            f = Frame(id=fid, image=lay.rel(lay.data / "images" / f"{fid}.png"), sequence=seq.name, split=sp,
-                      depth=Depth(path=lay.rel(lay.data / "depth" / f"{fid}.png"), scale=DEPTH_SCALE))
+            # files keep their published names (annotation tools refer to them), one folder per sequence
+            place_file(img, stage / "images" / seq.name / img.name)
+            place_file(dpath, stage / "depth" / seq.name / dpath.name)
+            f = Frame(id=fid, image=lay.rel(lay.data / "images" / seq.name / img.name), sequence=seq.name, split=sp,
+                      depth=Depth(path=lay.rel(lay.data / "depth" / seq.name / dpath.name), scale=DEPTH_SCALE))
             try:
                 f.timestamp = int(ts) / 1000.0
             except ValueError:

@@ -166,9 +166,10 @@ def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Pat
             if K is not None and not np.allclose(K, k_i):
                 raise fail("intrinsics differ between sequences (a manifest has one calibration: import them apart)", ci)
             K = k_i
-            f = Frame(id=fid, image=lay.rel(lay.data / "images" / f"{fid}{img.suffix}"), sequence=seq,
+            # images keep their published names (annotation tools refer to them), one folder per sequence
+            f = Frame(id=fid, image=lay.rel(lay.data / "images" / seq / img.name), sequence=seq,
                       timestamp=float(sec) + float(ms) / 1000.0)
-            place_file(img, stage / "images" / f"{fid}{img.suffix}")
+            place_file(img, stage / "images" / seq / img.name)
             mpath = _first(_sibling(img, "pylon_camera_node_label_id", img.stem + ".png"))
             if mpath is not None:
                 mask = np.asarray(skio.imread(mpath))

@@ -1,0 +1,138 @@
+"""``python -m offroadlib anchors simulate|import ...``: put anchors on a manifest's frames.
+
+``simulate --manifest M --per-frame 20 --seed S [--groups [TABLE]] [--frames train|test|all] [--out M2]``
+draws anchors on frames with masks with the simulated annotator
+(:func:`offroadlib.annotate.simulate_anchors`), on class ids or, with ``--groups``, on
+traversability groups. Box side: 32 px per 640 px of image width unless ``--box-size``. Each
+frame's draw is seeded by ``(seed, crc32(frame id))``: the same seed gives the same anchors
+whatever the frame order or selection.
+
+``import labelme|coco|cvat --manifest M --input FILE_OR_DIR --out M2`` reads boxes from an
+annotation tool (label text -> per-frame integer id; names in ``<M2 stem>.anchor_labels.json``).
+The new manifest must lie in M's folder (paths stay relative to it); it is written atomically.
+"""
+from __future__ import annotations
+
+import argparse
+import zlib
+from collections import Counter
+
+import numpy as np
+
+from ..errors import fail
+from ..manifest import Anchor, load_manifest, save_manifest
+from ._anchors import check_out_path, default_box_size
+
+__all__ = ["add_arguments", "run", "simulate_manifest_anchors", "frame_seed"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    s = sub.add_parser("simulate", help="simulated annotator on frames with masks")
+    s.add_argument("--manifest", required=True)
+    s.add_argument("--per-frame", type=int, default=20, help="anchors per frame (default 20)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--groups", nargs="?", const="", default=None, metavar="TABLE",
+                   help="label anchors by group (shipped table unless TABLE), not by class")
+    s.add_argument("--frames", choices=("train", "test", "all"), default="all", help="which frames (default all)")
+    s.add_argument("--box-size", type=int, help="box side in px (default 32 per 640 px of width)")
+    s.add_argument("--purity", type=float, default=0.9, help="minimum fraction of the box in one label")
+    s.add_argument("--out", help="output manifest in the same folder (default: update --manifest in place)")
+    i = sub.add_parser("import", help="anchors from LabelMe JSON, COCO JSON or CVAT XML")
+    i.add_argument("format", choices=("labelme", "coco", "cvat"))
+    i.add_argument("--manifest", required=True)
+    i.add_argument("--input", required=True, help="annotation file (LabelMe: file or folder of .json)")
+    i.add_argument("--out", required=True, help="output manifest in the same folder as --manifest")
+    i.add_argument("--box-size", type=int, help="side of boxes around point clicks (default 32 per 640 px)")
+
+
+def frame_seed(seed: int, frame_id: str) -> int:
+    """Per-frame seed from the run seed and the frame id (order-independent).
+
+    >>> frame_seed(0, "a") == frame_seed(0, "a") != frame_seed(1, "a")
+    True
+    """
+    return int(np.random.SeedSequence([seed, zlib.crc32(frame_id.encode())]).generate_state(1)[0])
+
+
+def simulate_manifest_anchors(m, per_frame: int = 20, seed: int = 0, groups=None, frames: str = "all",
+                              box_size=None, purity: float = 0.9):
+    """Return a copy of manifest ``m`` whose selected frames carry simulated anchors.
+
+    Args:
+        m: a loaded manifest with masks.
+        groups: a :class:`~offroadlib.adapters.groups.GroupTable` (labels = groups) or None (classes).
+        frames: ``train``, ``test`` or ``all`` (frames without a mask are skipped).
+    Returns:
+        ``(manifest, stats)``, stats = {frames, anchors, empty, single_label}.
+    Raises:
+        OffroadError: no frame selected, annotator missing.
+    """
+    try:
+        from ..annotate import simulate_anchors
+    except ImportError as exc:
+        raise fail(f"the simulated annotator offroadlib.annotate.simulate_anchors is not available ({exc})") from None
+    if per_frame < 1:
+        raise fail(f"needs at least 1 anchor per frame, got {per_frame}", None, None, "--per-frame")
+    sel = [f for f in m.frames if f.mask and (frames == "all" or f.split == frames)]
+    if not sel:
+        splits = Counter(f.split for f in m.frames if f.mask)
+        raise fail(f"no frame with a mask in split '{frames}' (frames with masks per split: {dict(splits)})",
+                   m.path, None, "--frames")
+    gm = groups.map_for(m.classes or []) if groups is not None else None
+    ignore = [groups.ignore_id] if groups is not None else list(m.ignore_ids)
+    side = box_size or default_box_size(m.calibration.width)
+    new = m.model_copy(deep=True)
+    by_id = {f.id: f for f in new.frames}
+    stats = Counter()
+    for f in sel:
+        mask = m.load_mask(f)
+        if gm is not None:
+            mask = gm.apply(mask, f"{m.path}: frame '{f.id}'")
+        try:
+            boxes, labels = simulate_anchors(mask, n=per_frame, box_size=side, purity=purity,
+                                             rng=frame_seed(seed, f.id), ignore_ids=tuple(ignore))
+        except ValueError as exc:
+            raise fail(str(exc), m.path, f"frame '{f.id}'", "simulate") from None
+        boxes, labels = np.asarray(boxes, np.float64).reshape(-1, 4), np.asarray(labels).reshape(-1)
+        by_id[f.id].anchors = [Anchor(box=tuple(b), label=int(lab)) for b, lab in zip(boxes.tolist(), labels.tolist())]
+        stats["frames"] += 1
+        stats["anchors"] += len(labels)
+        stats["empty"] += len(labels) == 0
+        stats["single_label"] += len(set(labels.tolist())) == 1
+    return new, dict(stats)
+
+
+def run(args: argparse.Namespace) -> int:
+    m = load_manifest(args.manifest)
+    if args.action == "simulate":
+        from .groups import load_groups
+
+        out = check_out_path(m, args.out or args.manifest)
+        table = load_groups(args.groups or None) if args.groups is not None else None
+        new, st = simulate_manifest_anchors(m, args.per_frame, args.seed, table, args.frames, args.box_size, args.purity)
+        save_manifest(new, out)
+        load_manifest(out)
+        print(f"wrote {out}: {st.get('anchors', 0)} anchors on {st.get('frames', 0)} frames "
+              f"({'groups' if table else 'classes'}; {st.get('empty', 0)} frames got none, "
+              f"{st.get('single_label', 0)} a single label)")
+        return 0
+    from ._anchors import attach_anchors
+
+    if args.format == "labelme":
+        from .labelme import read_labelme_input
+
+        recs = read_labelme_input(args.input, args.box_size)
+    elif args.format == "coco":
+        from .coco import read_coco
+
+        recs = read_coco(args.input)
+    else:
+        from .cvat import read_cvat
+
+        recs = read_cvat(args.input, args.box_size)
+    new = attach_anchors(m, recs, args.out)
+    load_manifest(args.out)
+    n = sum(len(f.anchors) for f in new.frames if f.anchors)
+    print(f"wrote {args.out}: {len(recs)} boxes imported, {n} anchors on {len(new.frames_with_anchors())} frames")
+    return 0
