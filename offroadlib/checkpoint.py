@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import pickle
 import subprocess
+import warnings
 from pathlib import Path
 from typing import Any, Optional
 
@@ -75,7 +76,9 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     if not path.is_file():
         raise fail("checkpoint not found", path)
     try:
-        ck = torch.load(path, map_location=map_location, weights_only=True)
+        with warnings.catch_warnings():  # torch warns about raw pickles before refusing them
+            warnings.simplefilter("ignore", UserWarning)
+            ck = torch.load(path, map_location=map_location, weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, AttributeError, ValueError, TypeError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise fail(f"refused to load: not a plain-data checkpoint (weights_only load failed: {first})", path) from None

@@ -45,6 +45,8 @@ def info_nce(query: torch.Tensor, positive: torch.Tensor, negatives: torch.Tenso
         >>> round(float(info_nce(q, q, q[:, None].expand(2, 16, 4))), 4)  # equal similarities: log(17)
         2.8332
     """
-    logits = info_nce_logits(query, positive, negatives, tau).float()
+    logits = info_nce_logits(query, positive, negatives, tau)
+    if logits.dtype in (torch.float16, torch.bfloat16):  # the softmax in float32 under autocast
+        logits = logits.float()
     target = torch.zeros(logits.shape[0], dtype=torch.long, device=logits.device)
     return F.cross_entropy(logits, target)

@@ -104,7 +104,24 @@ class TrainConfig:
         bad = sorted(set(d) - names)
         if bad:
             raise OffroadError(f"unknown train config key(s) {bad} (known: {', '.join(sorted(names))})")
-        return cls(**d)
+        defaults = cls().to_dict()
+        out = {}
+        for k, v in d.items():  # coerce CLI / YAML scalars (3 -> 3.0 for floats; "3" -> 3 for ints)
+            ref = defaults[k]
+            try:
+                if v is not None and isinstance(ref, bool):
+                    if not isinstance(v, bool):
+                        raise ValueError
+                elif v is not None and isinstance(ref, (int, float)) and not isinstance(v, bool):
+                    v = type(ref)(v)
+                elif v is not None and k in ("bg_scale",):
+                    v = float(v)
+                elif v is not None and k in ("num_threads",):
+                    v = int(v)
+            except (TypeError, ValueError):
+                raise OffroadError(f"train config {k}: expected {type(ref).__name__}, got {v!r}") from None
+            out[k] = v
+        return cls(**out)
 
 
 @dataclass
@@ -133,12 +150,16 @@ def build_model(cfg: TrainConfig) -> PatchEncoder:
 
 def prepare(manifests: Manifest | Sequence[Manifest], split: Optional[str] = "train",
             device: torch.device | str = "cpu", hashes: bool = True) -> TrainData:
-    """Load the annotated frames of ``split`` once (all annotated frames when a manifest has no splits)."""
+    """Load the annotated frames of ``split`` once, as one ``(F, 3, H, W)`` tensor on ``device``.
+
+    With ``split="train"`` and a manifest that has no splits at all, every annotated frame is used
+    (and a note says so). Frames whose anchors carry a single label are skipped and counted.
+    """
     ms = [manifests] if isinstance(manifests, Manifest) else list(manifests)
     ims, boxes, labels, refs, notes = [], [], [], [], []
     for mi, m in enumerate(ms):
         frames = m.frames_with_anchors(split)
-        if split is not None and not any(f.split for f in m.frames):
+        if split == "train" and not any(f.split for f in m.frames):
             frames = m.frames_with_anchors(None)
             notes.append(f"{m.path}: no frame has a split; training on all {len(frames)} annotated frames")
         for f in frames:  # one load per frame at set-up

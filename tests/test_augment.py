@@ -1,0 +1,72 @@
+"""Augmentation: one draw per sample applied identically to both halves, seeded, each op checked."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from offroadlib.augment import AugmentConfig, apply_params, augment, draw_params
+from offroadlib.errors import OffroadError
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+NEUTRAL = AugmentConfig(hflip=0, vflip=0, grey=0, brightness=0, contrast=0, saturation=0)
+
+
+def _x(b=8, seed=0):
+    return torch.rand(b, 6, 16, 16, generator=torch.Generator().manual_seed(seed)) * 0.8 + 0.1
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_halves_get_identical_transforms(device):
+    x = _x().to(device)
+    cfg = AugmentConfig(hue=0.1)
+    y, p = augment(x, cfg, torch.Generator().manual_seed(3))
+    assert y.device.type == device and y.shape == x.shape
+    # each half alone, replaying the same params, gives the same result: one transform for both halves
+    torch.testing.assert_close(y[:, :3], apply_params(x[:, :3], p), atol=1e-6, rtol=0)
+    torch.testing.assert_close(y[:, 3:], apply_params(x[:, 3:], p), atol=1e-6, rtol=0)
+    same = torch.cat([x[:, :3], x[:, :3]], 1)  # equal halves stay equal
+    z = apply_params(same, p)
+    torch.testing.assert_close(z[:, :3], z[:, 3:], atol=0, rtol=0)
+    assert not torch.allclose(y, x)
+
+
+def test_each_operation():
+    x = _x(2)
+    n = draw_params(2, NEUTRAL, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(apply_params(x, n), x, atol=1e-6, rtol=0)
+    flip = {**n, "hflip": torch.tensor([True, False])}
+    y = apply_params(x, flip)
+    torch.testing.assert_close(y[0], x[0].flip(-1), atol=1e-6, rtol=0)
+    torch.testing.assert_close(y[1], x[1], atol=1e-6, rtol=0)
+    y = apply_params(x, {**n, "vflip": torch.tensor([True, True])})
+    torch.testing.assert_close(y, x.flip(-2), atol=1e-6, rtol=0)
+    y = apply_params(x, {**n, "grey": torch.tensor([True, False])})
+    assert torch.allclose(y[0, 0], y[0, 1]) and torch.allclose(y[0, 3], y[0, 5]) and not torch.allclose(y[1, 0], y[1, 1])
+    y = apply_params(x, {**n, "brightness": torch.tensor([0.5, 1.0])})
+    torch.testing.assert_close(y[0], x[0] * 0.5, atol=1e-6, rtol=0)
+
+
+def test_draws_seeded_and_in_range():
+    cfg = AugmentConfig()
+    a = draw_params(5000, cfg, torch.Generator().manual_seed(1))
+    b = draw_params(5000, cfg, torch.Generator().manual_seed(1))
+    c = draw_params(5000, cfg, torch.Generator().manual_seed(2))
+    assert all(torch.equal(a[k], b[k]) for k in a) and not torch.equal(a["brightness"], c["brightness"])
+    for k in ("brightness", "contrast", "saturation"):
+        assert 0.6 <= float(a[k].min()) and float(a[k].max()) <= 1.4
+    assert float(a["grey"].float().mean()) == pytest.approx(0.2, abs=0.03)
+    assert float(a["hflip"].float().mean()) == pytest.approx(0.5, abs=0.03)
+    assert torch.equal(a["hue"], torch.zeros(5000))  # hue off by default (paper)
+
+
+def test_shapes_and_errors():
+    g = torch.Generator().manual_seed(0)
+    assert augment(torch.rand(0, 6, 8, 8), AugmentConfig(), g)[0].shape == (0, 6, 8, 8)
+    y, _ = augment(torch.rand(1, 3, 8, 8), AugmentConfig(), g)
+    assert y.shape == (1, 3, 8, 8) and 0 <= float(y.min()) and float(y.max()) <= 1
+    with pytest.raises(OffroadError, match="3k"):
+        augment(torch.rand(2, 4, 8, 8), AugmentConfig(), g)
+    with pytest.raises(OffroadError, match="probability"):
+        AugmentConfig(grey=2)
+    with pytest.raises(OffroadError, match="hue"):
+        AugmentConfig(hue=0.7)

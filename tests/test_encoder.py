@@ -1,0 +1,56 @@
+"""Encoder: shapes, unit norm, input sizes 32/64/224, 3 or 6 channels, errors, BN untouched at build."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from offroadlib.encoder import PatchEncoder
+from offroadlib.errors import OffroadError
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+@pytest.mark.parametrize("size,ch", [(32, 6), (64, 6), (64, 3), (224, 6)])
+def test_shapes_and_norm(size, ch):
+    torch.manual_seed(0)
+    m = PatchEncoder(ch, 16, width=0.125 if size == 224 else 0.25, input_size=size)
+    x = torch.rand(3, ch, size, size)
+    z = m(x)
+    assert z.shape == (3, 16)
+    torch.testing.assert_close(z.norm(dim=1), torch.ones(3))
+    assert m.features(x).shape == (3, m.feature_dim)
+    assert m.eval()(x[:1]).shape == (1, 16)
+
+
+def test_macs_and_width():
+    a, b = PatchEncoder(6, 128, 0.5, 64), PatchEncoder(6, 128, 0.25, 64)
+    assert 20e6 < a.macs() < 35e6 and b.macs() < a.macs() / 2.5
+
+
+def test_bn_statistics_untouched_by_construction():
+    m = PatchEncoder(6, 8, 0.25, 64)
+    bns = [mod for mod in m.modules() if isinstance(mod, torch.nn.BatchNorm2d)]
+    assert all(int(bn.num_batches_tracked) == 0 and torch.equal(bn.running_var, torch.ones_like(bn.running_var))
+               for bn in bns) and m.training
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_gradients_and_device(device):
+    m = PatchEncoder(6, 8, 0.25, 64).to(device)
+    x = torch.rand(4, 6, 64, 64, device=device)
+    z = m(x)
+    assert z.device.type == device
+    (z[:, 0]).sum().backward()
+    assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in m.parameters())
+
+
+def test_errors():
+    with pytest.raises(OffroadError, match="in_channels"):
+        PatchEncoder(4)
+    with pytest.raises(OffroadError, match="input_size"):
+        PatchEncoder(6, input_size=16)
+    m = PatchEncoder(6, 8, 0.25, 64)
+    with pytest.raises(OffroadError, match="expects"):
+        m(torch.rand(2, 3, 64, 64))
+    with pytest.raises(OffroadError, match="expects"):
+        m(torch.rand(2, 6, 32, 32))

@@ -1,0 +1,159 @@
+"""Training loop: outputs, exact resume, config validation, splits, profiling, CLI.
+
+``make_texture_manifest`` (also used by test_embed / test_checkpoint) writes a tiny labelled world:
+each frame is split into quadrants filled with four skimage textures in per-frame random order, and
+anchors are boxes inside the quadrants whose label is the quadrant's texture position (so label ids
+mean nothing across frames, as in the paper).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from offroadlib.errors import OffroadError
+from offroadlib.manifest import Manifest, load_manifest
+from offroadlib.io import write_png, write_yaml
+from offroadlib.train import TrainConfig, profile_step, train
+
+TINY = dict(fg_size=12.0, bg_scale=2.0, input_size=32, n_neg=4, jitter=3.0, batch_size=4, steps_per_epoch=3,
+            epochs=2, dim=8, width=0.125, num_threads=1)
+
+
+def _textures(size: int = 256) -> list[np.ndarray]:
+    from skimage import data, transform
+
+    out = []
+    tints = [(1.0, 0.6, 0.4), (0.4, 1.0, 0.4), (0.7, 0.7, 0.9), (0.9, 0.9, 0.5)]
+    for tex, tint in zip([data.brick(), data.grass(), data.gravel(), data.brick().T], tints):
+        t = transform.resize(tex.astype(np.float32) / 255.0, (size, size), anti_aliasing=True)
+        out.append(np.clip(t[..., None] * np.asarray(tint)[None, None], 0, 1))
+    return out
+
+
+def make_texture_manifest(root: Path, n_train: int = 3, n_test: int = 2, size=(96, 64), per_region: int = 3,
+                          box: int = 12, seed: int = 0, splits: bool = True) -> Manifest:
+    """Write ``root/manifest.yaml`` with quadrant-texture frames; returns the loaded manifest."""
+    rng = np.random.default_rng(seed)
+    w, h = size
+    tex = _textures()
+    frames = []
+    (root / "images").mkdir(parents=True, exist_ok=True)
+    for i in range(n_train + n_test):
+        perm = rng.permutation(4)
+        img = np.zeros((h, w, 3), np.float32)
+        anchors = []
+        for q in range(4):
+            x0, y0 = (q % 2) * (w // 2), (q // 2) * (h // 2)
+            oy, ox = rng.integers(0, 256 - h // 2), rng.integers(0, 256 - w // 2)
+            img[y0:y0 + h // 2, x0:x0 + w // 2] = tex[perm[q]][oy:oy + h // 2, ox:ox + w // 2]
+            for _ in range(per_region):
+                bx = rng.integers(x0, x0 + w // 2 - box + 1)
+                by = rng.integers(y0, y0 + h // 2 - box + 1)
+                anchors.append({"box": [int(bx), int(by), box, box], "label": int(q)})
+        name = f"images/{i:03d}.png"
+        write_png(root / name, (img * 255).astype(np.uint8))
+        fr = {"id": f"{i:03d}", "image": name, "anchors": anchors}
+        if splits:
+            fr["split"] = "train" if i < n_train else "test"
+        frames.append(fr)
+    write_yaml(root / "manifest.yaml", {"version": 1, "dataset": "textures", "calibration": {"image_size": [w, h]},
+                                        "frames": frames})
+    return load_manifest(root / "manifest.yaml")
+
+
+@pytest.fixture(scope="module")
+def manifest(tmp_path_factory) -> Manifest:
+    return make_texture_manifest(tmp_path_factory.mktemp("tex"))
+
+
+def test_outputs_and_history(manifest, tmp_path):
+    res = train(manifest, TrainConfig(**TINY), tmp_path, progress=False)
+    for name in ("checkpoint.pt", "model.safetensors", "model.json", "loss.csv", "train_log.json"):
+        assert (tmp_path / name).is_file(), name
+    assert len(res.history) == 6 and [h["step"] for h in res.history] == list(range(1, 7))
+    assert all(np.isfinite(h["loss"]) and h["loss"] > 0 for h in res.history)
+    rows = (tmp_path / "loss.csv").read_text().splitlines()
+    assert rows[0] == "step,epoch,loss,lr" and len(rows) == 7
+    assert res.log["n_frames"] == 3 and res.log["n_anchors"] == 36 and len(res.log["epoch_s"]) == 2
+    assert res.log["samples_per_s"] > 0 and not res.model.training
+
+
+def test_resume_is_bit_exact(manifest, tmp_path):
+    full = train(manifest, TrainConfig(**TINY), tmp_path / "full", progress=False)
+    train(manifest, TrainConfig(**{**TINY, "epochs": 1}), tmp_path / "part", progress=False)
+    res = train(manifest, TrainConfig(**TINY), tmp_path / "part", resume=True, progress=False)
+    a, b = full.model.state_dict(), res.model.state_dict()
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    assert [h["loss"] for h in res.history] == [h["loss"] for h in full.history]
+    assert res.log["resumed_from_epoch"] == 1
+
+
+def test_resume_refuses_changed_config(manifest, tmp_path):
+    train(manifest, TrainConfig(**{**TINY, "epochs": 1}), tmp_path, progress=False)
+    with pytest.raises(OffroadError, match="config differs in \\['lr'\\]"):
+        train(manifest, TrainConfig(**{**TINY, "lr": 0.5}), tmp_path, resume=True, progress=False)
+    with pytest.raises(OffroadError, match="checkpoint not found"):
+        train(manifest, TrainConfig(**TINY), tmp_path / "empty", resume=True, progress=False)
+
+
+def test_same_seed_same_run_other_seed_differs(manifest, tmp_path):
+    cfg = TrainConfig(**{**TINY, "epochs": 1})
+    a = train(manifest, cfg, tmp_path / "a", progress=False).history
+    b = train(manifest, cfg, tmp_path / "b", progress=False).history
+    c = train(manifest, TrainConfig(**{**TINY, "epochs": 1, "seed": 1}), tmp_path / "c", progress=False).history
+    assert [h["loss"] for h in a] == [h["loss"] for h in b]
+    assert [h["loss"] for h in a] != [h["loss"] for h in c]
+
+
+def test_config_validation_and_roundtrip():
+    cfg = TrainConfig(bg_scale=None, epochs=3)
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg and cfg.in_channels == 3
+    with pytest.raises(OffroadError, match="unknown train config key"):
+        TrainConfig.from_dict({"epoch": 3})
+    assert TrainConfig.from_dict({"lr": 1, "epochs": 3.0, "bg_scale": 3}).bg_scale == 3.0
+    with pytest.raises(OffroadError, match="expected int"):
+        TrainConfig.from_dict({"epochs": "many"})
+    with pytest.raises(OffroadError, match="tau"):
+        TrainConfig(tau=1e-6)
+    with pytest.raises(OffroadError, match="bg_scale"):
+        TrainConfig(bg_scale=0.5)
+    with pytest.raises(OffroadError, match="probability"):
+        TrainConfig(grey=1.5)
+    with pytest.raises(OffroadError, match="batch_size"):
+        TrainConfig(batch_size=0)
+
+
+def test_split_fallback_and_no_frames(tmp_path):
+    m = make_texture_manifest(tmp_path / "nosplit", n_train=2, n_test=0, splits=False)
+    res = train(m, TrainConfig(**{**TINY, "epochs": 1, "bf16": True}), tmp_path / "run", progress=False)
+    assert res.log["n_frames"] == 2 and any("no frame has a split" in n for n in res.log["notes"])
+    with pytest.raises(OffroadError, match="no annotated frames"):
+        train(m, TrainConfig(**TINY), tmp_path / "r2", split="test", progress=False)  # only 'train' falls back
+
+
+def test_profile_step_keys(manifest):
+    p = profile_step(manifest, TrainConfig(**TINY), steps=2, warmup=1)
+    for k in ("sample_s", "augment_s", "forward_backward_s", "samples_per_s"):
+        assert p[k] > 0, k
+    assert p["step_s"] == pytest.approx(p["sample_s"] + p["augment_s"] + p["forward_backward_s"])
+
+
+def test_cli_train(manifest, tmp_path, capsys):
+    from offroadlib.cli import main
+
+    args = ["train", "--manifest", str(manifest.path), "--out", str(tmp_path), "--no-progress", "--variant", "base"]
+    for k, v in {**TINY, "epochs": 1}.items():
+        if k != "bg_scale":
+            args += ["--set", f"{k}={v}"]
+    assert main(args) == 0
+    assert "final loss" in capsys.readouterr().out
+    from offroadlib.checkpoint import load_model
+
+    model, cfg = load_model(tmp_path)
+    assert cfg.bg_scale is None and model.in_channels == 3 and not cfg.augment
+    assert main(["train", "--manifest", str(manifest.path), "--out", str(tmp_path), "--set", "nope=1"]) == 1
