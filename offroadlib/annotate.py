@@ -47,7 +47,8 @@ def box_purity(onehot: np.ndarray, box: int) -> np.ndarray:
 def simulate_anchors(mask: np.ndarray, n: int = 20, box_size: int = 32, purity: float = 0.9,
                      rng: np.random.Generator | int = 0, ignore_ids: Sequence[int] = (),
                      groups: Mapping[int, int] | None = None, region: tuple[int, int, int, int] | None = None,
-                     min_per_class: int = 2, bottom_weight: float = 3.0, max_overlap: float = 0.25
+                     min_per_class: int = 2, bottom_weight: float = 3.0, max_overlap: float = 0.25,
+                     max_ignored: float = 0.0
                      ) -> tuple[np.ndarray, np.ndarray]:
     """Simulate one frame's anchor clicks on a class mask.
 
@@ -57,12 +58,13 @@ def simulate_anchors(mask: np.ndarray, n: int = 20, box_size: int = 32, purity: 
         box_size: box side in pixels (the foreground patch size).
         purity: minimum share of the box covered by its (grouped) class.
         rng: generator or seed.
-        ignore_ids: class ids never annotated (they count as impure inside a box).
+        ignore_ids: class ids never annotated (sky, void): boxes avoid them (see ``max_ignored``).
         groups: class id -> group id; anchors are labelled by group and purity is measured on groups.
         region: ``(x0, y0, x1, y1)`` pixel bounds (x1, y1 exclusive) that boxes must lie within.
         min_per_class: anchors each visible group gets first, where it has room.
         bottom_weight: sampling weight of positions whose centre is in the bottom half (others 1).
         max_overlap: largest allowed overlap (intersection over box area) between two boxes.
+        max_ignored: largest share of ``ignore_ids`` pixels (sky, void) a box may contain.
 
     Returns:
         boxes ``(N, 4)`` float32 ``[x, y, w, h]``, labels ``(N,)`` int64 in ``0..G'-1`` where G' is the number
@@ -100,9 +102,9 @@ def simulate_anchors(mask: np.ndarray, n: int = 20, box_size: int = 32, purity: 
     table = np.full(ids.size, -1, np.int64)
     table[np.searchsorted(ids, lut_keys)] = np.searchsorted(gvals, gid)
     gpix = table[pos]
-    onehot = gpix[None] == np.arange(gvals.size)[:, None, None]
-    pur = box_purity(onehot, box_size)                    # (G, H-b+1, W-b+1), top-left indexed
-    ok = pur >= purity - 1e-6
+    onehot = gpix[None] == np.arange(-1, gvals.size)[:, None, None]    # channel 0: ignored pixels
+    pur = box_purity(onehot, box_size)                    # (1 + G, H-b+1, W-b+1), top-left indexed
+    ok = (pur[1:] >= purity - 1e-6) & (pur[:1] <= max_ignored + 1e-6)
     valid = np.zeros_like(ok)
     valid[:, y0:y1 - box_size + 1, x0:x1 - box_size + 1] = True
     ok &= valid

@@ -14,7 +14,7 @@ __all__ = ["cast_rays"]
 
 
 def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float = 0.3, t_max: float = 120.0,
-              growth: float = 1.03, refine: int = 6, chunk: int = 8) -> np.ndarray:
+              growth: float = 1.04, refine: int = 6, chunk: int = 8) -> np.ndarray:
     """Distance to the first surface hit along each ray.
 
     Args:
@@ -34,44 +34,61 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float =
     n = dirs.shape[0]
     ts = t_min * growth ** np.arange(int(np.ceil(np.log(t_max / t_min) / np.log(growth))) + 1)
     ts = np.minimum(ts, t_max).astype(np.float32)
+    flat, ncol, nrow = _padded(world)
     zmax = float(world.height.max())
+    inv = np.float32(1.0 / world.res)
+    ox = np.float32(world.origin[0]) - np.float32(world.res)   # one padding cell
+    oy = np.float32(world.origin[1]) - np.float32(world.res)
+
+    def lookup(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        c = ((x - ox) * inv).astype(np.int32)
+        r = ((y - oy) * inv).astype(np.int32)
+        np.clip(c, 0, ncol - 1, out=c)
+        np.clip(r, 0, nrow - 1, out=r)
+        r *= ncol
+        r += c
+        return flat[r]                                    # padding cells are -inf: never hit
+
     out = np.full(n, np.inf, np.float32)
     alive = np.arange(n)
-    d = dirs
     lo = np.zeros(n, np.float32)
     hi = np.zeros(n, np.float32)
     found = np.zeros(n, bool)
     i = 0
     while i < len(ts) and alive.size:
-        block = ts[i:i + chunk]
-        dd = d[alive]
+        block = ts[i:i + chunk, None]
+        dd = dirs[alive]
         # (S, M) sample points of the in-flight rays
-        px = o[0] + block[:, None] * dd[None, :, 0]
-        py = o[1] + block[:, None] * dd[None, :, 1]
-        pz = o[2] + block[:, None] * dd[None, :, 2]
-        h = world.height_at(px.ravel(), py.ravel(), bilinear=False).reshape(px.shape)
-        below = pz <= h
+        h = lookup(o[0] + block * dd[None, :, 0], o[1] + block * dd[None, :, 1])
+        below = (o[2] + block * dd[None, :, 2]) <= h
         hit = below.any(0)
-        first = below.argmax(0)
         if hit.any():
             idx = alive[hit]
-            f = first[hit]
-            gi = i + f
+            gi = i + below[:, hit].argmax(0)
             hi[idx] = ts[gi]
             lo[idx] = np.where(gi > 0, ts[np.maximum(gi - 1, 0)], 0.0)
             found[idx] = True
-        gone = (pz[-1] > zmax) & (dd[:, 2] > 0)          # climbing above every surface
-        gone |= ~np.isfinite(h[-1]) & (h[-1] < 0)         # left the grid
+        zl = o[2] + block[-1, 0] * dd[:, 2]
+        gone = ((zl > zmax) & (dd[:, 2] >= 0)) | np.isneginf(h[-1])   # above every surface, or off the grid
         alive = alive[~hit & ~gone]
         i += chunk
     idx = np.nonzero(found)[0]
     if idx.size:
-        a, b, dd = lo[idx], hi[idx], d[idx]
+        a, b, dd = lo[idx], hi[idx], dirs[idx]
         for _ in range(refine):
             m = 0.5 * (a + b)
-            p = o[None, :] + m[:, None] * dd
-            below = p[:, 2] <= world.height_at(p[:, 0], p[:, 1], bilinear=False)
+            below = (o[2] + m * dd[:, 2]) <= lookup(o[0] + m * dd[:, 0], o[1] + m * dd[:, 1])
             b = np.where(below, m, b)
             a = np.where(below, a, m)
         out[idx] = b
     return out
+
+
+def _padded(world: World) -> tuple[np.ndarray, int, int]:
+    """The height grid with a one-cell border of -inf, flattened (cached on the world)."""
+    cache = getattr(world, "_padded_cache", None)
+    if cache is None:
+        g = np.pad(world.height.astype(np.float32), 1, constant_values=-np.inf)
+        cache = (g.ravel(), g.shape[1], g.shape[0])
+        world._padded_cache = cache
+    return cache
