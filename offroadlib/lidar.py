@@ -11,13 +11,16 @@ five bins, and the counts add up::
 is -1 or that are not ``valid``.
 
 Height analysis. Local ground (our choice; the paper does not say): the points are binned into
-``cell`` x ``cell`` m columns of the LiDAR/vehicle frame (z up); each column's ground estimate is
-the ``percentile``-th percentile of its z, and the ground of a point is the *minimum* of those
-estimates over the ``(2r+1)^2`` columns within ``radius`` m. The wider neighbourhood reaches past
-tree crowns and bushes, whose own columns hold few ground returns. A point's height is its z minus
-that ground (or its plain z with ``reference="vehicle"``). Per label we report point heights, and per
-(cell, label) with at least ``min_points`` points the mean and the variance of height: the
-quantities of the paper's box plots (flat road: low variance; vegetation: high, tall).
+``cell`` x ``cell`` m columns of the LiDAR/vehicle frame (z up); each column's low surface is the
+``percentile``-th percentile of its z, and the ground is the grey-scale morphological *opening*
+of that surface (a minimum filter then a maximum filter over the ``(2r+1)^2`` columns within
+``radius`` m, empty columns ignored), as in progressive morphological ground filters. The opening
+removes objects narrower than the window (bushes, tree crowns with ground returns around them),
+keeps planes and slopes exact (a plain neighbourhood minimum would sink by slope x radius) and never
+lies above a column's own low surface. A point's height is its z minus that ground (or its plain
+z with ``reference="vehicle"``). Per label we report point heights, and per (cell, label) with at
+least ``min_points`` points the mean and the variance of height: the quantities of the paper's box
+plots (flat road: low variance; vegetation: high, tall).
 A grid with ``np.bincount`` is used instead of KD-tree neighbourhoods: it is exact for cells and
 needs no Python loop over points.
 
@@ -139,7 +142,7 @@ def transfer_labels(points: Any, seg: Any, cam: CameraModel, camera_from_points:
     return LabelTransfer(labels=labels, similarity=sim, uv=uv, status=status, counts=counts)
 
 
-def local_ground(points: Any, cell: float = 0.5, radius: float = 1.5, percentile: float = 10.0) -> np.ndarray:
+def local_ground(points: Any, cell: float = 0.5, radius: float = 2.0, percentile: float = 10.0) -> np.ndarray:
     """Local ground height ``(N,)`` under each point ``(N, 3+)`` (z up): see the module docstring."""
     p = as_points(points)
     if p.shape[0] == 0:
@@ -155,13 +158,15 @@ def local_ground(points: Any, cell: float = 0.5, radius: float = 1.5, percentile
     low = p[order, 2][start + np.floor(percentile / 100.0 * (count - 1)).astype(np.int64)]
     grid = np.full(nx * ny, np.inf)
     grid[cells] = low
-    r = int(np.ceil(radius / cell))
-    grid = ndimage.minimum_filter(grid.reshape(nx, ny), size=2 * r + 1, mode="constant", cval=np.inf)
-    return grid.ravel()[flat]
+    size = 2 * int(np.ceil(radius / cell)) + 1
+    eroded = ndimage.minimum_filter(grid.reshape(nx, ny), size=size, mode="constant", cval=np.inf)
+    e = np.where(np.isfinite(eroded), eroded, -np.inf)
+    opened = ndimage.maximum_filter(e, size=size, mode="constant", cval=-np.inf)
+    return opened.ravel()[flat]
 
 
 def height_stats(points: Any, labels: Any, ids: Optional[Sequence[int]] = None, cell: float = 0.5,
-                 reference: str = "local", min_points: int = 3, radius: float = 1.5,
+                 reference: str = "local", min_points: int = 8, radius: float = 2.0,
                  percentile: float = 10.0) -> dict[int, dict[str, Any]]:
     """Per-label height statistics of labelled points.
 
