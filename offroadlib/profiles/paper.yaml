@@ -8,17 +8,19 @@ data:
   seed: 0
   width: 640
   height: 360
-  subsets: {A: 250, B: 300, C: 280}
+  subsets: {A: 300, B: 400, C: 360}
   train_frames: {A: 50, B: 100, C: 80}
+  test_frames: {A: 30, B: 30, C: 30}
 parameters:
   seed: 0
   device: auto
   variant: BG256
+  fg_size_1920: 64         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 224
   n_negatives: 16
   batch_size: 16
   steps: 20000
-  lr: 0.1
+  lr: 0.001                 # Adam (the library's optimiser; the paper names none)
   temperature: 0.07
   feature_dim: 128
   K: 6

@@ -7,17 +7,19 @@ data:
   seed: 0
   width: 320
   height: 180
-  subsets: {A: 40, B: 40, C: 40}
-  train_frames: {A: 10, B: 20, C: 16}   # the paper's 50/100/80 divided by 5
+  subsets: {A: 30, B: 30, C: 30}
+  train_frames: {A: 8, B: 10, C: 10}   # ~ the paper's 50/100/80 scaled down
+  test_frames: {A: 6, B: 6, C: 6}
 parameters:
   seed: 0
   device: auto
   variant: BG256
+  fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 64
   n_negatives: 16
   batch_size: 16
   steps: 300
-  lr: 0.1
+  lr: 0.001                 # Adam (the library's optimiser; the paper names none)
   temperature: 0.07
   feature_dim: 128
   K: 6

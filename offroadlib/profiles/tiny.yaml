@@ -7,16 +7,18 @@ data:                       # synthetic subsets, generated into --data when abse
   width: 160
   height: 96
   subsets: {A: 8, B: 6, C: 6}         # frames per subset
-  train_frames: {A: 3, B: 2, C: 2}    # frames carrying training anchors (the rest: test frames)
+  train_frames: {A: 3, B: 2, C: 2}    # frames carrying training anchors
+  test_frames: {A: 2, B: 2, C: 2}     # frames carrying evaluation anchors (the rest: unannotated drive)
 parameters:                 # plain values handed to the notebooks (each takes those it declares)
   seed: 0
   device: auto
   variant: BG256            # the main model of notebooks 02-06 (base, base_DA, BG192, BG256, BG320)
+  fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 32            # encoder input (paper 224)
   n_negatives: 4            # paper 16
   batch_size: 4
   steps: 6
-  lr: 0.1
+  lr: 0.001                 # Adam (the library's optimiser; the paper names none)
   temperature: 0.07
   feature_dim: 16
   K: 4                      # paper 6

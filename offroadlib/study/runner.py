@@ -185,7 +185,8 @@ def resume_keys(paths: list[Path], params: dict[str, dict[str, Any]], data_hashe
 def prepare_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Callable[[str], None] = print) -> list[Path]:
     """Generate the synthetic subsets the profile names into ``data_dir/<subset>/`` (when absent).
 
-    ``data_cfg``: ``{"seed", "width", "height", "subsets": {"A": frames, ...}}``. A subset folder that
+    ``data_cfg``: ``{"seed", "width", "height", "subsets": {"A": frames, ...}, "train_frames": {"A": n},
+    "test_frames": {"A": n}}`` (frames carrying training / evaluation anchors; default 10 % each). A subset folder that
     was generated with other settings (recorded in ``study_generation.json``) is regenerated; a
     manifest without that record (the user's own data) is used as it is.
 
@@ -200,8 +201,13 @@ def prepare_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Callable[[
         folder = data_dir / subset
         manifest = folder / "manifest.yaml"
         record = folder / "study_generation.json"
+        n_train = int((data_cfg.get("train_frames") or {}).get(subset, max(1, round(0.1 * int(frames)))))
+        n_test = int((data_cfg.get("test_frames") or {}).get(subset, max(1, round(0.1 * int(frames)))))
         want = {"subset": subset, "frames": int(frames), "seed": int(data_cfg.get("seed", 0)),
-                "width": int(data_cfg.get("width", 640)), "height": int(data_cfg.get("height", 360))}
+                "width": int(data_cfg.get("width", 640)), "height": int(data_cfg.get("height", 360)),
+                "train_frames": n_train, "test_frames": n_test}
+        if n_train + n_test > want["frames"]:
+            raise fail(f"data: subset {subset} has {frames} frames, fewer than {n_train} train + {n_test} test")
         if manifest.is_file() and (not record.is_file() or read_json(record) == want):
             log(f"data {subset}: using {manifest}")
         else:
@@ -210,7 +216,8 @@ def prepare_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Callable[[
             t0 = time.perf_counter()
             log(f"data {subset}: generating {frames} frames at {want['width']}x{want['height']} ...")
             manifest = Path(generate(subset, want["frames"], want["seed"], folder, width=want["width"],
-                                     height=want["height"]))
+                                     height=want["height"], annotated_fraction=n_train / want["frames"],
+                                     test_fraction=n_test / want["frames"], progress=False))
             write_json(record, want)
             log(f"data {subset}: done in {time.perf_counter() - t0:.1f} s -> {manifest}")
         out.append(manifest)

@@ -1,0 +1,228 @@
+"""Thin glue the notebooks call: one function per notebook step, built on the library modules.
+
+Nothing here re-implements the method; it wires :mod:`offroadlib.train`, :mod:`offroadlib.embed`,
+:mod:`offroadlib.cluster`, :mod:`offroadlib.metrics`, :mod:`offroadlib.segment` and the baselines
+together the way the study uses them, so that a notebook cell is one call.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from ..manifest import Manifest, load_manifest
+
+__all__ = ["load_manifests", "subset_name", "train_config", "annotation_summary", "sample_composition",
+           "anchor_similarity", "anchor_scores", "fit_and_score", "k_sweep", "model_embed_fn",
+           "segment_frames", "pixel_scores", "eval_frames"]
+
+
+def load_manifests(paths: Sequence[str | Path]) -> list[Manifest]:
+    """Load every manifest of ``paths`` (the notebooks' ``manifests`` parameter)."""
+    return [load_manifest(p) for p in paths]
+
+
+def subset_name(m: Manifest) -> str:
+    """Short name of a manifest: its ``name`` field if it has one, else its folder's name."""
+    return str(getattr(m, "name", None) or m.path.parent.name)
+
+
+def train_config(variant: str, image_width: int, fg_size_1920: float, input_size: int, n_negatives: int,
+                 batch_size: int, steps: int, lr: float, temperature: float, feature_dim: int, seed: int,
+                 device: str = "auto", **extra: Any):
+    """The :class:`~offroadlib.train.TrainConfig` of ``variant`` for frames ``image_width`` px wide.
+
+    Pixel sizes follow the paper's convention: ``fg_size_1920`` is the clip side at 1920 px width,
+    scaled to the frames (the background is ``bg_scale`` times the clip, per variant). ``steps`` is
+    split into epochs of at most 50 steps (a checkpoint each).
+
+    Examples:
+        >>> c = train_config("BG256", 640, 96, 64, 16, 8, 120, 1e-3, 0.07, 32, 0)
+        >>> c.fg_size, c.bg_scale, c.epochs * c.steps_per_epoch
+        (32.0, 4.0, 120)
+    """
+    from ..variants import variant_config
+
+    spe = max(1, min(int(steps), 50))
+    while steps % spe:
+        spe -= 1
+    return variant_config(variant, fg_size=float(fg_size_1920) * image_width / 1920.0, input_size=int(input_size),
+                          n_neg=int(n_negatives), batch_size=int(batch_size), steps_per_epoch=spe,
+                          epochs=int(steps) // spe, lr=float(lr), tau=float(temperature), dim=int(feature_dim),
+                          seed=int(seed), device=device, **extra)
+
+
+def annotation_summary(manifests: Sequence[Manifest]) -> dict[str, dict[str, float]]:
+    """Per subset: frames, train / test frames, anchors on train frames, mean anchors per train frame."""
+    out = {}
+    for m in manifests:
+        train = m.frames_with_anchors("train")
+        test = m.frames_with_anchors("test")
+        n = int(sum(len(f.anchor_labels()) for f in train))
+        out[subset_name(m)] = {"n_frames": len(m.frames), "n_train_frames": len(train), "n_test_frames": len(test),
+                               "n_anchors": n, "anchors_per_frame": n / max(len(train), 1),
+                               "labels_per_frame": float(np.mean([len(np.unique(f.anchor_labels())) for f in train]))
+                               if train else 0.0}
+    return out
+
+
+def eval_frames(m: Manifest, n: Optional[int] = None) -> list:
+    """Frames of split ``test`` (first ``n``, evenly spread over the drive)."""
+    frames = [f for f in m.frames if f.split == "test"]
+    if n is not None and len(frames) > n:
+        frames = [frames[i] for i in np.linspace(0, len(frames) - 1, n).round().astype(int)]
+    return frames
+
+
+def sample_composition(m: Manifest, cfg, seed: int = 0, n_neg: int = 4) -> dict[str, Any]:
+    """One contrastive draw on the first training frame, composed and augmented (paper Fig. 3).
+
+    Returns:
+        dict: ``image (H, W, 3)``, ``centers (2 + n, 2)``, ``roles``, ``samples (2 + n, C, S, S)`` and
+        ``augmented (2 + n, C, S, S)`` float in [0, 1], ``params`` (the augmentation draw), sizes.
+    """
+    import torch
+
+    from ..augment import apply_params, draw_params
+    from ..patches import compose, to_image_tensor
+    from ..sampling import AnchorTable
+
+    f = m.frames_with_anchors("train")[0]
+    table = AnchorTable([f.anchor_boxes()], [f.anchor_labels()])
+    d = table.draw(1, n_neg, cfg.jitter, np.random.default_rng(seed))
+    img = m.load_image(f)
+    c = torch.as_tensor(d.centers[0], dtype=torch.float32)
+    x = compose(to_image_tensor(img)[None], c, torch.zeros(len(c), dtype=torch.long), cfg.fg_size,
+                cfg.bg_scale if cfg.bg_scale else 4.0, cfg.input_size)
+    params = draw_params(len(c), cfg.augment_config(), torch.Generator().manual_seed(seed))
+    return {"image": img, "centers": d.centers[0], "roles": ["query", "positive"] + ["negative"] * n_neg,
+            "samples": x.numpy(), "augmented": apply_params(x, params).numpy(),
+            "params": {k: v.tolist() for k, v in params.items()}, "fg_size": cfg.fg_size,
+            "bg_size": cfg.fg_size * (cfg.bg_scale or 4.0), "frame": f.id}
+
+
+def anchor_similarity(model, m: Manifest, cfg, split: str = "test") -> dict[str, Any]:
+    """Cosine similarity between encoded anchors (paper Fig. 6), per frame of ``split``.
+
+    Returns:
+        dict: ``image``, ``boxes (N, 4)``, ``sims (N,)`` of the first frame's query (its anchor 0),
+        ``query``; and over every frame of ``split``: ``same_mean`` / ``diff_mean`` (mean similarity of
+        pairs with the same / a different label, pairs i != j on one frame).
+    """
+    from ..embed import embed_anchors
+
+    s = embed_anchors(model, m, cfg, split)
+    same, diff = [], []
+    for k in np.unique(s.frame_index):  # per frame (pairs only within a frame)
+        sel = s.frame_index == k
+        z, lab = s.features[sel], s.labels[sel]
+        sim = z @ z.T
+        eq = lab[:, None] == lab[None, :]
+        off = ~np.eye(len(lab), dtype=bool)
+        same.append(sim[eq & off]), diff.append(sim[~eq])
+    f0 = m.frame(str(s.frame_ids[0]))
+    sel = s.frame_index == s.frame_index[0]
+    z = s.features[sel]
+    return {"image": m.load_image(f0), "boxes": f0.anchor_boxes(), "sims": z @ z[0], "query": 0, "frame": f0.id,
+            "same_mean": float(np.concatenate(same).mean()), "diff_mean": float(np.concatenate(diff).mean())}
+
+
+def anchor_scores(features: np.ndarray, labels: np.ndarray, frame_index: np.ndarray, centres: np.ndarray) -> dict:
+    """Assign anchors to ``centres`` and score them per frame (R, ARI, NMI means)."""
+    from ..cluster import assign
+    from ..metrics import per_frame_anchor_scores
+
+    lab, _, _ = assign(features, centres)
+    r = per_frame_anchor_scores(labels, np.asarray(lab), frame_index)
+    return {k: r[k] for k in ("accuracy", "ari", "nmi", "n_frames")}
+
+
+def fit_and_score(model, cfg, train: Manifest, evals: Sequence[Manifest], K: int, seed: int,
+                  ks: Sequence[int] = ()) -> dict[str, Any]:
+    """K-means on ``train``'s training anchors; anchor scores on its test frames and on ``evals``' test frames.
+
+    Returns:
+        dict: ``centres (K, D)``, ``train`` / ``<subset>`` score dicts (``accuracy``, ``ari``, ``nmi``),
+        and ``sweep``: ``{subset: [accuracy per k in ks]}`` (centres refitted for each k).
+    """
+    from ..cluster import fit_centres
+    from ..embed import embed_anchors
+
+    tr = embed_anchors(model, train, cfg, "train")
+    sets = {"train": tr}
+    for m in evals:
+        sets[subset_name(m)] = embed_anchors(model, m, cfg, "test")
+    centres = fit_centres(tr.features, K, seed)
+    out: dict[str, Any] = {"centres": centres}
+    for name, s in sets.items():
+        out[name] = anchor_scores(s.features, s.labels, s.frame_index, centres)
+    out["sweep"] = k_sweep(tr.features, {n: s for n, s in sets.items() if n != "train"}, ks, seed)
+    return out
+
+
+def k_sweep(train_features: np.ndarray, sets: dict[str, Any], ks: Sequence[int], seed: int) -> dict[str, list]:
+    """Anchor accuracy of each anchor set in ``sets`` for K-means fitted with each k of ``ks`` (Fig. 7)."""
+    from ..cluster import fit_centres
+
+    out: dict[str, list] = {n: [] for n in sets}
+    for k in ks:  # one K-means per k
+        c = fit_centres(train_features, int(k), seed)
+        for n, s in sets.items():
+            out[n].append(anchor_scores(s.features, s.labels, s.frame_index, c)["accuracy"])
+    return out
+
+
+def model_embed_fn(model, cfg):
+    """An :data:`~offroadlib.segment.EmbedFn` of a trained encoder (carries ``fg_size`` for the window)."""
+    from ..embed import embed_boxes
+
+    def fn(image: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        return embed_boxes(model, image, centers, cfg)
+
+    fn.fg_size = int(round(cfg.fg_size))
+    fn.model, fn.cfg = model, cfg
+    return fn
+
+
+def segment_frames(embed_fn, m: Manifest, frames: Sequence, centres: np.ndarray, stride: int,
+                   path: str = "fast", roi: str = "bottom_half") -> list:
+    """Segment ``frames`` of ``m``; ``path="fast"`` uses :mod:`offroadlib.dense` when the embed function is a
+    trained/random encoder and the module exists, else the exact sliding window (same labels, slower)."""
+    from ..segment import segment_exact
+
+    dense = None
+    if path == "fast" and hasattr(embed_fn, "model"):
+        try:
+            from .. import dense as dense  # noqa: F811
+        except ImportError:
+            dense = None
+    out = []
+    for f in frames:  # one segmentation per frame
+        img = m.load_image(f)
+        if dense is not None and hasattr(dense, "segment_dense"):
+            out.append(dense.segment_dense(embed_fn.model, embed_fn.cfg, img, centres, roi=roi, stride=stride))
+        else:
+            out.append(segment_exact(embed_fn, img, centres, roi=roi, stride=stride))
+    return out
+
+
+def pixel_scores(segs: Sequence, masks: Sequence[np.ndarray], ignore_ids: Sequence[int] = (),
+                 n_pred: Optional[int] = None, max_pixels: int = 200_000, seed: int = 0) -> dict[str, float]:
+    """Hungarian mIoU and pixel accuracy (one matching over all frames), ARI and NMI of segmented pixels."""
+    from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
+
+    from ..metrics import hungarian_scores
+
+    preds = [np.asarray(s.labels) for s in segs]
+    valid = [np.asarray(s.valid) & ~np.isin(g, list(ignore_ids)) for s, g in zip(segs, masks)]
+    h = hungarian_scores(preds, list(masks), ignore_ids=ignore_ids, valid=valid, n_pred=n_pred)
+    p = np.concatenate([a[v] for a, v in zip(preds, valid)])
+    g = np.concatenate([np.asarray(b)[v] for b, v in zip(masks, valid)])
+    if p.size > max_pixels:
+        pick = np.random.default_rng(seed).choice(p.size, max_pixels, replace=False)
+        p, g = p[pick], g[pick]
+    return {"miou": float(h["miou"]), "pixel_accuracy": float(h["accuracy"]),
+            "ari": float(adjusted_rand_score(g, p)) if p.size else math.nan,
+            "nmi": float(normalized_mutual_info_score(g, p)) if p.size else math.nan}
