@@ -11,8 +11,9 @@
       P + 2 = 10 bins) over each window.
 
     That is 32 values (16 without background). Per-pixel Lab and LBP codes are computed once per
-    image; per-window sums come from one integral image over the planes ``L, a, b, L^2, a^2, b^2``
-    and the one-hot LBP planes (4 look-ups per window, no loop over windows). Windows that leave
+    image; per-window sums come from integral images of the planes ``L, a, b, L^2, a^2, b^2``
+    (float64) and of the one-hot LBP planes (int32, exact counts): 4 look-ups per window, no loop
+    over windows (about 0.2 s per 688x550 image, then ~1 us per window). Windows that leave
     the image are mirrored at the border (symmetric padding), as :func:`offroadlib.patches.compose`
     does for the encoder. Features are standardised (per-feature mean and std, fitted on training
     windows with :meth:`HandcraftedEmbed.fit`, else nominal constants) and L2-normalised.
@@ -28,7 +29,7 @@ import torch
 from .checks import check_shape
 from .errors import fail
 
-__all__ = ["random_encoder", "HandcraftedEmbed", "handcrafted_embed_fn"]
+__all__ = ["random_encoder", "random_init_embed_fn", "HandcraftedEmbed", "handcrafted_embed_fn"]
 
 
 def random_encoder(cfg=None, seed: int = 0):
@@ -51,6 +52,16 @@ def random_encoder(cfg=None, seed: int = 0):
         torch.manual_seed(int(seed))
         model = build_model(cfg)
     return model.eval()
+
+
+def random_init_embed_fn(cfg=None, seed: int = 0, batch: int = 4096):
+    """Baseline (a) as an :data:`~offroadlib.segment.EmbedFn`: :func:`random_encoder` wrapped by
+    :func:`offroadlib.evaluate.encoder_embed_fn` (same window composition as the trained model)."""
+    from .evaluate import encoder_embed_fn
+    from .train import TrainConfig
+
+    cfg = TrainConfig() if cfg is None else cfg
+    return encoder_embed_fn(random_encoder(cfg, seed), cfg, batch)
 
 
 def _window_bounds(c: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -94,51 +105,63 @@ class HandcraftedEmbed:
         reps = self.dim // n
         self.mean, self.std = np.tile(mean, reps), np.tile(std, reps)
         self.fitted = False
-        self._cache: tuple[bytes, np.ndarray, int] | None = None
+        self._cache: tuple | None = None  # (image key, (col, hist, pad)): one image
 
     # -- per-image planes ----------------------------------------------------------------------
-    def _integral(self, image: np.ndarray) -> tuple[np.ndarray, int]:
-        """Integral image ``(H + 2p + 1, W + 2p + 1, 6 + bins)`` float64 of the padded planes, and p."""
+    def _integral(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """Integral images of the symmetric-padded planes (pad p): Lab and Lab^2 ``(H + 2p + 1,
+        W + 2p + 1, 6)`` float64, LBP one-hot counts ``(..., bins)`` int32 (exact), and p."""
         key = hashlib.blake2b(np.ascontiguousarray(image).tobytes(), digest_size=16).digest() + bytes(str(image.shape), "ascii")
         if self._cache is not None and self._cache[0] == key:
-            return self._cache[1], self._cache[2]
+            return self._cache[1]
         from skimage.color import rgb2gray, rgb2lab
         from skimage.feature import local_binary_pattern
 
-        lab = rgb2lab(image)                                                   # (H, W, 3)
-        grey = np.round(rgb2gray(image) * 255).astype(np.uint8)
-        codes = local_binary_pattern(grey, self.lbp_points, self.lbp_radius, method="uniform").astype(np.int64)
-        onehot = np.eye(self.n_bins, dtype=np.float64)[np.clip(codes, 0, self.n_bins - 1)]  # (H, W, bins)
-        planes = np.concatenate([lab, lab ** 2, onehot], axis=2)
+        h, w = image.shape[:2]
         pad = (self.bg_size or self.fg_size) // 2 + 2
-        planes = np.pad(planes, ((pad, pad), (pad, pad), (0, 0)), mode="symmetric")
-        ii = np.zeros((planes.shape[0] + 1, planes.shape[1] + 1, planes.shape[2]), np.float64)
-        ii[1:, 1:] = planes.cumsum(0).cumsum(1)
-        self._cache = (key, ii, pad)
-        return ii, pad
+        rows = np.pad(np.arange(h), pad, mode="symmetric")                   # mirror at the border
+        cols = np.pad(np.arange(w), pad, mode="symmetric")
+        lab = rgb2lab(image)[rows[:, None], cols[None, :]]                    # (Hp, Wp, 3)
+        grey = np.round(rgb2gray(image) * 255).astype(np.uint8)
+        codes = local_binary_pattern(grey, self.lbp_points, self.lbp_radius, method="uniform")
+        codes = np.clip(codes.astype(np.int64), 0, self.n_bins - 1)[rows[:, None], cols[None, :]]
+        hp, wp = len(rows), len(cols)
+        col = np.zeros((hp + 1, wp + 1, 6), np.float64)
+        col[1:, 1:, :3] = lab
+        col[1:, 1:, 3:] = lab * lab
+        hist = np.zeros((hp + 1, wp + 1, self.n_bins), np.int32)
+        hist[1:, 1:] = codes[..., None] == np.arange(self.n_bins)
+        for a in (col, hist):
+            np.cumsum(a, axis=0, out=a)
+            np.cumsum(a, axis=1, out=a)
+        self._cache = (key, (col, hist, pad))
+        return col, hist, pad
 
-    def _window_stats(self, ii: np.ndarray, pad: int, centers: np.ndarray, size: int) -> np.ndarray:
+    @staticmethod
+    def _box_sum(ii: np.ndarray, y0, y1, x0, x1) -> np.ndarray:
+        return ii[y1, x1] - ii[y0, x1] - ii[y1, x0] + ii[y0, x0]
+
+    def _window_stats(self, col: np.ndarray, hist: np.ndarray, pad: int, centers: np.ndarray, size: int) -> np.ndarray:
         """``(N, 6 + bins)``: Lab mean, Lab std, LBP histogram of windows of side ``size``."""
-        hmax, wmax = ii.shape[0] - 1, ii.shape[1] - 1
+        hmax, wmax = col.shape[0] - 1, col.shape[1] - 1
         x0, x1 = _window_bounds(centers[:, 0], size)
         y0, y1 = _window_bounds(centers[:, 1], size)
         x0, x1 = np.clip(x0 + pad, 0, wmax), np.clip(x1 + pad, 0, wmax)
         y0, y1 = np.clip(y0 + pad, 0, hmax), np.clip(y1 + pad, 0, hmax)
-        s = ii[y1, x1] - ii[y0, x1] - ii[y1, x0] + ii[y0, x0]                  # (N, planes)
         area = np.maximum((x1 - x0) * (y1 - y0), 1)[:, None].astype(np.float64)
-        m = s / area
-        std = np.sqrt(np.maximum(m[:, 3:6] - m[:, :3] ** 2, 0.0))
-        return np.concatenate([m[:, :3], std, m[:, 6:]], axis=1)
+        m = self._box_sum(col, y0, y1, x0, x1) / area                          # (N, 6)
+        std = np.sqrt(np.maximum(m[:, 3:] - m[:, :3] ** 2, 0.0))
+        return np.concatenate([m[:, :3], std, self._box_sum(hist, y0, y1, x0, x1) / area], axis=1)
 
     def raw(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
         """Unstandardised features ``(N, F)`` float64 (see the module docstring for the layout)."""
         image = np.asarray(image)
         check_shape(image, ("H", "W", 3), "image")
         centers = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
-        ii, pad = self._integral(image)
-        parts = [self._window_stats(ii, pad, centers, self.fg_size)]
+        col, hist, pad = self._integral(image)
+        parts = [self._window_stats(col, hist, pad, centers, self.fg_size)]
         if self.bg_size is not None:
-            parts.append(self._window_stats(ii, pad, centers, self.bg_size))
+            parts.append(self._window_stats(col, hist, pad, centers, self.bg_size))
         return np.concatenate(parts, axis=1)
 
     def fit(self, images: Sequence[np.ndarray], centers: Sequence[np.ndarray]) -> "HandcraftedEmbed":

@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offroadlib.baselines import handcrafted_embed_fn, random_encoder
+from offroadlib.baselines import handcrafted_embed_fn, random_encoder, random_init_embed_fn
 from offroadlib.cluster import assign
 from offroadlib.errors import OffroadError
 from offroadlib.evaluate import (anchor_features, encoder_embed_fn, evaluate_anchors, evaluate_segmentation,
@@ -91,8 +91,9 @@ def test_random_encoder_embed_fn_through_segment_exact(manifest):
     from offroadlib.train import TrainConfig
 
     cfg = TrainConfig(fg_size=16, bg_scale=2.0, input_size=32, width=0.25, dim=16)
-    model = random_encoder(cfg, seed=0)
-    fn = encoder_embed_fn(model, cfg, batch=64)
+    fn = random_init_embed_fn(cfg, seed=0, batch=64)
+    model = fn.model
+    assert fn.fg_size == 16 and not model.training
     centres, anchors = train_centres(fn, manifest, k=3, seed=0)
     assert anchors.features.shape == (12, 16)
     frame = manifest.frame("f2")
