@@ -34,6 +34,7 @@ class BoxRecord:
     record: str                      # e.g. "image 'a.png', shape 3"
     field: str                       # e.g. "points"
     size: Optional[tuple[int, int]] = None  # (W, H) the tool recorded, if any
+    image_field: str = "image"       # the field naming the image in the tool's format
 
 
 def default_box_size(width: int) -> int:
@@ -75,10 +76,10 @@ def _match(m: Manifest, idx: dict[str, list[Frame]], r: BoxRecord) -> Frame:
         cands = [f for f in cands if f.image.endswith(name.lstrip("./"))] or cands
     if not cands:
         raise fail(f"image '{r.image}' is not a frame of {m.path} (matched by file name, stem or frame id)",
-                   r.file, r.record, r.field if r.field in ("imagePath", "file_name", "name") else "image")
+                   r.file, r.record, r.image_field)
     if len(cands) > 1:
         raise fail(f"image '{r.image}' matches several frames ({', '.join(f.id for f in cands[:5])})",
-                   r.file, r.record, "image")
+                   r.file, r.record, r.image_field)
     return cands[0]
 
 

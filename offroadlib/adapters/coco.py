@@ -77,5 +77,5 @@ def read_coco(path: str | Path) -> list[BoxRecord]:
         except (TypeError, ValueError):
             raise fail(f"'bbox' must be 4 numbers [x, y, w, h], got {bb!r}", path, rec, "bbox") from None
         name, size = images[a["image_id"]]
-        out.append(BoxRecord(name, cats[a["category_id"]], box, path, f"{rec}, image '{name}'", "bbox", size))
+        out.append(BoxRecord(name, cats[a["category_id"]], box, path, f"{rec}, image '{name}'", "bbox", size, "file_name"))
     return out

@@ -96,7 +96,7 @@ def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRec
                 raise fail("missing or empty 'label'", path, rec, "label")
             if el.tag == "box":
                 x0, y0, x1, y1 = (_float(el, k, path, rec) for k in ("xtl", "ytl", "xbr", "ybr"))
-                out.append(BoxRecord(name, label, (x0, y0, x1 - x0, y1 - y0), path, rec, "xtl/ytl/xbr/ybr", size))
+                out.append(BoxRecord(name, label, (x0, y0, x1 - x0, y1 - y0), path, rec, "xtl/ytl/xbr/ybr", size, "name"))
             else:
                 try:
                     pts = [tuple(float(v) for v in p.split(",")) for p in el.attrib["points"].split(";") if p]
@@ -105,6 +105,6 @@ def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRec
                 if size is None:
                     raise fail("points need the image's width/height to fit their boxes", path, rec, "width")
                 side = box_size or default_box_size(size[0])
-                out += [BoxRecord(name, label, point_box(p[0], p[1], side, *size), path, f"{rec}, point {k}", "points", size)
+                out += [BoxRecord(name, label, point_box(p[0], p[1], side, *size), path, f"{rec}, point {k}", "points", size, "name")
                         for k, p in enumerate(pts)]
     return out

@@ -88,7 +88,7 @@ def read_labelme(path: str | Path, box_size: Optional[float] = None) -> list[Box
             box = point_box(pts[0][0], pts[0][1], side, *size)
         else:
             raise fail(f"shape_type '{kind}' is not supported (rectangle, point)", path, rec, "shape_type")
-        out.append(BoxRecord(img, label.strip(), box, path, rec, "points", size))
+        out.append(BoxRecord(img, label.strip(), box, path, rec, "points", size, "imagePath"))
     return out
 
 
