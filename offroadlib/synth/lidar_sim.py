@@ -1,7 +1,7 @@
 """A spinning multi-beam LiDAR ray-cast against the same world as the camera.
 
-Default: 32 beams from -25 to +15 degrees elevation, 1024 azimuths, 60 m range limit, 2 cm range noise,
-0.5 % dropouts; intensity from a per-class reflectivity and the incidence angle. Points are returned in
+Default: 32 beams from -25 to +15 degrees elevation, 1024 azimuths, 60 m range limit, 1.5 cm range noise,
+0.5 % dropouts (90 % on still water); intensity from a per-class reflectivity and the incidence angle. Points are returned in
 the LiDAR frame (x forward, y left, z up) with their ground-truth class.
 """
 from __future__ import annotations
@@ -36,8 +36,8 @@ def beam_directions(beams: int = 32, azimuths: int = 1024, fov: tuple[float, flo
 
 
 def simulate_scan(world: World, world_from_lidar: np.ndarray, rng: np.random.Generator, beams: int = 32,
-                  azimuths: int = 1024, max_range: float = 60.0, range_noise: float = 0.02,
-                  dropout: float = 0.005) -> tuple[np.ndarray, np.ndarray]:
+                  azimuths: int = 1024, max_range: float = 60.0, range_noise: float = 0.015,
+                  dropout: float = 0.005, water_dropout: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
     """One scan.
 
     Returns:
@@ -48,10 +48,13 @@ def simulate_scan(world: World, world_from_lidar: np.ndarray, rng: np.random.Gen
     o = world_from_lidar[:3, 3].astype(np.float32)
     d_w = d_l @ rot.T
     t = cast_rays(world, o, d_w, t_min=0.8, t_max=max_range, growth=1.02)
-    keep = np.isfinite(t) & (rng.random(t.shape) >= dropout)
-    t, d_l, d_w = t[keep], d_l[keep], d_w[keep]
+    hit = np.isfinite(t)
+    t, d_l, d_w = t[hit], d_l[hit], d_w[hit]
     p = o[None] + t[:, None] * d_w
     r, c, _ = world.cell(p[:, 0], p[:, 1])
+    # dropouts; still water is a mirror: most beams on a puddle return nothing
+    keep = rng.random(t.shape) >= np.where(world.puddle[r, c], water_dropout, dropout)
+    t, d_l, d_w, p, r, c = t[keep], d_l[keep], d_w[keep], p[keep], r[keep], c[keep]
     cls = world.classes[r, c].astype(np.int32)
     cos_inc = np.abs((world.normals[r, c] * d_w).sum(1))
     inten = _REFL[cls] * (0.3 + 0.7 * cos_inc) * np.exp(-t / 200.0)

@@ -23,11 +23,11 @@ __all__ = ["World", "build_world", "PROFILES"]
 # class -> (mean elevation above bare ground in m, roughness std in m, roughness correlation in cells)
 PROFILES: dict[str, tuple[float, float, float]] = {
     "paved_road": (0.00, 0.003, 1.0),
-    "hard_earth": (0.01, 0.012, 2.0),
-    "soft_earth": (0.04, 0.035, 2.0),
-    "grass": (0.10, 0.040, 0.7),
-    "stones": (0.08, 0.060, 1.5),
-    "mud": (-0.04, 0.010, 4.0),
+    "hard_earth": (0.01, 0.020, 1.0),
+    "soft_earth": (0.04, 0.045, 1.0),
+    "grass": (0.10, 0.050, 0.7),
+    "stones": (0.08, 0.070, 1.5),
+    "mud": (-0.04, 0.030, 2.0),
 }
 
 
