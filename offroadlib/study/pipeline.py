@@ -226,3 +226,135 @@ def pixel_scores(segs: Sequence, masks: Sequence[np.ndarray], ignore_ids: Sequen
     return {"miou": float(h["miou"]), "pixel_accuracy": float(h["accuracy"]),
             "ari": float(adjusted_rand_score(g, p)) if p.size else math.nan,
             "nmi": float(normalized_mutual_info_score(g, p)) if p.size else math.nan}
+
+
+# --- segmentation baselines, LiDAR analysis, mapping (notebooks 04-06) ----------------------------
+def fn_centres(embed_fn, m: Manifest, K: int, seed: int) -> np.ndarray:
+    """K-means centres ``(K, D)`` of ``embed_fn`` features of ``m``'s training anchors (baseline pipelines)."""
+    from ..cluster import fit_centres
+    from ..patches import box_centers
+
+    frames = m.frames_with_anchors("train")
+    z = np.concatenate([embed_fn(m.load_image(f), box_centers(f.anchor_boxes())) for f in frames])
+    return fit_centres(z, K, seed)
+
+
+def baselines(cfg, m: Manifest, K: int, seed: int) -> dict[str, tuple[Any, np.ndarray]]:
+    """The two baselines, each as ``(embed_fn, centres)`` fitted on ``m``'s training anchors:
+    ``random_init`` (the same encoder, untrained) and ``handcrafted`` (Lab + LBP window statistics)."""
+    from ..baselines import handcrafted_embed_fn, random_encoder
+    from ..patches import box_centers
+
+    rnd = model_embed_fn(random_encoder(cfg, seed), cfg)
+    hand = handcrafted_embed_fn(cfg.fg_size, cfg.bg_scale)
+    frames = m.frames_with_anchors("train")
+    hand.fit([m.load_image(f) for f in frames], [box_centers(f.anchor_boxes()) for f in frames])
+    hand.fg_size = int(round(cfg.fg_size))
+    return {"random_init": (rnd, fn_centres(rnd, m, K, seed)), "handcrafted": (hand, fn_centres(hand, m, K, seed))}
+
+
+def lidar_heights(m: Manifest, frames: Sequence, segs: Sequence, cell: float = 0.5) -> dict[str, Any]:
+    """Label transfer image -> LiDAR on each frame, then per-cluster and per-true-class height statistics.
+
+    Statistics are computed per frame (each scan in its own LiDAR frame, local ground per scan) and
+    concatenated over frames. Returns ``clusters`` / ``classes`` ({id: stats}), the summed transfer
+    ``counts``, and ``point_scores`` (Hungarian accuracy / mIoU of point clusters vs point classes).
+    """
+    from ..geometry import camera_model
+    from ..lidar import height_stats, transfer_labels
+    from ..metrics import hungarian_scores
+
+    cam = camera_model(m.calibration)
+    per_c: dict[int, list] = {}
+    per_t: dict[int, list] = {}
+    counts: dict[str, int] = {}
+    preds, trues = [], []
+    for f, s in zip(frames, segs):  # one scan per frame
+        pts = m.load_lidar(f)
+        tr = transfer_labels(pts, s, cam)
+        for k, v in tr.counts.items():
+            counts[k] = counts.get(k, 0) + int(v)
+        ok = tr.labelled
+        truth = m.load_lidar_labels(f, len(pts)) if f.lidar_labels else None
+        for store, lab in ((per_c, np.where(ok, tr.labels, -1)),
+                           (per_t, None if truth is None else np.where(ok, truth, -1))):
+            if lab is None:
+                continue
+            for i, st in height_stats(pts, lab, cell=cell).items():
+                store.setdefault(i, []).append(st)
+        if truth is not None:
+            preds.append(tr.labels[ok]), trues.append(truth[ok])
+
+    def merge(store: dict[int, list]) -> dict[int, dict[str, Any]]:
+        return {i: {k: np.concatenate([s[k] for s in v]) if k in ("height", "cell_mean", "cell_var")
+                    else int(sum(s[k] for s in v)) for k in v[0]} for i, v in sorted(store.items())}
+
+    ign = [i for i in m.ignore_ids]
+    ps = hungarian_scores(np.concatenate(preds)[None], np.concatenate(trues)[None], ignore_ids=ign) if preds else {}
+    return {"clusters": merge(per_c), "classes": merge(per_t), "counts": counts,
+            "point_scores": {"accuracy": float(ps.get("accuracy", math.nan)), "miou": float(ps.get("miou", math.nan))}}
+
+
+def build_maps(m: Manifest, frames: Sequence, segs: Sequence, n_labels: int, cell: float, margin: float,
+               keep_points: bool = True) -> dict[str, Any]:
+    """Accumulate the drive into BEV maps in flat-ground and LiDAR modes (paper III-E).
+
+    The grid covers every pose plus ``margin`` metres. Returns ``flat`` and ``lidar``
+    :class:`~offroadlib.mapping.SemanticMap` objects and per-mode vote ``counts``.
+    """
+    from ..mapping import BevGrid, SemanticMap
+
+    poses = np.stack([m.pose(f) for f in frames])
+    lo, hi = poses[:, :2, 3].min(0) - margin / 2, poses[:, :2, 3].max(0) + margin / 2
+    grid = BevGrid(tuple(hi - lo), cell, tuple(lo))
+    maps = {"flat": SemanticMap(grid, n_labels), "lidar": SemanticMap(grid, n_labels, keep_points=keep_points)}
+    counts: dict[str, dict[str, int]] = {"flat": {}, "lidar": {}}
+    for f, s, pose in zip(frames, segs, poses):  # one frame at a time, as a vehicle would
+        c = {"flat": maps["flat"].add_frame_flat(s, m.calibration, pose, stride=2, max_range=margin / 2)}
+        if f.lidar:
+            c["lidar"] = maps["lidar"].add_frame_lidar(s, m.load_lidar(f), m.calibration, pose).counts
+        for mode, cc in c.items():
+            for k, v in cc.items():
+                counts[mode][k] = counts[mode].get(k, 0) + int(v)
+    return {"flat": maps["flat"], "lidar": maps["lidar"], "counts": counts}
+
+
+def map_scores(maps: dict[str, Any], m: Manifest) -> dict[str, dict[str, Any]]:
+    """Score the flat and LiDAR maps against the manifest's ground-truth class map (Hungarian matching)."""
+    from ..io import read_mask
+    from ..mapping import score_map
+
+    if m.ground_truth_map is None:
+        return {}
+    gt = read_mask(m.resolve(m.ground_truth_map.path))
+    return {mode: score_map(maps[mode], gt, m.ground_truth_map, mapping="hungarian", ignore_ids=m.ignore_ids)
+            for mode in ("flat", "lidar")}
+
+
+def truth_map_crop(m: Manifest, grid) -> np.ndarray:
+    """The ground-truth class map resampled onto ``grid`` ``(H, W)`` int (-1 outside the truth)."""
+    from ..io import read_mask
+    from ..mapping import BevGrid
+
+    gt = read_mask(m.resolve(m.ground_truth_map.path))
+    meta = m.ground_truth_map
+    tg = BevGrid((gt.shape[1] * meta.resolution, gt.shape[0] * meta.resolution), meta.resolution, meta.origin)
+    flat, ok = tg.index(grid.centers().reshape(-1, 2))
+    return np.where(ok, gt.ravel()[np.where(ok, flat, 0)], -1).reshape(grid.shape)
+
+
+def save_segmentations(folder: str | Path, frames: Sequence, segs: Sequence) -> list[Path]:
+    """Write ``<folder>/<frame id>.npz`` (labels, similarity, valid) per frame; return the paths."""
+    from ..io import write_npz
+
+    return [write_npz(Path(folder) / f"{f.id}.npz", labels=np.asarray(s.labels), similarity=np.asarray(s.similarity),
+                      valid=np.asarray(s.valid)) for f, s in zip(frames, segs)]
+
+
+def load_segmentations(folder: str | Path) -> dict[str, dict[str, np.ndarray]]:
+    """``{frame id: {"labels", "similarity", "valid"}}`` written by :func:`save_segmentations`."""
+    out = {}
+    for p in sorted(Path(folder).glob("*.npz")):
+        with np.load(p, allow_pickle=False) as z:
+            out[p.stem] = {k: z[k] for k in ("labels", "similarity", "valid")}
+    return out

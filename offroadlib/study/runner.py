@@ -6,7 +6,7 @@ parameters its ``parameters`` cell declares, plus ``run_dir`` and ``manifests``.
 overrides a parameter (value parsed as a YAML scalar); an unknown key is an error.
 
 Resume: every notebook gets a key = SHA-256 of its source, the parameters it receives, the data
-hashes of the manifests, and the key of the notebook before it (so a change reruns that notebook
+hashes of the manifests, the hash of the library's sources, and the key of the notebook before it (so a change reruns that notebook
 and every later one). ``state.json`` records the key of each notebook that finished.
 """
 from __future__ import annotations
@@ -167,9 +167,21 @@ def _select(paths: list[Path], only: Optional[Sequence[str]]) -> set[str]:
     return chosen
 
 
-def resume_keys(paths: list[Path], params: dict[str, dict[str, Any]], data_hashes: dict[str, str]) -> dict[str, str]:
-    """Resume key per notebook: hash of its bytes, its parameters, the data hashes and the previous key."""
-    keys, prev = {}, ""
+def code_hash() -> str:
+    """SHA-256 over the library's Python sources (a library change invalidates resumed notebooks)."""
+    h = hashlib.sha256()
+    pkg = Path(__file__).resolve().parents[1]
+    for p in sorted(pkg.rglob("*.py")):
+        h.update(p.relative_to(pkg).as_posix().encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def resume_keys(paths: list[Path], params: dict[str, dict[str, Any]], data_hashes: dict[str, str],
+                code: str = "") -> dict[str, str]:
+    """Resume key per notebook: hash of its bytes, its parameters, the data hashes, the library code
+    hash and the previous notebook's key."""
+    keys, prev = {}, code
     data = json.dumps(sorted(data_hashes.values()))
     for p in paths:
         h = hashlib.sha256(p.read_bytes())
@@ -273,7 +285,7 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
                             "seeds": {"parameters": base.get("seed"), "data": profile.get("data", {}).get("seed")},
                             "parameters": base, "notebooks": [p.stem for p in paths]})
     write_json(run.provenance, dict(provenance.collect(REPO_ROOT, []), manifests=hashes))
-    keys = resume_keys(paths, params, hashes)
+    keys = resume_keys(paths, params, hashes, code_hash())
     state = run.read_state()
     names = [p.stem for p in paths]
     rc = 0
