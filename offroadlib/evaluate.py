@@ -39,7 +39,17 @@ class EncoderEmbed:
 
 
 def encoder_embed_fn(model, cfg, batch: int = 4096) -> EncoderEmbed:
-    """Wrap a :class:`~offroadlib.encoder.PatchEncoder` and its ``TrainConfig`` as an :data:`EmbedFn`."""
+    """Wrap a :class:`~offroadlib.encoder.PatchEncoder` and its ``TrainConfig`` as an :data:`EmbedFn`.
+
+    Examples:
+        >>> from offroadlib.baselines import random_encoder
+        >>> from offroadlib.train import TrainConfig
+        >>> cfg = TrainConfig(fg_size=8, input_size=32, width=0.25, dim=8)
+        >>> fn = encoder_embed_fn(random_encoder(cfg, seed=0), cfg)
+        >>> z = fn(np.zeros((40, 40, 3), np.uint8), np.array([[10.0, 10.0], [30.0, 20.0]]))
+        >>> z.shape, fn.fg_size
+        ((2, 8), 8)
+    """
     return EncoderEmbed(model, cfg, batch)
 
 

@@ -1,10 +1,8 @@
 """Tests for offroadlib.evaluate on a tiny hand-built manifest (and the real encoder when present)."""
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from offroadlib.baselines import handcrafted_embed_fn, random_encoder, random_init_embed_fn
+from offroadlib.baselines import handcrafted_embed_fn, random_init_embed_fn
 from offroadlib.cluster import assign
 from offroadlib.errors import OffroadError
 from offroadlib.evaluate import (anchor_features, encoder_embed_fn, evaluate_anchors, evaluate_segmentation,
@@ -104,3 +102,31 @@ def test_random_encoder_embed_fn_through_segment_exact(manifest):
     np.testing.assert_array_equal(seg.labels, g.fill(lab, -1))
     res = evaluate_segmentation(fn, manifest, ["f2"], centres, stride=8)
     assert 0 <= res["miou"] <= 1 and res["n_frames"] == 1
+
+
+def test_real_rugd_handcrafted_beats_chance(tmp_path, shared):
+    """Real RUGD frames (6 class groups, simulated anchors): pixel scores against the real masks."""
+    from offroadlib.adapters.anchors_cli import simulate_manifest_anchors
+    from offroadlib.adapters.groups import grouped_manifest
+    from offroadlib.adapters.rugd import import_rugd
+    from offroadlib.metrics import hungarian_scores
+
+    root = shared("rugd_dev")
+    m = import_rugd(root, tmp_path / "rugd" / "manifest.yaml",
+                    test_sequences=("trail-3", "trail-4", "trail-6", "trail-11", "village", "trail-15"))
+    g = grouped_manifest(m, None, tmp_path / "rugd" / "groups.yaml")
+    g, _ = simulate_manifest_anchors(g, per_frame=20, seed=0)
+    save_manifest(g, tmp_path / "rugd" / "groups_anchors.yaml")
+    g = load_manifest(tmp_path / "rugd" / "groups_anchors.yaml")
+    fn = handcrafted_embed_fn(fg_size=34, bg_scale=4.0)
+    centres, train = train_centres(fn, g, k=6, seed=0)
+    assert set(train.frame_ids) == {f.id for f in g.frames if f.split == "train"}
+    test_ids = [f.id for f in g.frames if f.split == "test"][:3]
+    res = evaluate_segmentation(fn, g, test_ids, centres, stride=16)
+    assert res["n_frames"] == 3 and g.ignore_ids == [255]
+    # chance level: every segmented pixel gets a uniform random cluster, same matching procedure
+    rng = np.random.default_rng(0)
+    rand = [np.where(s.valid, rng.integers(0, 6, s.labels.shape), -1) for s in res["segmentations"]]
+    chance = hungarian_scores(rand, [g.load_mask(g.frame(i)) for i in test_ids], ignore_ids=[255], n_pred=6)
+    assert chance["n_pixels"] == res["n_pixels"]
+    assert res["accuracy"] > 1.5 * chance["accuracy"] and res["miou"] > 1.5 * chance["miou"]
