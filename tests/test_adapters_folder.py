@@ -54,3 +54,18 @@ def test_shared_tartandrive_images_by_pattern(tmp_path: Path):
     assert main(["import", "folder", "--root", str(root), "--pattern", "*/image_left_color/*.png", "--out", str(out)]) == 0
     assert main(["validate", str(out)]) == 0
     assert main(["import", "folder", "--root", str(root), "--out", str(tmp_path / "bad.yaml")]) == 1  # mixed sizes
+
+
+def test_out_never_replaces_a_folder_it_did_not_write(tmp_path: Path):
+    _imgs(tmp_path / "data", ["a.png"])
+    with pytest.raises(OffroadError, match=r"data: field '--out': exists and was not written by an offroadlib import"):
+        import_folder(tmp_path / "data", tmp_path / "data.yaml")  # data folder would be the dataset itself
+    with pytest.raises(OffroadError, match="not written by an offroadlib import"):
+        import_folder(tmp_path / "data", tmp_path / "data")
+    assert (tmp_path / "data" / "a.png").is_file() and not (tmp_path / "data.yaml").exists()
+    m = import_folder(tmp_path / "data", tmp_path / "o.yaml")
+    m = import_folder(tmp_path / "data", tmp_path / "o.yaml")  # re-import replaces its own output
+    assert m.frames[0].image == "o/images/a.png"
+    m = import_folder(tmp_path / "data", tmp_path / "odir")
+    m = import_folder(tmp_path / "data", tmp_path / "odir")
+    assert m.path == tmp_path / "odir" / "manifest.yaml"

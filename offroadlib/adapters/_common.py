@@ -27,6 +27,7 @@ from ..manifest import Frame, Manifest, load_manifest, save_manifest
 __all__ = ["OutputLayout", "output_layout", "place_file", "staged_output", "read_split_file",
            "apply_split", "write_manifest"]
 
+MARKER = ".offroadlib-import"
 SPLIT_VALUES = {"train": "train", "dev": "train", "test": "test", "val": "test", "holdout": "test",
                 "": None, "none": None, "-": None}
 
@@ -83,14 +84,21 @@ def staged_output(layout: OutputLayout) -> Iterator[Path]:
     """Yield a hidden staging folder; on success it replaces ``layout.data``, on error it vanishes.
 
     For a folder output (``layout.data == layout.root``) the staging folder's content is moved in
-    file by file instead (the folder may hold other things).
+    file by file instead (the folder may hold other things). An existing data folder is replaced
+    (or, for a folder output, filled) only when it is empty or was written by an earlier import
+    (it carries the marker file ``MARKER``): ``--out`` naming a dataset folder never deletes it.
     """
+    if layout.data.exists() and not (layout.data / MARKER).is_file() and (
+            not layout.data.is_dir() or any(p.name != layout.manifest.name for p in layout.data.iterdir())):
+        raise fail(f"exists and was not written by an offroadlib import (no {MARKER}); choose another --out",
+                   layout.data, None, "--out")
     layout.root.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{layout.data.name}.staging.", dir=layout.root))
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(stage, 0o777 & ~umask)
     try:
+        (stage / MARKER).write_text("written by offroadlib import; replaced by the next import to this path\n")
         yield stage
         if layout.data == layout.root:
             for p in sorted(stage.rglob("*")):

@@ -197,7 +197,9 @@ def grouped_manifest(manifest, table: Optional[GroupTable], out: str | Path):
     from ._common import place_file
 
     table = table or load_groups()
-    gm = table.map_for(manifest.classes or [])
+    if not manifest.classes:
+        raise fail("the manifest has no class table (no masks to group)", manifest.path, None, "classes")
+    gm = table.map_for(manifest.classes)
     lay = output_layout(out)
     if lay.manifest.resolve() == manifest.path:
         raise fail("the grouped manifest must not overwrite its source", lay.manifest)
