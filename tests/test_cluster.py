@@ -117,3 +117,15 @@ def test_empty_cluster_guard(monkeypatch):
     assert np.all(np.isfinite(c))
     # the replacement is the row worst explained by its centre: [0.2, 0, 1]
     np.testing.assert_allclose(c[1], x[4] / np.linalg.norm(x[4]), atol=1e-6)
+
+
+@pytest.mark.parametrize("device", ["cpu"] + (["cuda"] if torch.cuda.is_available() else []))
+def test_assign_devices_match_numpy(device):
+    rng = np.random.default_rng(7)
+    z, c = rng.normal(size=(500, 16)).astype(np.float32), rng.normal(size=(6, 16)).astype(np.float32)
+    lab_np, sim_np, mar_np = assign(z, c)
+    lab, sim, mar = assign(torch.as_tensor(z, device=device), torch.as_tensor(c, device=device), chunk=128)
+    assert lab.device.type == device
+    np.testing.assert_array_equal(lab.cpu().numpy(), lab_np)
+    np.testing.assert_allclose(sim.cpu().numpy(), sim_np, atol=1e-5)
+    np.testing.assert_allclose(mar.cpu().numpy(), mar_np, atol=1e-5)

@@ -108,3 +108,31 @@ def test_palette_and_colorize():
     assert rgb[1, 0].tolist() == p[2].tolist()
     with pytest.raises(OffroadError, match="no colour"):
         colorize(lab, p[:2])
+
+
+def test_segment_exact_drop_border_and_window_from_embed_fn():
+    img = np.zeros((30, 30, 3), np.uint8)
+    img[:, :15, 0] = 255
+    fn = mean_colour_embed(6)              # fg_size 6 taken from the embed function
+    seg = segment_exact(fn, img, np.array([[1.0, 1, 1], [1, 0, 0]]), roi="full", stride=3, border="drop")
+    # block centres 1, 4, ..., 28: a 6 px window fits for centres 2.5..26.5 -> blocks 1..8 kept
+    assert (seg.labels[:, :3] == -1).all() and (seg.labels[:, 27:] == -1).all()
+    assert (seg.labels[3:27, 3:27] >= 0).all() and seg.valid.sum() == 24 * 24
+    assert seg.n_windows == 8 * 8
+    assert (seg.labels[3:27, 3:12] == 1).all() and (seg.labels[3:27, 18:27] == 0).all()
+
+
+def test_segment_exact_stride_one_is_per_pixel():
+    rng = np.random.default_rng(5)
+    img = rng.integers(0, 256, (20, 24, 3), dtype=np.uint8)
+    fn = mean_colour_embed(4)
+    cent = np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1]])
+    seg = segment_exact(fn, img, cent, roi=(2, 2, 22, 18), stride=1, border="drop")
+    ys, xs = np.mgrid[2:18, 2:22]
+    # stride 1 + drop: a window at every pixel whose 4 px window [u - 2, u + 2] lies in the ROI
+    # [1.5, 21.5] x [1.5, 17.5]: u = 4..19, v = 4..15
+    inner = seg.valid
+    c = np.stack([xs[inner[2:18, 2:22]], ys[inner[2:18, 2:22]]], 1).astype(np.float32)
+    z = fn(img, c)
+    np.testing.assert_array_equal(seg.labels[inner], (z / np.linalg.norm(z, axis=1, keepdims=True)).argmax(1))
+    assert seg.n_windows == inner.sum() == 16 * 12 and (np.flatnonzero(inner.any(0)) == np.arange(4, 20)).all()
