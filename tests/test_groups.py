@@ -113,3 +113,31 @@ def test_grouped_manifest_rewrites_masks_and_keeps_images_in_place(tmp_path: Pat
     assert g2.frames[0].image == "g/images/f.png" and (tmp_path / "other" / "g" / "images" / "f.png").is_file()
     with pytest.raises(OffroadError, match="overwrite"):
         grouped_manifest(m, None, tmp_path / "m.yaml")
+
+
+def test_synthetic_world_classes_are_all_grouped():
+    styles = pytest.importorskip("offroadlib.synth.styles", reason="the synthetic world generator is absent")
+    cls = [ClassInfo(id=c, name=n, color=col) for c, n, col in styles.CLASSES]
+    gm = load_groups().map_for(cls)
+    names = {c.id: c.name for c in cls}
+    assert {names[k]: v for k, v in gm.items()}["paved_road"] == 0
+    assert gm.ignored == [k for k, n in names.items() if n == "sky"]
+
+
+def test_import_grouped_command(tmp_path: Path, capsys):
+    from offroadlib.cli import main
+
+    write_png(tmp_path / "img.png", np.zeros((4, 5, 3), np.uint8))
+    write_png(tmp_path / "mask.png", np.array([[0, 1, 2, 3, 3]] * 4, np.uint8))
+    m = Manifest(dataset="t", calibration=Calibration(image_size=(5, 4)),
+                 classes=_classes(["void", "mud", "puddle", "lava"]), frames=[Frame(id="f", image="img.png", mask="mask.png")])
+    save_manifest(m, tmp_path / "m.yaml")
+    assert main(["import", "grouped", "--manifest", str(tmp_path / "m.yaml"), "--out", str(tmp_path / "g.yaml")]) == 1
+    assert "3 'lava'" in capsys.readouterr().err and not (tmp_path / "g.yaml").exists()
+    t = tmp_path / "t.yaml"
+    t.write_text("groups:\n  - {id: 0, name: go, color: [0, 0, 0], classes: [mud, puddle]}\n"
+                 "  - {id: 1, name: stop, color: [9, 9, 9], classes: [lava]}\nignore: [void]\n")
+    assert main(["import", "grouped", "--manifest", str(tmp_path / "m.yaml"), "--out", str(tmp_path / "g.yaml"),
+                 "--groups", str(t)]) == 0
+    g = load_manifest(tmp_path / "g.yaml")
+    assert g.load_mask(g.frames[0])[0].tolist() == [255, 0, 0, 1, 1] and [c.name for c in g.classes] == ["go", "stop"]

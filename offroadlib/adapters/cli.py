@@ -4,6 +4,7 @@
 the images (hard-linked or copied) and converted files. Otherwise ``--out`` is a folder holding
 ``manifest.yaml``. ``--groups [TABLE]`` also writes ``<stem>_groups.yaml``: masks as traversability
 groups (shipped table, or TABLE), for scoring K = 6 clusters.
+``import grouped --manifest M --out G [--groups TABLE]`` groups any existing manifest (synthetic too).
 """
 from __future__ import annotations
 
@@ -13,12 +14,13 @@ from pathlib import Path
 
 __all__ = ["add_arguments", "run"]
 
-KINDS = ("rugd", "rellis3d", "orfd", "folder")
+KINDS = ("rugd", "rellis3d", "orfd", "folder", "grouped")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("kind", choices=KINDS, help="dataset layout")
-    p.add_argument("--root", required=True, help="dataset folder")
+    p.add_argument("--root", help="dataset folder (all kinds but 'grouped')")
+    p.add_argument("--manifest", help="grouped: the manifest to group")
     p.add_argument("--out", required=True, help="manifest path (.yaml) or output folder")
     p.add_argument("--split", help="split CSV: a 'file' or 'sequence' column and a split column "
                                    "(train/dev -> train, test/val/holdout -> test)")
@@ -37,6 +39,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .groups import grouped_manifest, load_groups
 
+    from ..errors import fail
+
+    if args.kind == "grouped":
+        from ..manifest import load_manifest
+
+        if not args.manifest:
+            raise fail("'import grouped' needs --manifest M", None, None, "--manifest")
+        g = grouped_manifest(load_manifest(args.manifest), load_groups(args.groups or None), args.out)
+        print(f"wrote {g.path}: {len(g.frames)} frames, classes = {len(g.classes)} groups, ignore id {g.ignore_ids[0]}")
+        return 0
+    if not args.root:
+        raise fail(f"'import {args.kind}' needs --root DIR", None, None, "--root")
     tests = tuple(s for s in args.test_sequences.split(",") if s)
     common = dict(split=args.split, split_column=args.split_column, test_sequences=tests)
     if args.kind == "rugd":

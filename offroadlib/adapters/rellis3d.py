@@ -157,7 +157,7 @@ def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Pat
             seq_dir = img.parent.parent if img.parent.name == "pylon_camera_node" else img.parent
             seq = seq_dir.name
             fid = f"{seq}_{num}"
-            calib_dirs = [seq_dir, root, root / "calibration" / seq]
+            calib_dirs = [seq_dir, seq_dir.parent, root, root / "calibration" / seq]
             ci = _first([d / "camera_info.txt" for d in calib_dirs])
             tf = _first([d / "transforms.yaml" for d in calib_dirs])
             if ci is None:

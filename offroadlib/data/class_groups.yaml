@@ -2,6 +2,7 @@
 # be scored against six groups. Names are matched case-insensitively after normalisation
 # (runs of non-alphanumerics -> '_': 'Rock-Bed' == 'rock_bed'); a dataset class named
 # 'a/b' (RUGD 'container/generic-object') matches when its full name or any '/'-part is listed.
+# The synthetic world (offroadlib.synth) classes are listed too (stones count as obstacles).
 # Override with your own file of the same form (python -m offroadlib import ... --groups FILE).
 version: 1
 ignore_id: 255            # grouped masks: id of ignored pixels (manifest ignore_ids)
@@ -14,7 +15,7 @@ groups:
   - id: 1
     name: loose_ground
     color: [140, 90, 40]
-    classes: [dirt, sand, gravel, mulch, mud, rubble, dirt_road, gravel_road, soil, ground]
+    classes: [dirt, sand, gravel, mulch, mud, rubble, dirt_road, gravel_road, soil, ground, hard_earth, soft_earth]
   - id: 2
     name: grass
     color: [0, 160, 0]
@@ -26,7 +27,7 @@ groups:
   - id: 4
     name: obstacle
     color: [200, 30, 30]
-    classes: [rock, rock_bed, log, pole, fence, building, vehicle, object, container, generic_object,
+    classes: [rock, rock_bed, stones, log, pole, fence, building, vehicle, object, container, generic_object,
               bicycle, person, sign, picnic_table, barrier]
   - id: 5
     name: water
