@@ -69,3 +69,14 @@ def test_out_never_replaces_a_folder_it_did_not_write(tmp_path: Path):
     m = import_folder(tmp_path / "data", tmp_path / "odir")
     m = import_folder(tmp_path / "data", tmp_path / "odir")
     assert m.path == tmp_path / "odir" / "manifest.yaml"
+
+
+def test_hard_link_or_copy(tmp_path: Path):
+    import os
+
+    _imgs(tmp_path / "data", ["a.png"])
+    m = import_folder(tmp_path / "data", tmp_path / "l.yaml")
+    linked = os.stat(m.resolve(m.frames[0].image)).st_ino == os.stat(tmp_path / "data" / "a.png").st_ino
+    m = import_folder(tmp_path / "data", tmp_path / "c.yaml", link=False)
+    assert os.stat(m.resolve(m.frames[0].image)).st_ino != os.stat(tmp_path / "data" / "a.png").st_ino
+    assert linked or os.stat(tmp_path).st_dev != os.stat(tmp_path / "data").st_dev

@@ -67,15 +67,23 @@ def output_layout(out: str | Path) -> OutputLayout:
     return OutputLayout(out / "manifest.yaml", out)
 
 
-def place_file(src: Path, dest: Path) -> Path:
-    """Hard-link ``src`` to ``dest`` when possible (same file system, allowed), else copy it."""
+def place_file(src: Path, dest: Path, link: bool = True) -> Path:
+    """Hard-link ``src`` to ``dest`` when ``link`` and possible (same file system), else copy it.
+
+    A hard link shares the bytes with the dataset: offroadlib only ever replaces files (atomic
+    writes), which breaks the link, but a tool writing into the file in place would change the
+    dataset too; pass ``link=False`` (CLI ``--copy``) to copy.
+    """
     dest.parent.mkdir(parents=True, exist_ok=True)
     if not src.is_file():
         raise fail("file not found", src)
-    try:
-        os.link(src, dest)
-    except OSError:
-        shutil.copyfile(src, dest)
+    if link:
+        try:
+            os.link(src, dest)
+            return dest
+        except OSError:
+            pass
+    shutil.copyfile(src, dest)
     return dest
 
 

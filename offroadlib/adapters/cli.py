@@ -28,6 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-sequences", default="", help="comma-separated sequences held out as test (others train)")
     p.add_argument("--groups", nargs="?", const="", default=None, metavar="TABLE",
                    help="also write <out>_groups.yaml with masks mapped to groups (shipped table unless TABLE)")
+    p.add_argument("--copy", action="store_true", help="copy images instead of hard-linking them (when on one file system)")
     p.add_argument("--keep-no-return", action="store_true", help="rellis3d: keep all-zero (no return) LiDAR points")
     p.add_argument("--distortion", default="rellis",
                    help="rellis3d: 'rellis' (the dataset's published plumb-bob k1 k2 p1 p2 k3), 'none', or 5 comma-separated values")
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.root:
         raise fail(f"'import {args.kind}' needs --root DIR", None, None, "--root")
     tests = tuple(s for s in args.test_sequences.split(",") if s)
-    common = dict(split=args.split, split_column=args.split_column, test_sequences=tests)
+    common = dict(split=args.split, split_column=args.split_column, test_sequences=tests, link=not args.copy)
     if args.kind == "rugd":
         from .rugd import import_rugd
 

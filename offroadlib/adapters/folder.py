@@ -35,7 +35,8 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path] = None,
                   split: Optional[str | Path] = None, split_column: Optional[str] = None,
-                  test_sequences: tuple[str, ...] = (), dataset: str = "folder", pattern: str = "**/*") -> Manifest:
+                  test_sequences: tuple[str, ...] = (), dataset: str = "folder", pattern: str = "**/*",
+                  link: bool = True) -> Manifest:
     """Turn a folder of images into a manifest.
 
     Args:
@@ -43,6 +44,7 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
         out: manifest path (``.yaml``) or output folder.
         masks: optional folder of id masks, matched to images by file stem.
         pattern: glob below ``root`` selecting the images (e.g. ``"*/image_left_color/*.png"``).
+        link: hard-link images into the output when possible (False: copy).
     Returns:
         The written manifest (validated).
     Raises:
@@ -80,14 +82,14 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
             rel = p.relative_to(root)
             fid = "__".join(rel.with_suffix("").parts)
             seq = "/".join(rel.parts[:-1]) or None
-            place_file(p, stage / "images" / f"{fid}{p.suffix.lower()}")
+            place_file(p, stage / "images" / f"{fid}{p.suffix.lower()}", link=link)
             f = Frame(id=fid, image=lay.rel(lay.data / "images" / f"{fid}{p.suffix.lower()}"), sequence=seq)
             if p.stem in mask_of:
                 mp = mask_of[p.stem]
                 m = np.asarray(skio.imread(mp))
                 if m.ndim != 2 or m.shape != (h, w):
                     raise fail(f"mask has shape {m.shape}, expected ({h}, {w}) class ids", mp)
-                place_file(mp, stage / "masks" / f"{fid}.png")
+                place_file(mp, stage / "masks" / f"{fid}.png", link=link)
                 f.mask = lay.rel(lay.data / "masks" / f"{fid}.png")
             frames.append(f)
         apply_split(frames, read_split_file(split, split_column) if split else None, test_sequences,

@@ -78,9 +78,10 @@ def _seq_dirs(root: Path) -> list[tuple[Path, Optional[str]]]:
 
 
 def import_orfd(root: str | Path, out: str | Path, split: Optional[str | Path] = None,
-                split_column: Optional[str] = None, test_sequences: tuple[str, ...] = ()) -> Manifest:
+                split_column: Optional[str] = None, test_sequences: tuple[str, ...] = (), link: bool = True) -> Manifest:
     """Convert ORFD sequences under ``root`` into a manifest with depth and calibration.
 
+        link: hard-link images into the output when possible (False: copy).
     Returns:
         The written manifest (validated): K, camera_from_vehicle, lidar_from_vehicle; frames with
         image, depth (scale 256), timestamp (s), sequence, split (from training/testing folders,
@@ -115,8 +116,8 @@ def import_orfd(root: str | Path, out: str | Path, split: Optional[str | Path] =
             if (dw, dh) != (w, h):
                 raise fail(f"depth is {dw}x{dh}, images are {w}x{h}", dpath)
             # files keep their published names (annotation tools refer to them), one folder per sequence
-            place_file(img, stage / "images" / seq.name / img.name)
-            place_file(dpath, stage / "depth" / seq.name / dpath.name)
+            place_file(img, stage / "images" / seq.name / img.name, link=link)
+            place_file(dpath, stage / "depth" / seq.name / dpath.name, link=link)
             f = Frame(id=fid, image=lay.rel(lay.data / "images" / seq.name / img.name), sequence=seq.name, split=sp,
                       depth=Depth(path=lay.rel(lay.data / "depth" / seq.name / dpath.name), scale=DEPTH_SCALE))
             try:
@@ -125,7 +126,7 @@ def import_orfd(root: str | Path, out: str | Path, split: Optional[str | Path] =
                 pass
             lid = seq / "lidar_data" / f"{ts}.bin"
             if lid.is_file():
-                place_file(lid, stage / "lidar" / f"{fid}.bin")
+                place_file(lid, stage / "lidar" / f"{fid}.bin", link=link)
                 f.lidar = lay.rel(lay.data / "lidar" / f"{fid}.bin")
             frames.append(f)
         apply_split(frames, read_split_file(split, split_column) if split else None, test_sequences,

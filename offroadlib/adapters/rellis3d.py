@@ -118,7 +118,8 @@ def _sibling(img: Path, folder: str, name: str) -> list[Path]:
 
 def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Path] = None,
                     split_column: Optional[str] = None, test_sequences: tuple[str, ...] = (),
-                    keep_no_return: bool = False, distortion: str | list[float] | None = "rellis") -> Manifest:
+                    keep_no_return: bool = False, distortion: str | list[float] | None = "rellis",
+                    link: bool = True) -> Manifest:
     """Convert RELLIS-3D frames under ``root`` into a manifest (see the module doc for frames).
 
     Args:
@@ -126,6 +127,7 @@ def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Pat
         out: manifest path (``.yaml``) or output folder.
         keep_no_return: keep all-zero LiDAR points (default: dropped, with their labels).
         distortion: ``"rellis"`` (published coefficients), ``"none"``/None, or 5 values / ``"k1,k2,p1,p2,k3"``.
+        link: hard-link images into the output when possible (False: copy).
     Returns:
         The written manifest (reloaded, validated): K, distortion, camera_from_vehicle,
         lidar_from_vehicle, the RELLIS ontology, ignore_ids void + sky; frames with image, mask,
@@ -169,7 +171,7 @@ def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Pat
             # images keep their published names (annotation tools refer to them), one folder per sequence
             f = Frame(id=fid, image=lay.rel(lay.data / "images" / seq / img.name), sequence=seq,
                       timestamp=float(sec) + float(ms) / 1000.0)
-            place_file(img, stage / "images" / seq / img.name)
+            place_file(img, stage / "images" / seq / img.name, link=link)
             mpath = _first(_sibling(img, "pylon_camera_node_label_id", img.stem + ".png"))
             if mpath is not None:
                 mask = np.asarray(skio.imread(mpath))
@@ -178,7 +180,7 @@ def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Pat
                 bad = np.unique(mask[~known[mask]])
                 if bad.size:
                     raise fail(f"mask ids {bad.tolist()} are not in the RELLIS-3D ontology", mpath)
-                place_file(mpath, stage / "masks" / f"{fid}.png")
+                place_file(mpath, stage / "masks" / f"{fid}.png", link=link)
                 f.mask = lay.rel(lay.data / "masks" / f"{fid}.png")
             scan = _first(_sibling(img, "os1_cloud_node_kitti_bin", f"{num}.bin"))
             if scan is not None:

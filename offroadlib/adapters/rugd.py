@@ -72,6 +72,7 @@ def colors_to_ids(rgb: np.ndarray, classes: list[ClassInfo]) -> tuple[np.ndarray
     Args:
         rgb: colour mask ``(H, W, 3)`` uint8.
         classes: the class table (colour per id).
+        link: hard-link images into the output when possible (False: copy).
     Returns:
         ``ids`` ``(H, W)`` int32 (``-1`` where the colour is unknown) and ``{(r, g, b): pixel count}``
         of the unknown colours.
@@ -105,7 +106,7 @@ def _find(folder: Path) -> dict[str, Path]:
 
 def import_rugd(root: str | Path, out: str | Path, split: Optional[str | Path] = None,
                 split_column: Optional[str] = None, test_sequences: tuple[str, ...] = (),
-                colormap: Optional[str | Path] = None) -> Manifest:
+                colormap: Optional[str | Path] = None, link: bool = True) -> Manifest:
     """Convert a RUGD folder (``images/``, ``annotations/``, colormap) into a manifest.
 
     Args:
@@ -138,7 +139,7 @@ def import_rugd(root: str | Path, out: str | Path, split: Optional[str | Path] =
     with staged_output(lay) as stage:
         for stem, img in images.items():
             f = Frame(id=stem, image=lay.rel(lay.data / "images" / img.name), sequence=sequence_of(stem))
-            place_file(img, stage / "images" / img.name)
+            place_file(img, stage / "images" / img.name, link=link)
             if stem in masks:
                 rgb = np.asarray(skio.imread(masks[stem]))[..., :3]
                 if rgb.shape[:2] != (h, w):
