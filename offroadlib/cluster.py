@@ -25,6 +25,7 @@ from .io import write_npz
 __all__ = ["fit_centres", "assign", "normalize_rows", "save_centres", "load_centres"]
 
 _EPS = 1e-12
+SINGLE_THREAD_MAX = 20_000_000  # feature values up to which K-means runs single-threaded
 
 
 def normalize_rows(x: np.ndarray) -> np.ndarray:
@@ -77,7 +78,12 @@ def fit_centres(features: np.ndarray, k: int = 6, seed: int = 0, n_init: int = 1
     if k > n_distinct:
         raise fail(f"k = {k} clusters but only {n_distinct} distinct anchor features "
                    f"({x.shape[0]} anchors): annotate more anchors or lower k")
-    km = KMeans(n_clusters=int(k), n_init=int(n_init), random_state=int(seed)).fit(x)
+    # Anchor sets are small (thousands of rows): one thread avoids OpenMP/BLAS barrier stalls that
+    # made this fit 20x slower on a loaded 2-core machine (7.4 s vs 0.33 s for 1500 x 128, K = 6).
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1 if x.size <= SINGLE_THREAD_MAX else None):
+        km = KMeans(n_clusters=int(k), n_init=int(n_init), random_state=int(seed)).fit(x)
     centres = np.asarray(km.cluster_centers_, dtype=np.float32)
     counts = np.bincount(km.labels_, minlength=k)
     norms = np.linalg.norm(centres, axis=1)
