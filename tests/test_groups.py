@@ -141,3 +141,9 @@ def test_import_grouped_command(tmp_path: Path, capsys):
                  "--groups", str(t)]) == 0
     g = load_manifest(tmp_path / "g.yaml")
     assert g.load_mask(g.frames[0])[0].tolist() == [255, 0, 0, 1, 1] and [c.name for c in g.classes] == ["go", "stop"]
+
+
+def test_grouping_a_grouped_table_is_the_identity():
+    t = load_groups()
+    gm = t.map_for(t.group_classes())
+    assert dict(gm) == {g.id: g.id for g in t.groups}

@@ -93,8 +93,11 @@ class GroupTable(BaseModel):
     source: Optional[str] = Field(default=None, exclude=True)
 
     def lookup(self) -> dict[str, int]:
-        """``{normalised class name: group id}``, ignored names map to ``ignore_id``."""
+        """``{normalised class name: group id}``, ignored names map to ``ignore_id``; a group's own
+        name maps to itself (so an already grouped manifest groups to itself)."""
         out: dict[str, int] = {normalise_name(n): self.ignore_id for n in self.ignore}
+        for g in self.groups:
+            out[normalise_name(g.name)] = g.id
         for g in self.groups:
             for n in g.classes:
                 out[normalise_name(n)] = g.id
