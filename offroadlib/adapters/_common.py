@@ -25,7 +25,7 @@ from ..errors import fail
 from ..manifest import Frame, Manifest, load_manifest, save_manifest
 
 __all__ = ["OutputLayout", "output_layout", "place_file", "staged_output", "read_split_file",
-           "apply_split", "write_manifest"]
+           "apply_split", "write_manifest", "check_one_size", "image_size", "rigid", "quat_to_matrix", "MARKER"]
 
 MARKER = ".offroadlib-import"
 SPLIT_VALUES = {"train": "train", "dev": "train", "test": "test", "val": "test", "holdout": "test",
