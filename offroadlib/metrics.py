@@ -148,7 +148,8 @@ def hungarian_from_confusion(conf: np.ndarray, class_ids: Optional[Sequence[int]
     Returns:
         dict ``accuracy`` (matched pixels / counted pixels), ``miou`` (mean IoU over classes with
         ground-truth pixels), ``per_class_iou`` {class id: IoU} for those classes, ``mapping``
-        {cluster: class} for matched clusters, ``n_pixels``. NaN scores when nothing is counted.
+        {cluster: class} for clusters matched to a class present in the ground truth (a cluster
+        left to an absent class is unmatched), ``n_pixels``. NaN scores when nothing is counted.
 
     Examples:
         >>> r = hungarian_from_confusion(np.array([[0, 10], [8, 2]]))
@@ -176,7 +177,7 @@ def hungarian_from_confusion(conf: np.ndarray, class_ids: Optional[Sequence[int]
     return {"accuracy": float(matched.sum() / n) if n else float("nan"),
             "miou": float(iou[present].mean()) if present.any() else float("nan"),
             "per_class_iou": per_class,
-            "mapping": {int(r): ids[c] for r, c in zip(rows, cols) if conf[r].sum() > 0 or gt_count[c] > 0},
+            "mapping": {int(r): ids[c] for r, c in zip(rows, cols) if gt_count[c] > 0},
             "n_pixels": n}
 
 
