@@ -103,3 +103,10 @@ def test_hungarian_scores_one_matching_over_all_frames():
     assert perfect["accuracy"] == 1.0 and perfect["miou"] == 1.0 and perfect["mapping"] == {0: 4, 2: 9}
     nothing = hungarian_scores(np.full((2, 2), -1), np.zeros((2, 2), int))
     assert np.isnan(nothing["accuracy"])
+
+
+def test_hungarian_cluster_left_to_absent_class_is_unmatched():
+    r = hungarian_from_confusion(np.array([[5, 0, 0], [0, 5, 0], [3, 0, 0]]))  # class 2 never in gt
+    assert r["mapping"] == {0: 0, 1: 1}
+    assert r["accuracy"] == pytest.approx(10 / 13)
+    assert r["per_class_iou"] == pytest.approx({0: 5 / 8, 1: 1.0})
