@@ -55,8 +55,9 @@ def simulate_scan(world: World, world_from_lidar: np.ndarray, rng: np.random.Gen
     # dropouts; still water is a mirror: most beams on a puddle return nothing
     keep = rng.random(t.shape) >= np.where(world.puddle[r, c], water_dropout, dropout)
     t, d_l, d_w, p, r, c = t[keep], d_l[keep], d_w[keep], p[keep], r[keep], c[keep]
-    cls = world.classes[r, c].astype(np.int32)
-    cos_inc = np.abs((world.normals[r, c] * d_w).sum(1))
+    cls, nrm, _, _, _ = world.surface(p)
+    cls = cls.astype(np.int32)
+    cos_inc = np.abs((nrm * d_w).sum(1))
     inten = _REFL[cls] * (0.3 + 0.7 * cos_inc) * np.exp(-t / 200.0)
     inten = np.clip(inten + rng.normal(0, 0.02, inten.shape), 0, 1)
     tn = t + rng.normal(0, range_noise, t.shape)

@@ -23,7 +23,8 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float =
         dirs: ``(N, 3)`` unit ray directions in the world frame.
         t_min, t_max: range limits in metres.
         growth: step ratio (step = (growth - 1) * t).
-        refine: bisection iterations on the bracketing step.
+        refine: bisection iterations on the bracketing step (against the bilinear top surface,
+            so silhouettes and ground are smooth rather than stepped by grid cells).
         chunk: steps between compactions of the in-flight set.
 
     Returns:
@@ -34,20 +35,42 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float =
     n = dirs.shape[0]
     ts = t_min * growth ** np.arange(int(np.ceil(np.log(t_max / t_min) / np.log(growth))) + 1)
     ts = np.minimum(ts, t_max).astype(np.float32)
-    flat, ncol, nrow = _padded(world)
+    flat, flat_floor, flat_bottom, ncol, nrow = _padded(world)
     zmax = float(world.height.max())
     inv = np.float32(1.0 / world.res)
     ox = np.float32(world.origin[0]) - np.float32(world.res)   # one padding cell
     oy = np.float32(world.origin[1]) - np.float32(world.res)
 
-    def lookup(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def index(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         c = ((x - ox) * inv).astype(np.int32)
         r = ((y - oy) * inv).astype(np.int32)
         np.clip(c, 0, ncol - 1, out=c)
         np.clip(r, 0, nrow - 1, out=r)
         r *= ncol
         r += c
-        return flat[r]                                    # padding cells are -inf: never hit
+        return r
+
+    def bilinear_top(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        fx = (x - ox) * inv - 0.5
+        fy = (y - oy) * inv - 0.5
+        c = np.clip(np.floor(fx), 0, ncol - 2).astype(np.int32)
+        r = np.clip(np.floor(fy), 0, nrow - 2).astype(np.int32)
+        ax, ay = np.clip(fx - c, 0, 1), np.clip(fy - r, 0, 1)
+        i = r * ncol + c
+        with np.errstate(invalid="ignore"):
+            h = (flat[i] * (1 - ax) + flat[i + 1] * ax) * (1 - ay) + (flat[i + ncol] * (1 - ax) + flat[i + ncol + 1] * ax) * ay
+        return np.where(np.isnan(h), -np.inf, h)
+
+    def solid(x: np.ndarray, y: np.ndarray, z: np.ndarray, smooth: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Inside-a-column flags and top heights (padding cells are -inf: never hit). ``smooth``: bilinear top."""
+        idx = index(x, y)
+        h = bilinear_top(x, y) if smooth else flat[idx]
+        inside = z <= h
+        k = np.nonzero(inside)                           # few samples: check the gap under crowns only there
+        if k[0].size:
+            zi, ii = z[k], idx[k]
+            inside[k] = (zi >= flat_bottom[ii]) | (zi <= flat_floor[ii])
+        return inside, h
 
     out = np.full(n, np.inf, np.float32)
     alive = np.arange(n)
@@ -59,8 +82,7 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float =
         block = ts[i:i + chunk, None]
         dd = dirs[alive]
         # (S, M) sample points of the in-flight rays
-        h = lookup(o[0] + block * dd[None, :, 0], o[1] + block * dd[None, :, 1])
-        below = (o[2] + block * dd[None, :, 2]) <= h
+        below, h = solid(o[0] + block * dd[None, :, 0], o[1] + block * dd[None, :, 1], o[2] + block * dd[None, :, 2])
         hit = below.any(0)
         if hit.any():
             idx = alive[hit]
@@ -77,18 +99,18 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float =
         a, b, dd = lo[idx], hi[idx], dirs[idx]
         for _ in range(refine):
             m = 0.5 * (a + b)
-            below = (o[2] + m * dd[:, 2]) <= lookup(o[0] + m * dd[:, 0], o[1] + m * dd[:, 1])
+            below = solid(o[0] + m * dd[:, 0], o[1] + m * dd[:, 1], o[2] + m * dd[:, 2], smooth=True)[0]
             b = np.where(below, m, b)
             a = np.where(below, a, m)
         out[idx] = b
     return out
 
 
-def _padded(world: World) -> tuple[np.ndarray, int, int]:
-    """The height grid with a one-cell border of -inf, flattened (cached on the world)."""
+def _padded(world: World) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """Top, floor and bottom grids with a one-cell border of -inf, flattened (cached on the world)."""
     cache = getattr(world, "_padded_cache", None)
     if cache is None:
-        g = np.pad(world.height.astype(np.float32), 1, constant_values=-np.inf)
-        cache = (g.ravel(), g.shape[1], g.shape[0])
+        g = [np.pad(a.astype(np.float32), 1, constant_values=-np.inf) for a in (world.height, world.floor, world.bottom)]
+        cache = (g[0].ravel(), g[1].ravel(), g[2].ravel(), g[0].shape[1], g[0].shape[0])
         world._padded_cache = cache
     return cache

@@ -22,6 +22,8 @@ from .world import World
 __all__ = ["pixel_rays", "render_frame", "sun_direction", "world_from_sensor"]
 
 _NAMES = {v: k for k, v in CLASS_IDS.items()}
+_BARK = 1000
+_RAISED = np.array([CLASS_IDS["bush"], CLASS_IDS["tree"]])           # material id of tree trunks (their class stays 'tree')
 
 
 def pixel_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -46,7 +48,10 @@ def sun_direction(style: Style) -> np.ndarray:
 
 @lru_cache(maxsize=4)
 def _cloud_tile(seed: int) -> np.ndarray:
-    return fractal_noise((256, 256), np.random.default_rng([seed, 11]), cell=64, octaves=5)
+    from .textures import _seamless
+
+    tile = _seamless(fractal_noise((256, 256), np.random.default_rng([seed, 11]), cell=64, octaves=5))
+    return (tile - tile.mean()) / tile.std()
 
 
 def _sky(style: Style, d: np.ndarray, seed: int) -> np.ndarray:
@@ -63,23 +68,24 @@ def _sky(style: Style, d: np.ndarray, seed: int) -> np.ndarray:
 
 
 def _albedo(world: World, style: Style, cls: np.ndarray, p: np.ndarray, nrm: np.ndarray, t: np.ndarray,
-            fx: float, cos_inc: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Albedo ``(N, 3)`` at hit points ``p`` ``(N, 3)`` of classes ``cls`` ``(N,)``."""
+            fx: float, cos_inc: np.ndarray, on_floor: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Albedo ``(N, 3)`` at hit points ``p`` ``(N, 3)`` of classes ``cls`` ``(N,)`` (trunks get bark)."""
     bank = texture_bank(0)
     tone = world.tone[r, c]                                     # (N, 2) low / high frequency fields
     out = np.zeros((cls.size, 3), np.float32)
-    side = nrm[:, 2] < 0.55
+    side = (nrm[:, 2] < 0.55) & np.isin(cls, _RAISED)          # vegetation sides: texture on (x + y, z)
     above = p[:, 2] - world.ground[r, c]
-    for cid in np.unique(cls):
-        name = _NAMES[int(cid)]
-        sel = cls == cid
-        tex_name = name
+    mat = cls.astype(np.int16)
+    mat[(cls == CLASS_IDS["tree"]) & on_floor] = _BARK           # trunks
+    for m_id in np.unique(mat):
+        name = "bark" if m_id == _BARK else _NAMES[int(m_id)]
+        sel = mat == m_id
         a, b = (np.asarray(x, np.float32) for x in style.tints[name])
         texel = TEXEL[name]
         ps = p[sel]
         u = np.where(side[sel], ps[:, 0] + ps[:, 1], ps[:, 0]) / texel
         v = np.where(side[sel], -ps[:, 2], ps[:, 1]) / texel
-        tex = bank[tex_name]
+        tex = bank[name]
         foot = t[sel] / fx / np.maximum(cos_inc[sel], 0.15)
         level = np.clip(np.round(np.log2(np.maximum(foot / texel, 1e-6))), 0, len(tex.levels) - 1).astype(np.int64)
         detail = tex.sample(u, v, level)
@@ -87,8 +93,8 @@ def _albedo(world: World, style: Style, cls: np.ndarray, p: np.ndarray, nrm: np.
         base = a[None] * (1 - mix[:, None]) + b[None] * mix[:, None]
         k = style.contrast[name]
         val = base * np.clip(1 + k * detail + 0.08 * tone[sel, 1], 0.2, 2.5)[:, None]
-        if name in ("bush", "tree"):                            # darker deep inside, near the ground
-            val *= (0.55 + 0.45 * np.clip(above[sel] / (2.0 if name == "tree" else 1.0), 0, 1))[:, None]
+        if name == "bush":                                      # darker deep inside, near the ground
+            val *= (0.55 + 0.45 * np.clip(above[sel], 0, 1))[:, None]
         out[sel] = val
     return out
 
@@ -119,16 +125,14 @@ def render_frame(world: World, K: np.ndarray, world_from_camera: np.ndarray, wid
     img[~hit] = sky_col
     th = t[hit]
     p = o[None] + th[:, None] * d[hit]
-    r, c, _ = world.cell(p[:, 0], p[:, 1])
-    cls = world.classes[r, c]
+    cls, nrm, on_floor, r, c = world.surface(p)
     mask[hit] = cls
-    nrm = np.stack([world.height_at(p[:, 0], p[:, 1], grid=world.normals[..., k]) for k in range(3)], axis=1)
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-6)
     cos_inc = np.abs((nrm * d[hit]).sum(1))
-    alb = _albedo(world, style, cls, p, nrm, th, float(K[0, 0]), cos_inc, r, c)
+    alb = _albedo(world, style, cls, p, nrm, th, float(K[0, 0]), cos_inc, on_floor, r, c)
     sun = sun_direction(style)
     diff = np.clip(nrm @ sun, 0, 1)
-    light = style.ambient * (0.75 + 0.25 * nrm[:, 2:3]) + (1 - style.ambient) * diff[:, None] * np.asarray(
+    sunlit = np.where(on_floor, world.shade[r, c], 1.0) * diff
+    light = style.ambient * (0.75 + 0.25 * nrm[:, 2:3]) + (1 - style.ambient) * sunlit[:, None] * np.asarray(
         style.sun_rgb, np.float32)[None]
     col = alb * light * 1.9
     pud = world.puddle[r, c]

@@ -67,7 +67,7 @@ _CONTRAST = {"paved_road": 0.10, "hard_earth": 0.22, "soft_earth": 0.35, "grass"
 
 STYLES: dict[str, Style] = {
     "A": Style(
-        name="A", road_half_width=1.7, road_width_var=0.3, road_amplitude=4.0, road_wavelength=70.0, hills=1.2,
+        name="A", road_half_width=1.7, road_width_var=0.3, road_amplitude=3.0, road_wavelength=80.0, hills=1.2,
         sun_elevation=50.0, sun_azimuth=30.0, sun_rgb=(1.0, 0.97, 0.9), ambient=0.45,
         sky_horizon=(0.80, 0.85, 0.90), sky_zenith=(0.35, 0.55, 0.85), clouds=0.35, haze=140.0,
         exposure=1.0, noise_sigma=2.0, saturation=1.0,
@@ -75,8 +75,8 @@ STYLES: dict[str, Style] = {
             "paved_road": ((0.30, 0.30, 0.31), (0.36, 0.35, 0.34)),
             "hard_earth": ((0.48, 0.40, 0.30), (0.55, 0.47, 0.36)),
             "soft_earth": ((0.36, 0.26, 0.16), (0.42, 0.33, 0.20)),
-            "grass": ((0.22, 0.38, 0.12), (0.36, 0.42, 0.16)),
-            "bush": ((0.10, 0.24, 0.07), (0.16, 0.28, 0.08)),
+            "grass": ((0.20, 0.30, 0.10), (0.32, 0.34, 0.14)),
+            "bush": ((0.09, 0.19, 0.06), (0.14, 0.22, 0.07)),
             "tree": ((0.07, 0.18, 0.06), (0.12, 0.22, 0.07)),
             "bark": ((0.18, 0.14, 0.10), (0.24, 0.18, 0.12)),
             "stones": ((0.48, 0.47, 0.45), (0.40, 0.38, 0.34)),
@@ -103,9 +103,9 @@ STYLES: dict[str, Style] = {
         contrast=dict(_CONTRAST),
     ),
     "C": Style(
-        name="C", road_half_width=1.1, road_width_var=0.3, road_amplitude=5.0, road_wavelength=55.0, hills=0.8,
+        name="C", road_half_width=1.1, road_width_var=0.3, road_amplitude=4.0, road_wavelength=60.0, hills=0.8,
         sun_elevation=22.0, sun_azimuth=120.0, sun_rgb=(0.85, 0.88, 0.95), ambient=0.60,
-        sky_horizon=(0.72, 0.74, 0.76), sky_zenith=(0.55, 0.60, 0.68), clouds=0.8, haze=90.0,
+        sky_horizon=(0.72, 0.74, 0.76), sky_zenith=(0.55, 0.60, 0.68), clouds=0.8, haze=120.0,
         exposure=0.85, noise_sigma=3.5, saturation=0.8,
         tints={
             "paved_road": ((0.26, 0.26, 0.27), (0.30, 0.30, 0.30)),

@@ -29,18 +29,20 @@ def fractal_noise(shape: tuple[int, int], rng: np.random.Generator, cell: float,
         ((64, 80), dtype('float32'), True, True)
     """
     h, w = shape
-    out = np.zeros(shape, np.float32)
+    cell = max(float(cell), 1.0)
+    octaves = max(1, min(int(octaves), int(np.floor(np.log2(cell))) + 1))
+    fine = cell / 2 ** (octaves - 1)                     # cell of the finest octave (>= 1 pixel)
+    gh, gw = int(np.ceil(h / fine)) + 4, int(np.ceil(w / fine)) + 4
+    acc = np.zeros((gh, gw), np.float32)
     amp = 1.0
-    for _ in range(octaves):
-        c = max(float(cell), 1.0)
-        gh, gw = int(np.ceil(h / c)) + 3, int(np.ceil(w / c)) + 3
-        grid = rng.standard_normal((gh, gw)).astype(np.float32)
-        up = ndimage.zoom(grid, c, order=3, prefilter=False, grid_mode=False)
-        out += amp * up[:h, :w]
+    for k in range(octaves):                             # coarse octaves summed on the finest octave's grid
+        f = 2 ** (octaves - 1 - k)
+        grid = rng.standard_normal((int(np.ceil(gh / f)) + 3, int(np.ceil(gw / f)) + 3)).astype(np.float32)
+        up = ndimage.zoom(grid, f, order=3, prefilter=False, grid_mode=False) if f > 1 else grid
+        acc += amp * up[:gh, :gw]
         amp *= persistence
-        cell = cell / 2.0
-        if cell < 1.0:
-            break
+    out = ndimage.zoom(acc, fine, order=3, prefilter=False, grid_mode=False)[:h, :w] if fine > 1 else acc[:h, :w]
+    out = np.ascontiguousarray(out, dtype=np.float32)
     s = float(out.std())
     return (out - out.mean()) / (s if s > 0 else 1.0)
 

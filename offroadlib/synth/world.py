@@ -25,7 +25,7 @@ PROFILES: dict[str, tuple[float, float, float]] = {
     "paved_road": (0.00, 0.003, 1.0),
     "hard_earth": (0.01, 0.020, 1.0),
     "soft_earth": (0.04, 0.045, 1.0),
-    "grass": (0.10, 0.050, 0.7),
+    "grass": (0.10, 0.050, 1.5),
     "stones": (0.08, 0.070, 1.5),
     "mud": (-0.04, 0.030, 2.0),
 }
@@ -33,17 +33,29 @@ PROFILES: dict[str, tuple[float, float, float]] = {
 
 @dataclass
 class World:
-    """A rasterised world. Grids are ``(R, Cn)``: ``height`` (m, top surface), ``ground`` (m, bare
-    terrain under vegetation), ``classes`` uint8 ids, ``tone`` (R, Cn, 2) float32 low-frequency colour
-    mixing fields, ``normals`` (R, Cn, 3) float32 unit surface normals, ``puddle`` bool."""
+    """A rasterised two-layer world. Grids are ``(R, Cn)`` float32 metres unless said otherwise.
+
+    A column is solid where ``z <= floor`` or ``bottom <= z <= height``: everywhere but under tree crowns
+    ``bottom == floor``, so the column is solid up to ``height``; a crown floats from ``bottom`` to ``height``
+    above the ground ``floor`` (its trunk cells are solid to the top).
+    ``ground``: bare terrain; ``classes`` uint8: the top-down class (the ground-truth map);
+    ``floor_classes`` uint8: the class of the floor under crowns; ``normals`` / ``floor_normals``
+    (R, Cn, 3): unit normals of the top and floor surfaces; ``tone`` (R, Cn, 2): colour mixing fields;
+    ``shade`` (R, Cn): 1 in sunlight, down to 0 in cast shadow; ``puddle`` bool: still water.
+    """
 
     origin: np.ndarray            # (2,) world x, y of the corner of cell (0, 0)
     res: float
     height: np.ndarray
+    floor: np.ndarray
+    bottom: np.ndarray
     ground: np.ndarray
     classes: np.ndarray
+    floor_classes: np.ndarray
     tone: np.ndarray
     normals: np.ndarray
+    floor_normals: np.ndarray
+    shade: np.ndarray
     puddle: np.ndarray
     centre_x: np.ndarray          # (L,) x samples of the road centreline
     centre_y: np.ndarray          # (L,) its y
@@ -59,6 +71,24 @@ class World:
         r = np.floor((y - self.origin[1]) / self.res).astype(np.int64)
         ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
         return np.clip(r, 0, self.shape[0] - 1), np.clip(c, 0, self.shape[1] - 1), ok
+
+    def surface(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What a ray hitting world points ``p`` ``(N, 3)`` sees: class ``(N,)`` uint8, unit normal ``(N, 3)``
+        (bilinear), on-floor flag ``(N,)``, cell row and column ``(N,)``."""
+        r, c, _ = self.cell(p[:, 0], p[:, 1])
+        on_floor = p[:, 2] <= self.floor[r, c] + 0.02
+        cls = np.where(on_floor, self.floor_classes[r, c], self.classes[r, c])
+        nrm = np.empty((p.shape[0], 3), np.float32)
+        for k in range(3):
+            a = self.height_at(p[:, 0], p[:, 1], grid=self.normals[..., k])
+            b = self.height_at(p[:, 0], p[:, 1], grid=self.floor_normals[..., k])
+            nrm[:, k] = np.where(on_floor, b, a)
+        under = ~on_floor & (p[:, 2] < 0.5 * (self.bottom[r, c] + self.height[r, c]))   # crown underside
+        nrm[under] = nrm[under] * np.array([1, 1, -1], np.float32)
+        bad = ~np.isfinite(nrm).all(1)
+        nrm[bad] = (0, 0, 1)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-6)
+        return cls, nrm, on_floor, r, c
 
     def height_at(self, x: np.ndarray, y: np.ndarray, bilinear: bool = True, grid: np.ndarray | None = None
                   ) -> np.ndarray:
@@ -147,7 +177,7 @@ def build_world(style: Style, seed: int, length: float, res: float = 0.1, half_w
     ph = rng.uniform(0, 2 * np.pi, 2)
     cx = np.linspace(x0, x1, 2000)
     cy = (style.road_amplitude * np.sin(2 * np.pi * cx / style.road_wavelength + ph[0])
-          + 0.4 * style.road_amplitude * np.sin(2 * np.pi * cx / (0.37 * style.road_wavelength) + ph[1]))
+          + 0.25 * style.road_amplitude * np.sin(2 * np.pi * cx / (0.45 * style.road_wavelength) + ph[1]))
     cy -= np.interp(0.0, cx, cy)  # the drive starts at y = 0
     yc = np.interp(xs, cx, cy)
     slope = np.gradient(yc, xs)
@@ -193,34 +223,82 @@ def build_world(style: Style, seed: int, length: float, res: float = 0.1, half_w
     bush_h = np.maximum(bush_h, 0.25)
     cls[bush] = C["bush"]
     top[bush] = ground[bush] + bush_h[bush]
+    floor = top.copy()
+    floor_cls = cls.copy()
+    bottom = top.copy()
 
-    # trees: discrete crowns at random positions inside the tree zone
+    # trees: a trunk and a crown floating over the floor, at random positions inside the tree zone
     area = float(tree_zone.sum()) * res * res
-    density = {"A": 0.04, "B": 0.01, "C": 0.10}[style.name]
+    density = {"A": 0.03, "B": 0.008, "C": 0.07}[style.name]
     k = rng.poisson(area * density)
     zr, zc = np.nonzero(tree_zone)
     if k and zr.size:
         pick = rng.choice(zr.size, size=min(k, zr.size), replace=False)
         seeds = np.zeros(shape, bool)
         seeds[zr[pick], zc[pick]] = True
-        radius = np.zeros(shape, np.float32)
-        theight = np.zeros(shape, np.float32)
-        radius[seeds] = rng.uniform(0.9, 2.4, seeds.sum())
-        theight[seeds] = rng.uniform(4.0, 10.0, seeds.sum())
+        m = int(seeds.sum())
+        par = np.zeros((4,) + shape, np.float32)               # crown radius, tree height, crown base, trunk r
+        par[:, seeds] = np.stack([rng.uniform(1.2, 3.0, m), rng.uniform(5.0, 11.0, m), rng.uniform(1.8, 3.2, m),
+                                  rng.uniform(0.12, 0.3, m)])
         dist, (ir, ic) = ndimage.distance_transform_edt(~seeds, return_indices=True)
         dist = dist * res
-        rad = radius[ir, ic]
-        tree = dist < rad
-        prof = np.sqrt(np.clip(1 - (dist / np.maximum(rad, 1e-3)) ** 4, 0, 1))
-        tree_h = theight[ir, ic] * (0.55 + 0.45 * prof) + 0.3 * fractal_noise(shape, rng, cell=4, octaves=2)
-        cls[tree] = C["tree"]
-        top[tree] = ground[tree] + tree_h[tree]
+        rad, th, base, trunk_r = par[:, ir, ic]
+        wob = fractal_noise(shape, rng, cell=6, octaves=3)
+        rad_eff = rad * (1 + 0.18 * wob)
+        crown = dist < rad_eff
+        trunk = dist < trunk_r
+        q = np.sqrt(np.clip(1 - (dist / np.maximum(rad_eff, 1e-3)) ** 2, 0, 1))
+        centre = base + 0.35 * (th - base)
+        c_top = ground + centre + 0.65 * (th - base) * q + 0.25 * wob
+        c_bot = ground + centre - 0.35 * (th - base) * q ** 0.7 + 0.2 * wob
+        c_bot = np.maximum(c_bot, ground + base * 0.8)
+        solid = crown & (c_top > c_bot + 0.05)
+        top[solid] = np.maximum(c_top[solid], floor[solid])
+        bottom[solid] = np.maximum(c_bot[solid], floor[solid])
+        trunk &= solid
+        bottom[trunk] = floor[trunk]
+        cls[solid] = C["tree"]
+        floor_cls[trunk] = C["tree"]
+    puddle &= cls != C["tree"]
 
-    gy, gx = np.gradient(top, res)
-    nrm = np.stack([-gx, -gy, np.ones_like(gx)], axis=-1)
-    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    normals = _normals(top, res)
+    floor_normals = _normals(floor, res)
+    shade = _cast_shadows(top, floor, res, style)
     tone = np.stack([fractal_noise(shape, rng, cell=40, octaves=4), fractal_noise(shape, rng, cell=6, octaves=3)],
                     axis=-1)
-    return World(origin=origin, res=res, height=top.astype(np.float32), ground=ground, classes=cls,
-                 tone=tone.astype(np.float32), normals=nrm.astype(np.float32), puddle=puddle,
-                 centre_x=cx, centre_y=cy, style=style)
+    f32 = np.float32
+    return World(origin=origin, res=res, height=top.astype(f32), floor=floor.astype(f32), bottom=bottom.astype(f32),
+                 ground=ground, classes=cls, floor_classes=floor_cls, tone=tone.astype(f32), normals=normals,
+                 floor_normals=floor_normals, shade=shade, puddle=puddle, centre_x=cx, centre_y=cy, style=style)
+
+
+def _normals(h: np.ndarray, res: float) -> np.ndarray:
+    """Unit normals ``(R, Cn, 3)`` float32 of a heightfield ``(R, Cn)``."""
+    gy, gx = np.gradient(h.astype(np.float32), res)
+    nrm = np.stack([-gx, -gy, np.ones_like(gx)], axis=-1)
+    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    return nrm.astype(np.float32)
+
+
+def _cast_shadows(top: np.ndarray, floor: np.ndarray, res: float, style: Style, reach: float = 25.0) -> np.ndarray:
+    """Sunlight factor ``(R, Cn)`` float32 of the floor: 0 where the top surface blocks the sun.
+
+    Marches every cell towards the sun at once (whole-grid shifts, growing strides), then softens the edge.
+    """
+    el, az = np.deg2rad(style.sun_elevation), np.deg2rad(style.sun_azimuth)
+    dx, dy, tan_el = np.cos(az), np.sin(az), np.tan(el)
+    R, Cn = top.shape
+    lit = np.ones(top.shape, bool)
+    dist = 0.3
+    while dist < reach:
+        sc, sr = int(round(dist * dx / res)), int(round(dist * dy / res))
+        ray_z = floor + 0.05 + dist * tan_el
+        # occluder height at (r + sr, c + sc) for every cell (r, c); outside the grid: no occluder
+        occ = np.full(top.shape, -np.inf, np.float32)
+        r0, r1 = max(0, -sr), min(R, R - sr)
+        c0, c1 = max(0, -sc), min(Cn, Cn - sc)
+        if r1 > r0 and c1 > c0:
+            occ[r0:r1, c0:c1] = top[r0 + sr:r1 + sr, c0 + sc:c1 + sc]
+        lit &= occ <= ray_z
+        dist *= 1.12
+    return ndimage.gaussian_filter(lit.astype(np.float32), 1.2)
