@@ -31,5 +31,7 @@ parameters:
   map_size_m: 60.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
   cross_steps: 120
+  cross_batch_size: 8
+  cross_seg_frames: 2        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data
   real_steps: 150
