@@ -10,6 +10,7 @@ Pixel scores: one confusion matrix over all evaluated frames, one Hungarian matc
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
@@ -156,6 +157,9 @@ def evaluate_segmentation(embed_fn: EmbedFn, manifest: Manifest, frames: Optiona
         frames = [f for f in manifest.frames if f.mask and f.split == "test"] or \
                  [f for f in manifest.frames if f.mask and f.split is None]
     frames = [manifest.frame(f) if isinstance(f, str) else f for f in frames]
+    no_mask = [f.id for f in frames if not f.mask]
+    if no_mask:
+        warnings.warn(f"{len(no_mask)} frame(s) without a mask not scored: {no_mask[:5]}", RuntimeWarning, stacklevel=2)
     frames = [f for f in frames if f.mask]
     if not frames:
         raise fail("no frame with a ground-truth mask to evaluate", manifest.path)
