@@ -13,15 +13,15 @@ from .world import World
 __all__ = ["cast_rays"]
 
 
-def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float = 0.3, t_max: float = 120.0,
-              growth: float = 1.04, refine: int = 6, chunk: int = 8) -> np.ndarray:
+def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float | np.ndarray = 0.3,
+              t_max: float = 120.0, growth: float = 1.04, refine: int = 6, chunk: int = 8) -> np.ndarray:
     """Distance to the first surface hit along each ray.
 
     Args:
         world: the heightfield.
         origin: ``(3,)`` world position of the sensor.
         dirs: ``(N, 3)`` unit ray directions in the world frame.
-        t_min, t_max: range limits in metres.
+        t_min, t_max: range limits in metres; ``t_min`` may be per ray ``(N,)`` (where marching starts).
         growth: step ratio (step = (growth - 1) * t).
         refine: bisection iterations on the bracketing step (against the bilinear top surface,
             so silhouettes and ground are smooth rather than stepped by grid cells).
@@ -33,8 +33,10 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float =
     dirs = np.asarray(dirs, np.float32)
     o = np.asarray(origin, np.float32)
     n = dirs.shape[0]
-    ts = t_min * growth ** np.arange(int(np.ceil(np.log(t_max / t_min) / np.log(growth))) + 1)
-    ts = np.minimum(ts, t_max).astype(np.float32)
+    start = np.broadcast_to(np.asarray(t_min, np.float32), (n,))
+    lo_t = float(start.min()) if n else 1.0
+    # per-ray samples t = start * gk[k]
+    gk = (growth ** np.arange(int(np.ceil(np.log(t_max / max(lo_t, 1e-3)) / np.log(growth))) + 1)).astype(np.float32)
     flat, flat_floor, flat_bottom, ncol, nrow = _padded(world)
     zmax = float(world.height.max())
     inv = np.float32(1.0 / world.res)
@@ -78,8 +80,9 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float =
     hi = np.zeros(n, np.float32)
     found = np.zeros(n, bool)
     i = 0
-    while i < len(ts) and alive.size:
-        block = ts[i:i + chunk, None]
+    while i < len(gk) and alive.size:
+        sa = start[alive]
+        block = np.minimum(gk[i:i + chunk, None] * sa[None, :], np.float32(t_max))    # (S, M)
         dd = dirs[alive]
         # (S, M) sample points of the in-flight rays
         below, h = solid(o[0] + block * dd[None, :, 0], o[1] + block * dd[None, :, 1], o[2] + block * dd[None, :, 2])
@@ -87,11 +90,12 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float =
         if hit.any():
             idx = alive[hit]
             gi = i + below[:, hit].argmax(0)
-            hi[idx] = ts[gi]
-            lo[idx] = np.where(gi > 0, ts[np.maximum(gi - 1, 0)], 0.0)
+            hi[idx] = np.minimum(gk[gi] * sa[hit], t_max)
+            lo[idx] = np.where(gi > 0, gk[np.maximum(gi - 1, 0)] * sa[hit], 0.0)
             found[idx] = True
-        zl = o[2] + block[-1, 0] * dd[:, 2]
+        zl = o[2] + block[-1] * dd[:, 2]
         gone = ((zl > zmax) & (dd[:, 2] >= 0)) | np.isneginf(h[-1])   # above every surface, or off the grid
+        gone |= block[-1] >= t_max
         alive = alive[~hit & ~gone]
         i += chunk
     idx = np.nonzero(found)[0]

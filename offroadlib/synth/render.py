@@ -99,6 +99,21 @@ def _albedo(world: World, style: Style, cls: np.ndarray, p: np.ndarray, nrm: np.
     return out
 
 
+def _cast_coarse_to_fine(world: World, o: np.ndarray, d: np.ndarray, width: int, height: int,
+                         t_min: float = 1.0, t_max: float = 120.0) -> np.ndarray:
+    """Ray distances ``(H * W,)``: every second pixel's ray marches from ``t_min``; every pixel then marches from
+    0.7 x the nearest hit among the 3 x 3 coarse rays around it (sky where all of them are sky)."""
+    grid = d.reshape(height, width, 3)
+    coarse = grid[::2, ::2].reshape(-1, 3)
+    tc = cast_rays(world, o, coarse, t_min=t_min, t_max=t_max, refine=0).reshape((height + 1) // 2, (width + 1) // 2)
+    near = ndimage.minimum_filter(tc, size=3, mode="nearest")
+    near = np.repeat(np.repeat(near, 2, 0), 2, 1)[:height, :width].ravel()
+    t = np.full(d.shape[0], np.inf, np.float32)
+    todo = np.isfinite(near)
+    t[todo] = cast_rays(world, o, d[todo], t_min=np.maximum(0.7 * near[todo], t_min), t_max=t_max, refine=5)
+    return t
+
+
 def render_frame(world: World, K: np.ndarray, world_from_camera: np.ndarray, width: int, height: int,
                  rng: np.random.Generator, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Render one frame.
@@ -117,7 +132,7 @@ def render_frame(world: World, K: np.ndarray, world_from_camera: np.ndarray, wid
     style = world.style
     d = pixel_rays(K, width, height) @ world_from_camera[:3, :3].T.astype(np.float32)
     o = world_from_camera[:3, 3].astype(np.float32)
-    t = cast_rays(world, o, d)
+    t = _cast_coarse_to_fine(world, o, d, width, height)
     hit = np.isfinite(t)
     img = np.zeros((d.shape[0], 3), np.float32)
     mask = np.full(d.shape[0], SKY_ID, np.uint8)

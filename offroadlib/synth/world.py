@@ -78,17 +78,28 @@ class World:
         r, c, _ = self.cell(p[:, 0], p[:, 1])
         on_floor = p[:, 2] <= self.floor[r, c] + 0.02
         cls = np.where(on_floor, self.floor_classes[r, c], self.classes[r, c])
-        nrm = np.empty((p.shape[0], 3), np.float32)
-        for k in range(3):
-            a = self.height_at(p[:, 0], p[:, 1], grid=self.normals[..., k])
-            b = self.height_at(p[:, 0], p[:, 1], grid=self.floor_normals[..., k])
-            nrm[:, k] = np.where(on_floor, b, a)
+        nrm = self._bilinear_vec(self.normals, p[:, 0], p[:, 1])
+        gap = on_floor & (self.classes[r, c] == C["tree"])          # floor under a crown: its own normals
+        if gap.any():
+            nrm[gap] = self._bilinear_vec(self.floor_normals, p[gap, 0], p[gap, 1])
         under = ~on_floor & (p[:, 2] < 0.5 * (self.bottom[r, c] + self.height[r, c]))   # crown underside
         nrm[under] = nrm[under] * np.array([1, 1, -1], np.float32)
         bad = ~np.isfinite(nrm).all(1)
         nrm[bad] = (0, 0, 1)
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-6)
         return cls, nrm, on_floor, r, c
+
+    def _bilinear_vec(self, g: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Bilinear lookup of a vector grid ``(R, Cn, K)`` at world points -> ``(N, K)`` (clamped at borders)."""
+        fx = (x - self.origin[0]) / self.res - 0.5
+        fy = (y - self.origin[1]) / self.res - 0.5
+        R, Cn = self.shape
+        c0 = np.clip(np.floor(fx), 0, Cn - 2).astype(np.int64)
+        r0 = np.clip(np.floor(fy), 0, R - 2).astype(np.int64)
+        ax = np.clip(fx - c0, 0, 1).astype(np.float32)[:, None]
+        ay = np.clip(fy - r0, 0, 1).astype(np.float32)[:, None]
+        return ((g[r0, c0] * (1 - ax) + g[r0, c0 + 1] * ax) * (1 - ay)
+                + (g[r0 + 1, c0] * (1 - ax) + g[r0 + 1, c0 + 1] * ax) * ay)
 
     def height_at(self, x: np.ndarray, y: np.ndarray, bilinear: bool = True, grid: np.ndarray | None = None
                   ) -> np.ndarray:
