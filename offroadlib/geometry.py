@@ -38,7 +38,7 @@ __all__ = [
     "quat_to_matrix", "matrix_to_quat", "make_transform", "pose_matrix", "invert_transform",
     "transform_points", "as_points", "CameraModel", "camera_model", "camera_from_vehicle_looking_forward",
     "distort_normalized", "undistort_normalized", "project_points", "pixel_rays",
-    "backproject_ground", "backproject_depth", "pixel_grid",
+    "backproject_ground", "backproject_depth", "pixel_grid", "register_point_clouds",
 ]
 
 
@@ -102,6 +102,12 @@ def invert_transform(t: Any) -> np.ndarray:
     return out
 
 
+def _affine(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``p @ a.T + b`` for points ``(N, d)``; einsum (i: output axis, j: input axis, n: point), which
+    on a loaded machine is many times faster than a BLAS call for so thin a product."""
+    return np.einsum("ij,nj->ni", a, p) + b
+
+
 def as_points(points: Any, name: str = "points") -> np.ndarray:
     """``points`` as an ``(N, 3+)`` float64 array, or ``ValueError`` saying what came."""
     p = np.asarray(points, dtype=np.float64)
@@ -115,7 +121,7 @@ def transform_points(a_from_b: Any, points_b: Any) -> np.ndarray:
     m = np.asarray(a_from_b, dtype=np.float64)
     check_shape(m, (4, 4), "transform")
     p = as_points(points_b)
-    return p[:, :3] @ m[:3, :3].T + m[:3, 3]
+    return _affine(m[:3, :3], m[:3, 3], p[:, :3])
 
 
 # --- camera model --------------------------------------------------------------------------------
@@ -242,7 +248,7 @@ def project_points(points_cam: Any, cam: CameraModel, min_depth: float = 1e-3
             # the undistorted radius of the image corners (plus 5 %) cannot be in the image.
             fold[front] = np.hypot(xy[:, 0], xy[:, 1]) > 1.05 * _corner_radius(cam)
         xy = distort_normalized(xy, cam.distortion)
-        uv[front] = xy @ cam.K[:2, :2].T + cam.K[:2, 2]
+        uv[front] = _affine(cam.K[:2, :2], cam.K[:2, 2], xy)
     with np.errstate(invalid="ignore"):
         inside = front & ~fold & (uv[:, 0] >= -0.5) & (uv[:, 0] < cam.width - 0.5) \
             & (uv[:, 1] >= -0.5) & (uv[:, 1] < cam.height - 0.5)
@@ -268,7 +274,7 @@ def pixel_rays(uv: Any, cam: CameraModel) -> np.ndarray:
     uv = np.asarray(uv, dtype=np.float64)
     check_shape(uv, ("N", 2), "uv")
     kinv = np.linalg.inv(cam.K)
-    xy = uv @ kinv[:2, :2].T + kinv[:2, 2]
+    xy = _affine(kinv[:2, :2], kinv[:2, 2], uv)
     xy = undistort_normalized(xy, cam.distortion)
     return np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
 
@@ -287,7 +293,7 @@ def backproject_ground(uv: Any, cam: CameraModel, ground_z: float = 0.0, max_ran
     """
     rays_c = pixel_rays(uv, cam)
     vfc = cam.vehicle_from_camera
-    d = rays_c @ vfc[:3, :3].T
+    d = _affine(vfc[:3, :3], np.zeros(3), rays_c)
     o = vfc[:3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (ground_z - o[2]) / d[:, 2]
@@ -327,3 +333,27 @@ def backproject_depth(depth: Any, cam: CameraModel, kind: str = "z", stride: int
     p_cam = rays * z[:, None]
     t = cam.vehicle_from_camera if target_from_camera is None else target_from_camera
     return transform_points(t, p_cam), uv.astype(np.int64)
+
+
+def register_point_clouds(source: Any, target: Any, voxel: float = 0.2, max_distance: float = 0.5,
+                          init: Optional[np.ndarray] = None, iterations: int = 50) -> tuple[np.ndarray, float]:
+    """Point-to-plane ICP (open3d): ``target_from_source`` ``(4, 4)`` aligning ``source (N, 3)`` to ``target (M, 3)``.
+
+    For frames without poses (e.g. ORFD), chaining ``register_point_clouds(frame_i, frame_{i-1})``
+    gives odometry. Both clouds are voxel-downsampled (``voxel`` m) and the target's normals estimated
+    over ``3 * voxel``. Returns the transform and the fitness (inlier fraction within ``max_distance``).
+    A scene that is only a plane leaves in-plane motion undetermined: check the fitness and the result.
+    """
+    import open3d as o3d
+
+    def cloud(p: Any) -> Any:
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(as_points(p)[:, :3]))
+        return pc.voxel_down_sample(voxel)
+
+    src, tgt = cloud(source), cloud(target)
+    tgt.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=30))
+    reg = o3d.pipelines.registration
+    res = reg.registration_icp(src, tgt, max_distance, np.eye(4) if init is None else np.asarray(init, float),
+                               reg.TransformationEstimationPointToPlane(),
+                               reg.ICPConvergenceCriteria(max_iteration=iterations))
+    return np.asarray(res.transformation).copy(), float(res.fitness)
