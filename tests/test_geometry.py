@@ -165,3 +165,20 @@ def test_camera_model_from_manifest_calibration():
     assert g.camera_model(cam) is cam
     with pytest.raises(ValueError, match="distortion"):
         g.CameraModel(K=cam.K, width=10, height=10, camera_from_vehicle=np.eye(4), distortion=[1, 2])
+
+
+def test_register_point_clouds_recovers_known_motion():
+    rng = np.random.default_rng(4)
+    # a structured scene: ground, two side walls and a box (planes in three directions)
+    ground = np.c_[rng.uniform(0, 20, 6000), rng.uniform(-6, 6, 6000), np.zeros(6000)]
+    walls = np.c_[rng.uniform(0, 20, 4000), np.repeat([-6.0, 6.0], 2000), rng.uniform(0, 3, 4000)]
+    box = np.c_[np.full(1500, 10.0), rng.uniform(-1, 1, 1500), rng.uniform(0, 2, 1500)]
+    box2 = np.c_[rng.uniform(10, 12, 1500), np.full(1500, 1.0), rng.uniform(0, 2, 1500)]
+    target = np.concatenate([ground, walls, box, box2])
+    yaw = np.deg2rad(2.0)
+    true = g.make_transform(g.quat_to_matrix([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]), [0.3, -0.1, 0.02])
+    source = g.transform_points(g.invert_transform(true), target)      # target = true @ source
+    est, fit = g.register_point_clouds(source, target, voxel=0.1, max_distance=0.5)
+    assert fit > 0.9
+    np.testing.assert_allclose(est[:3, 3], true[:3, 3], atol=0.02)
+    np.testing.assert_allclose(est[:3, :3], true[:3, :3], atol=2e-3)
