@@ -86,7 +86,9 @@ class LabelTransfer:
     Attributes:
         labels ``(N,)`` int64 (-1 unless labelled), similarity ``(N,)`` float32 (NaN unless labelled),
         uv ``(N, 2)`` float64 projections (NaN behind the camera), status ``(N,)`` int8 codes
-        (0 labelled, 1 invalid, 2 behind, 3 outside, 4 unsegmented), counts: dict of the bins.
+        (0 labelled, 1 invalid, 2 behind, 3 outside, 4 unsegmented), counts: dict of the bins;
+        points_world ``(M, 3)`` and labels_world ``(M,)``: the labelled points carried into the world
+        frame with their cluster ids (set by ``SemanticMap.add_frame_lidar``; None otherwise).
     """
 
     labels: np.ndarray
@@ -94,6 +96,8 @@ class LabelTransfer:
     uv: np.ndarray
     status: np.ndarray
     counts: dict = field(default_factory=dict)
+    points_world: Optional[np.ndarray] = None
+    labels_world: Optional[np.ndarray] = None
 
     @property
     def labelled(self) -> np.ndarray:

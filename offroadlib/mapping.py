@@ -146,8 +146,8 @@ class SemanticMap:
     def add_frame_lidar(self, seg: Any, points_lidar: Any, calibration: Any, world_from_vehicle: Any,
                         min_depth: float = 0.1) -> LabelTransfer:
         """Terrain-aware mode: LiDAR points ``(N, 3+)`` take the pixel labels and vote at their own world xy.
-        Returns the :class:`~offroadlib.lidar.LabelTransfer`, its ``counts`` extended with ``outside_grid``
-        and ``accumulated`` (``labelled = outside_grid + accumulated``)."""
+        Returns the :class:`~offroadlib.lidar.LabelTransfer` with ``points_world`` / ``labels_world`` set and
+        ``counts`` extended with ``outside_grid`` and ``accumulated`` (``labelled = outside_grid + accumulated``)."""
         cam = camera_model(calibration)
         tr = transfer_labels(points_lidar, seg, cam, min_depth=min_depth)
         lfv = np.eye(4) if cam.lidar_from_vehicle is None else cam.lidar_from_vehicle
@@ -155,6 +155,7 @@ class SemanticMap:
         pw = transform_points(np.asarray(world_from_vehicle) @ invert_transform(lfv), np.asarray(points_lidar)[m, :3])
         c = self.add_points(pw, tr.labels[m])
         tr.counts.update(outside_grid=c["outside_grid"], accumulated=c["accumulated"])
+        tr.points_world, tr.labels_world = pw, tr.labels[m]
         return tr
 
     def add_frame_depth(self, seg: Any, depth: Any, calibration: Any, world_from_vehicle: Any, kind: str = "z",

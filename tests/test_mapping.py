@@ -107,6 +107,10 @@ def _build(worlds, bumpy, mode, perm=None, max_range=20.0):
             k = tr.counts
             assert k["n_in"] == k["invalid"] + k["behind"] + k["outside"] + k["unsegmented"] + k["labelled"]
             assert k["labelled"] == k["outside_grid"] + k["accumulated"]
+            assert tr.points_world.shape == (k["labelled"], 3) and np.all(tr.labels_world >= 0)
+            # world points sit where the scan's points are: back to LiDAR frame they match the input
+            back = g.transform_points(cam.lidar_from_vehicle @ g.invert_transform(pose), tr.points_world)
+            np.testing.assert_allclose(back, scan[tr.labelled], atol=1e-9)
     return sm, gt
 
 
