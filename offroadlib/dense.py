@@ -1,0 +1,261 @@
+"""Fast dense segmentation (issue 7) and the fastest batched exact path, both giving a :class:`Segmentation`.
+
+Fast path (:func:`segment_fast`): the ROI plus a ``margin`` of context (reflected at the image
+border exactly as the teacher's windows are, about pixel edges) goes once through the
+fully-convolutional :class:`~offroadlib.dense_encoder.DenseStudent`; the embedding of every
+stride-3 window is read from the stride-8 map by bilinear interpolation at the window's centre,
+L2-normalised and labelled with the most similar K-means centre (argmax cosine), the same
+centres and the same window/block geometry as :func:`offroadlib.segment.segment_exact`. Its cost
+depends on the ROI's area only: ~2 GMAC for 640x180 + margin, against ~10,000 windows x 27 MMAC
+for the exact path.
+
+Design decision: the student is distilled from the exact early-fusion teacher
+(:mod:`offroadlib.distill`): its targets are the teacher's embeddings at random window centres,
+so the K-means centres fitted on the teacher's anchor embeddings stay valid for the student and
+the student is scored both against the teacher's labels (agreement) and the ground truth (mIoU).
+Early fusion cannot be made dense (the 6-channel first layer sees two differently resampled
+windows; nothing after it is shared), so the student's own fusion is late (see
+:mod:`offroadlib.dense_encoder`).
+
+Exact path (:class:`ExactEmbed`): the teacher over composed windows in large batches, under
+``torch.inference_mode``, channels-last, optionally bf16 autocast (AMX on this CPU, CUDA).
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Optional
+
+import numpy as np
+import torch
+
+from .checks import check_shape
+from .cluster import assign
+from .dense_encoder import MULTIPLE, DenseStudent, sample_map
+from .errors import fail
+from .patches import compose, to_image_tensor
+from .segment import Roi, Segmentation, resolve_roi, window_centers
+
+__all__ = ["reflect_index", "region_input", "dense_map", "DenseEmbed", "dense_embed_fn", "segment_fast",
+           "ExactEmbed", "exact_embed_fn", "frozen"]
+
+
+def reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
+    """Indices reflected about the edges of ``[0, n)`` (-1 -> 0, n -> n - 1; grid_sample's reflection).
+
+    Examples:
+        >>> reflect_index(np.arange(-3, 7), 4).tolist()
+        [2, 1, 0, 0, 1, 2, 3, 3, 2, 1]
+    """
+    j = np.mod(np.asarray(idx), 2 * n)
+    return np.where(j >= n, 2 * n - 1 - j, j)
+
+
+def region_input(image: torch.Tensor, box: tuple[int, int, int, int], margin: int
+                 ) -> tuple[torch.Tensor, tuple[int, int]]:
+    """The student's input for the pixel box ``(x0, y0, x1, y1)``: the box plus ``margin`` on every side
+    (reflected outside the image), padded up to multiples of 16 on the right and bottom.
+
+    Args:
+        image: ``(3, H, W)`` float.
+    Returns:
+        ``(1, 3, Hp, Wp)`` and the image coordinates ``(ox, oy)`` of its pixel (0, 0).
+    """
+    check_shape(image, (3, "H", "W"), "image")
+    x0, y0, x1, y1 = (int(v) for v in box)
+    h, w = image.shape[1:]
+    hp = -(-(y1 - y0 + 2 * margin) // MULTIPLE) * MULTIPLE
+    wp = -(-(x1 - x0 + 2 * margin) // MULTIPLE) * MULTIPLE
+    rows = torch.from_numpy(reflect_index(np.arange(y0 - margin, y0 - margin + hp), h)).to(image.device)
+    cols = torch.from_numpy(reflect_index(np.arange(x0 - margin, x0 - margin + wp), w)).to(image.device)
+    return image.index_select(1, rows).index_select(2, cols)[None], (x0 - margin, y0 - margin)
+
+
+def _image_key(image: np.ndarray) -> tuple:
+    """A cheap identity of an image array (object, buffer, shape, a strided sample of its pixels)."""
+    return (id(image), image.__array_interface__["data"][0], image.shape,
+            hash(np.ascontiguousarray(image[::23, ::19]).tobytes()))
+
+
+def _ctx(device: torch.device, bf16: bool):
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=bool(bf16))
+
+
+def frozen(module: torch.nn.Module, x: torch.Tensor, bf16: bool = False):
+    """An inference-only TorchScript copy of ``module`` for inputs shaped like ``x`` (traced, frozen:
+    BatchNorm folded into the convolutions and conv + ReLU fused by oneDNN), cached on the module per
+    input shape, device, dtype mode and weight version (a weight update retraces). Falls back to the
+    eager module when tracing fails."""
+    cache = module.__dict__.setdefault("_offroad_frozen", {})
+    version = tuple(p._version for p in module.parameters())
+    key = (tuple(x.shape), str(x.device), bool(bf16))
+    if cache.get("version") != version or len(cache) > 8:  # new weights (or many shapes): start afresh
+        cache.clear()
+        cache["version"] = version
+    if key not in cache:
+        try:
+            with warnings.catch_warnings(), torch.no_grad(), _ctx(x.device, bf16):
+                warnings.simplefilter("ignore")
+                cache[key] = torch.jit.freeze(torch.jit.trace(module.eval(), x, check_trace=False))
+        except Exception:  # noqa: BLE001  (any tracing failure: run eagerly, same numbers)
+            cache[key] = module
+    return cache[key]
+
+
+@torch.inference_mode()
+def dense_map(student: DenseStudent, image: np.ndarray | torch.Tensor, box: tuple[int, int, int, int],
+              bf16: bool = False, jit: bool = True) -> tuple[torch.Tensor, tuple[int, int], tuple[int, int]]:
+    """Run the student once over ``box`` (+ margin): ``(map (1, D, h, w), origin (ox, oy), in_hw (Hp, Wp))``.
+
+    ``jit``: run the :func:`frozen` TorchScript copy (same numbers to float rounding, ~2x faster on CPU).
+    """
+    dev = next(student.parameters()).device
+    img = to_image_tensor(image, dev)
+    x, origin = region_input(img, box, student.cfg.margin)
+    x = x.contiguous(memory_format=torch.channels_last)
+    student.eval()
+    net = frozen(student, x, bf16) if jit else student
+    with _ctx(dev, bf16):
+        fmap = net(x)
+    return fmap.float(), origin, (x.shape[2], x.shape[3])
+
+
+class DenseEmbed:
+    """:data:`~offroadlib.segment.EmbedFn` of a student: ``(image (H, W, 3), centers (N, 2)) -> (N, D)``.
+
+    The map is computed over the union of ``roi`` and the centres' bounding box, once per image:
+    later calls on the same image whose centres lie inside the computed region reuse it (so
+    ``segment_exact(dense_embed_fn(s), ...)`` runs the student once per frame, whatever its batch).
+    """
+
+    def __init__(self, student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True) -> None:
+        self.student, self.roi, self.bf16, self.jit = student, roi, bool(bf16), bool(jit)
+        self.fg_size = int(round(student.cfg.fg_size))
+        self._key = None
+        self._cache = None
+
+    def _region(self, image: np.ndarray, centers: np.ndarray) -> tuple:
+        h, w = image.shape[:2]
+        key = _image_key(image)
+        if len(centers):
+            lo, hi = np.floor(centers.min(0)).astype(int), np.ceil(centers.max(0)).astype(int) + 1
+        else:
+            lo, hi = np.array([0, 0]), np.array([1, 1])
+        if self._key == key:
+            bx = self._cache[3]
+            if lo[0] >= bx[0] and lo[1] >= bx[1] and hi[0] <= bx[2] and hi[1] <= bx[3]:
+                return self._cache
+        r = resolve_roi(h, w, self.roi)
+        box = (min(r[0], lo[0]), min(r[1], lo[1]), max(r[2], hi[0]), max(r[3], hi[1]))
+        fmap, origin, in_hw = dense_map(self.student, image, box, self.bf16, self.jit)
+        self._key, self._cache = key, (fmap, origin, in_hw, box)
+        return self._cache
+
+    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        image = np.asarray(image)
+        centers = np.asarray(centers, np.float32).reshape(-1, 2)
+        fmap, (ox, oy), in_hw, _ = self._region(image, centers)
+        uv = torch.from_numpy(centers - np.array([ox, oy], np.float32)).to(fmap.device)[None]
+        with torch.inference_mode():
+            return sample_map(fmap, uv, in_hw)[0].cpu().numpy().astype(np.float32, copy=False)
+
+
+def dense_embed_fn(student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True
+                   ) -> DenseEmbed:
+    """Wrap a student as an :data:`~offroadlib.segment.EmbedFn` (anchors, centres, ``evaluate_*``).
+
+    Examples:
+        >>> from offroadlib.dense_encoder import DenseConfig
+        >>> _ = torch.manual_seed(0)
+        >>> fn = dense_embed_fn(DenseStudent(DenseConfig(dim=8, widths=(8, 8, 8, 8), fg_size=8)))
+        >>> z = fn(np.zeros((40, 48, 3), np.uint8), np.array([[10.0, 30.0], [40.0, 22.0]]))
+        >>> z.shape, fn.fg_size, bool(np.allclose(np.linalg.norm(z, axis=1), 1, atol=1e-5))
+        ((2, 8), 8, True)
+    """
+    return DenseEmbed(student, roi, bf16, jit)
+
+
+def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
+                 stride: int = 3, window: Optional[int] = None, border: str = "clamp",
+                 bf16: bool = False, jit: bool = True) -> Segmentation:
+    """Segment one image with one student pass over the ROI (same windows and blocks as ``segment_exact``).
+
+    Args:
+        student: a trained :class:`~offroadlib.dense_encoder.DenseStudent` (any device).
+        image: ``(H, W, 3)`` uint8.
+        centres: ``(K, D)`` cluster centres (the teacher's, for a distilled student).
+        roi, stride, border: see :func:`offroadlib.segment.window_centers`.
+        window: window side for border clamping (default the student's ``fg_size``).
+        bf16: bf16 autocast of the student pass.
+        jit: use the frozen TorchScript copy (:func:`frozen`).
+    Returns:
+        :class:`~offroadlib.segment.Segmentation` (``n_windows`` = windows read from the map).
+    """
+    t0 = time.perf_counter()
+    image = np.asarray(image)
+    check_shape(image, ("H", "W", 3), "image")
+    centres = np.asarray(centres, np.float32)
+    check_shape(centres, ("K", student.dim), "centres")
+    h, w = image.shape[:2]
+    window = int(round(student.cfg.fg_size)) if window is None else int(window)
+    _, grid = window_centers(h, w, roi, stride, window, border)
+    m = grid.n_windows
+    if m == 0:
+        warnings.warn(f"no window of {window} px fits the ROI {grid.roi} of a {w}x{h} image: nothing segmented",
+                      RuntimeWarning, stacklevel=2)
+        lab, sim, mar = np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)
+    else:
+        fmap, (ox, oy), in_hw = dense_map(student, image, grid.roi, bf16, jit)
+        dev = fmap.device
+        gx = torch.as_tensor(grid.xs - ox, dtype=torch.float32, device=dev)
+        gy = torch.as_tensor(grid.ys - oy, dtype=torch.float32, device=dev)
+        uv = torch.stack(torch.broadcast_tensors(gx[None, :], gy[:, None]), dim=-1)[None]  # (1, gh, gw, 2)
+        with torch.inference_mode():
+            z = sample_map(fmap, uv, in_hw).reshape(-1, fmap.shape[1])  # (gh * gw, D), row-major
+            lab_t, sim_t, mar_t = assign(z, torch.as_tensor(centres, device=dev))
+        lab, sim, mar = lab_t.cpu().numpy(), sim_t.cpu().numpy(), mar_t.cpu().numpy()
+    return Segmentation(labels=grid.fill(lab, -1), similarity=grid.fill(sim, 0.0), margin=grid.fill(mar, 0.0),
+                        valid=grid.fill(np.ones(m, bool), False), roi=grid.roi, stride=grid.stride, n_windows=m,
+                        seconds=time.perf_counter() - t0)
+
+
+class ExactEmbed:
+    """The teacher as a fast :data:`~offroadlib.segment.EmbedFn`: composed windows in batches of ``batch``,
+    ``torch.inference_mode``, channels-last, optional bf16 autocast. Same embeddings as
+    :class:`offroadlib.evaluate.EncoderEmbed` (to float32 rounding; bf16 to ~1e-2)."""
+
+    def __init__(self, model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False,
+                 channels_last: bool = True, jit: bool = True) -> None:
+        if int(batch) < 1:
+            raise fail(f"batch must be >= 1, got {batch}")
+        self.model, self.cfg, self.batch, self.bf16 = model.eval(), cfg, int(batch), bool(bf16)
+        self.channels_last, self.jit = bool(channels_last), bool(jit)
+        if self.channels_last:
+            self.model = self.model.to(memory_format=torch.channels_last)
+        self.fg_size = int(round(cfg.fg_size))
+        self._key, self._img = None, None
+
+    @torch.inference_mode()
+    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        dev = next(self.model.parameters()).device
+        key = _image_key(np.asarray(image))
+        if self._key != key:  # one upload per image, not per batch
+            self._key, self._img = key, to_image_tensor(image, dev)[None]
+        c = torch.as_tensor(np.asarray(centers, np.float32).reshape(-1, 2), device=dev)
+        out = np.empty((c.shape[0], self.model.dim), np.float32)
+        for s in range(0, c.shape[0], self.batch):  # batches of windows
+            cc = c[s:s + self.batch]
+            x = compose(self._img, cc, torch.zeros(cc.shape[0], dtype=torch.long, device=dev), self.cfg.fg_size,
+                        self.cfg.bg_scale, self.cfg.input_size)
+            if self.channels_last:
+                x = x.contiguous(memory_format=torch.channels_last)
+            net = frozen(self.model, x, self.bf16) if self.jit else self.model
+            with _ctx(dev, self.bf16):
+                out[s:s + self.batch] = net(x).float().cpu().numpy()
+        return out
+
+
+def exact_embed_fn(model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False, jit: bool = True
+                   ) -> ExactEmbed:
+    """The teacher's fastest exact :data:`~offroadlib.segment.EmbedFn` (see :class:`ExactEmbed`)."""
+    return ExactEmbed(model, cfg, batch, bf16, jit=jit)
