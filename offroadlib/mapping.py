@@ -109,20 +109,33 @@ class SemanticMap:
             ValueError: shapes disagree or a label is ``>= n_labels`` / ``< -1``.
         """
         lab = np.asarray(labels)
-        flat, ok = self.grid.index(xy_world)
-        check_shape(lab, (flat.shape[0],), "labels")
+        xy = np.asarray(xy_world)
+        if xy.ndim != 2 or xy.shape[1] < 2:
+            raise ValueError(f"xy_world: expected shape (N, 2+), got {xy.shape}")
+        check_shape(lab, (xy.shape[0],), "labels")
+        if not np.issubdtype(lab.dtype, np.integer):
+            raise ValueError(f"labels must be integers, got dtype {lab.dtype}")
         if lab.size and (lab.max() >= self.n_labels or lab.min() < -1):
             raise ValueError(f"labels must be in -1..{self.n_labels - 1}, got {lab.min()}..{lab.max()}")
+        g = self.grid
+        ft = xy.dtype if xy.dtype in (np.float32, np.float64) else np.float64
+        with np.errstate(invalid="ignore"):   # NaN coordinates fail every comparison: outside
+            col = (xy[:, 0] - ft.type(g.origin[0])) * ft.type(1.0 / g.cell)
+            row = (xy[:, 1] - ft.type(g.origin[1])) * ft.type(1.0 / g.cell)
+            ok = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
+            # truncation equals floor here: negative values are already outside
+            key = (row.astype(np.intp) * g.width + col.astype(np.intp)) * self.n_labels + lab
         labelled = lab >= 0
         use = ok & labelled
-        key = flat[use] * self.n_labels + lab[use]
-        self.counts += np.bincount(key, minlength=self.counts.size).reshape(self.counts.shape)
+        size = self.counts.size
+        key[~use] = size                                        # one spill bin, dropped below
+        self.counts += np.bincount(key, minlength=size + 1)[:size].reshape(self.counts.shape)
         if self.keep_points:
             p = np.asarray(xy_world, dtype=np.float64)
             p = p if p.shape[1] >= 3 else np.c_[p, np.zeros(len(p))]
             self._points.append(p[use, :3])
             self._labels.append(lab[use].astype(np.int64))
-        n = int(flat.shape[0])
+        n = int(xy.shape[0])
         return {"n_in": n, "unlabelled": int((~labelled).sum()), "outside_grid": int((labelled & ~ok).sum()),
                 "accumulated": int(use.sum())}
 

@@ -163,6 +163,14 @@ def test_add_points_matches_slow_reference():
         if l_ >= 0 and 0 <= r < 8 and 0 <= c < 12:
             ref[r, c, l_] += 1
     np.testing.assert_array_equal(m.counts, ref)
+    m32 = SemanticMap(grid, 5)                                            # float32 input, NaN rows outside
+    xy32 = xy.astype(np.float32)
+    xy32[:10] = np.nan
+    c = m32.add_points(xy32, lab.astype(np.int32))
+    assert c["n_in"] == c["unlabelled"] + c["outside_grid"] + c["accumulated"] == 3000
+    assert m32.counts.sum() == c["accumulated"] and np.abs(m32.counts - ref).sum() <= 10 + 2
+    with pytest.raises(ValueError, match="integers"):
+        m32.add_points(xy[:2], np.array([0.0, 1.0]))
 
 
 # --- hand-made worlds ------------------------------------------------------------------------------
