@@ -38,7 +38,7 @@ __all__ = [
     "quat_to_matrix", "matrix_to_quat", "make_transform", "pose_matrix", "invert_transform",
     "transform_points", "as_points", "CameraModel", "camera_model", "camera_from_vehicle_looking_forward",
     "distort_normalized", "undistort_normalized", "project_points", "pixel_rays",
-    "backproject_ground", "backproject_depth", "pixel_grid", "register_point_clouds",
+    "backproject_ground", "backproject_depth", "pixel_grid", "register_point_clouds", "sensor_poses",
 ]
 
 
@@ -166,6 +166,20 @@ class CameraModel:
         if self.lidar_from_vehicle is None:
             raise ValueError("camera model has no lidar_from_vehicle")
         return self.camera_from_vehicle @ invert_transform(self.lidar_from_vehicle)
+
+
+def sensor_poses(calib: Any, world_from_vehicle: Any) -> dict[str, np.ndarray]:
+    """World poses ``(4, 4)`` of the vehicle, the camera and (when calibrated) the LiDAR for one frame.
+
+    Returns ``{"world_from_vehicle", "world_from_camera", "world_from_lidar"}`` (the last only with a
+    ``lidar_from_vehicle``); ``calib`` is a manifest ``Calibration`` or a :class:`CameraModel`.
+    """
+    cam = camera_model(calib)
+    wfv = check_rigid(world_from_vehicle, "world_from_vehicle")
+    out = {"world_from_vehicle": wfv, "world_from_camera": wfv @ cam.vehicle_from_camera}
+    if cam.lidar_from_vehicle is not None:
+        out["world_from_lidar"] = wfv @ invert_transform(cam.lidar_from_vehicle)
+    return out
 
 
 def camera_model(calib: Any) -> CameraModel:

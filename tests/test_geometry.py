@@ -182,3 +182,17 @@ def test_register_point_clouds_recovers_known_motion():
     assert fit > 0.9
     np.testing.assert_allclose(est[:3, 3], true[:3, 3], atol=0.02)
     np.testing.assert_allclose(est[:3, :3], true[:3, :3], atol=2e-3)
+
+
+def test_sensor_poses_chain():
+    cam = _cam()
+    cam.lidar_from_vehicle = g.make_transform(np.eye(3), [0.0, 0.0, -1.9])
+    wfv = g.pose_matrix([10.0, 5.0, 0.3], [np.cos(0.3), 0, 0, np.sin(0.3)])
+    p = g.sensor_poses(cam, wfv)
+    # the camera centre sits 0.5 m ahead, 1.6 m up in the vehicle frame; the LiDAR 1.9 m up
+    np.testing.assert_allclose(p["world_from_camera"][:3, 3], g.transform_points(wfv, [[0.5, 0, 1.6]])[0], atol=1e-12)
+    np.testing.assert_allclose(p["world_from_lidar"][:3, 3], g.transform_points(wfv, [[0, 0, 1.9]])[0], atol=1e-12)
+    pw = np.array([[20.0, 3.0, 0.0]])
+    via_cam = g.transform_points(p["world_from_camera"], g.transform_points(g.invert_transform(p["world_from_camera"]), pw))
+    np.testing.assert_allclose(via_cam, pw, atol=1e-12)
+    assert "world_from_lidar" not in g.sensor_poses(_cam(), wfv)
