@@ -235,13 +235,14 @@ def _lookup(table: Any, i: int, default: Any) -> Any:
 
 
 def plot_height_boxes(stats: Mapping[int, Any], colors: Any, names: Any, ax: Any = None, key: str = "cell_mean",
-                      title: Optional[str] = None, ylabel: Optional[str] = None) -> Any:
+                      title: Optional[str] = None, ylabel: Optional[str] = None, log: bool = False) -> Any:
     """Box plots of one statistic per label, boxes filled in the label colours (paper Fig. 9).
 
     Args:
         stats: ``{id: dict from height_stats}`` or ``{id: (n,) array}``; key: ``"height"``,
             ``"cell_mean"`` or ``"cell_var"``; colors: ``(L, 3)`` uint8/float palette or ``{id: rgb}``;
-            names: list or ``{id: name}``; ax: matplotlib axes (a new figure when None).
+            names: list or ``{id: name}``; ax: matplotlib axes (a new figure when None);
+            log: logarithmic y axis (variances span decades).
 
     Returns:
         the matplotlib ``Figure``.
@@ -267,15 +268,17 @@ def plot_height_boxes(stats: Mapping[int, Any], colors: Any, names: Any, ax: Any
     ax.set_ylabel(ylabel or default_y.get(key, key))
     if title:
         ax.set_title(title)
+    if log:
+        ax.set_yscale("log")
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     return fig
 
 
 def plot_height_figure(stats: Mapping[int, Any], colors: Any, names: Any, truth: Optional[Mapping[int, Any]] = None,
-                       truth_colors: Any = None, truth_names: Any = None) -> Any:
-    """Fig. 9 layout: cell mean height (top) and cell height variance (bottom) per cluster, and per true
-    class in a second column when ``truth`` stats are given. Returns the ``Figure``."""
+                       truth_colors: Any = None, truth_names: Any = None, log_var: bool = False) -> Any:
+    """Fig. 9 layout: cell mean height (top) and cell height variance (bottom, log axis with ``log_var``)
+    per cluster, and per true class in a second column when ``truth`` stats are given. Returns the ``Figure``."""
     import matplotlib.pyplot as plt
 
     ncol = 1 if truth is None else 2
@@ -283,6 +286,6 @@ def plot_height_figure(stats: Mapping[int, Any], colors: Any, names: Any, truth:
     for c, (st, col, nm, who) in enumerate([(stats, colors, names, "clusters"),
                                              (truth, truth_colors, truth_names, "true classes")][:ncol]):
         plot_height_boxes(st, col, nm, ax=axes[0, c], key="cell_mean", title=f"height, {who}")
-        plot_height_boxes(st, col, nm, ax=axes[1, c], key="cell_var", title=f"height variance, {who}")
+        plot_height_boxes(st, col, nm, ax=axes[1, c], key="cell_var", title=f"height variance, {who}", log=log_var)
     fig.tight_layout()
     return fig

@@ -135,8 +135,8 @@ def test_plot_height_boxes_colours_and_labels():
     faces = [p.get_facecolor()[:3] for p in ax.patches]
     np.testing.assert_allclose(faces[0], np.array([0, 102, 0]) / 255, atol=1e-6)
     np.testing.assert_allclose(faces[1], np.array([0, 1.0, 0]), atol=1e-6)
-    fig2 = L.plot_height_figure(stats, pal, names, truth=stats, truth_colors=pal, truth_names=names)
-    assert len(fig2.axes) == 4
+    fig2 = L.plot_height_figure(stats, pal, names, truth=stats, truth_colors=pal, truth_names=names, log_var=True)
+    assert len(fig2.axes) == 4 and fig2.axes[2].get_yscale() == "log" and fig2.axes[0].get_yscale() == "linear"
     import matplotlib.pyplot as plt
     plt.close("all")
 
