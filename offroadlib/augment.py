@@ -85,8 +85,11 @@ def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor]) -> torch.Tens
     v = x.reshape(b, c // 3, 3, h, w)  # (B, halves, 3, S, S): one 'clip' per sample
     def per(t: torch.Tensor) -> torch.Tensor:  # (B,) -> (B, halves) broadcast over both halves
         return t[:, None].expand(b, c // 3).reshape(-1).to(x.dtype)
-    v = torch.where(p["hflip"][:, None, None, None, None], v.flip(-1), v)
-    v = torch.where(p["vflip"][:, None, None, None, None], v.flip(-2), v)
+    v = v.clone()
+    for key, dim in (("hflip", -1), ("vflip", -2)):  # flip only the selected samples (both halves)
+        sel = p[key].nonzero(as_tuple=True)[0]
+        if sel.numel():
+            v[sel] = v[sel].flip(dim)
     f = v.reshape(-1, 3, h, w)  # (B * halves, 3, S, S)
     f = enhance.adjust_brightness_accumulative(f, per(p["brightness"]))
     f = enhance.adjust_contrast_with_mean_subtraction(f, per(p["contrast"]))

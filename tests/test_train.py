@@ -71,7 +71,7 @@ def manifest(tmp_path_factory) -> Manifest:
 
 def test_outputs_and_history(manifest, tmp_path):
     res = train(manifest, TrainConfig(**TINY), tmp_path, progress=False)
-    for name in ("checkpoint.pt", "model.safetensors", "model.json", "loss.csv", "train_log.json"):
+    for name in ("checkpoint.pt", "model.safetensors", "model.json", "loss.csv", "loss.png", "train_log.json"):
         assert (tmp_path / name).is_file(), name
     assert len(res.history) == 6 and [h["step"] for h in res.history] == list(range(1, 7))
     assert all(np.isfinite(h["loss"]) and h["loss"] > 0 for h in res.history)
