@@ -36,3 +36,5 @@ parameters:
   cross_seg_frames: 10        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data
   real_steps: 5000
+  real_test_sequences: [trail-6, trail-9, village, park-2]   # RUGD sequences held out (the rest train)
+  real_stride_1920: 6       # segmentation stride on real frames, at 1920 px width

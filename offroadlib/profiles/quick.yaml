@@ -2,7 +2,7 @@
 # <= 15 minutes on 2 CPU cores. Smaller images, encoder input and fewer steps than the paper; the
 # cross-scene variants train shorter than the main model (the report shows each training's length).
 name: quick
-description: "make study: 320x180 synthetic frames, 64 px encoder input, short CPU training; the whole study in <= 15 min on 2 cores."
+description: "make study: 320x180 synthetic frames, 32 px encoder input, 8 negatives, short CPU training (200 steps main model, 50 steps per cross-scene variant); the whole study in about 15 min on 2 cores."
 data:
   seed: 0
   width: 320
@@ -15,13 +15,13 @@ parameters:
   device: auto
   variant: BG256
   fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
-  input_size: 64
-  n_negatives: 16
+  input_size: 32
+  n_negatives: 8
   batch_size: 16
-  steps: 300
+  steps: 200
   lr: 0.001                 # Adam (the library's optimiser; the paper names none)
   temperature: 0.07
-  feature_dim: 128
+  feature_dim: 64
   K: 6
   k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
   stride: 6
@@ -30,8 +30,10 @@ parameters:
   map_cell_m: 0.5
   map_size_m: 60.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
-  cross_steps: 120
+  cross_steps: 50
   cross_batch_size: 8
   cross_seg_frames: 2        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data
-  real_steps: 150
+  real_steps: 60
+  real_test_sequences: [trail-6, trail-9, village, park-2]   # RUGD sequences held out (the rest train)
+  real_stride_1920: 24       # segmentation stride on real frames, at 1920 px width

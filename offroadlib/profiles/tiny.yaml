@@ -34,3 +34,5 @@ parameters:                 # plain values handed to the notebooks (each takes t
   cross_seg_frames: 1        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data
   real_steps: 4
+  real_test_sequences: [trail-9, village]   # RUGD sequences held out (the rest train)
+  real_stride_1920: 64       # segmentation stride on real frames, at 1920 px width

@@ -126,6 +126,7 @@ def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_
                 fn = pipeline.model_embed_fn(result.model, cfg)
                 res.train_seconds[row][tname] = float(result.log["total_s"])
                 res.steps[row] = len(result.history)
+                result.paths["checkpoint"].unlink(missing_ok=True)  # keep model.safetensors only (disk)
             else:
                 fn, _ = pipeline.baselines(cfg, tm, K, seed)[row]
                 res.train_seconds[row][tname], res.steps[row] = 0.0, 0

@@ -187,24 +187,36 @@ def model_embed_fn(model, cfg):
 
 
 def segment_frames(embed_fn, m: Manifest, frames: Sequence, centres: np.ndarray, stride: int,
-                   path: str = "fast", roi: str = "bottom_half") -> list:
-    """Segment ``frames`` of ``m``; ``path="fast"`` uses :mod:`offroadlib.dense` when the embed function is a
-    trained/random encoder and the module exists, else the exact sliding window (same labels, slower)."""
+                   path: str = "fast", roi: str = "bottom_half", student=None) -> list:
+    """Segment ``frames`` of ``m`` with ``centres``; one :class:`~offroadlib.segment.Segmentation` per frame.
+
+    ``path="exact"``: :func:`~offroadlib.segment.segment_exact` with ``embed_fn`` (one window per block).
+    ``path="fast"``: with a distilled ``student``, :func:`offroadlib.dense.segment_fast` (one pass per
+    image); without one, for an encoder's embed function, the batched exact path
+    :func:`offroadlib.dense.exact_embed_fn` (same labels as exact, faster); other embed functions
+    (hand-made features) always run exact.
+    """
     from ..segment import segment_exact
 
-    dense = None
-    if path == "fast" and hasattr(embed_fn, "model"):
-        try:
-            from .. import dense as dense  # noqa: F811
-        except ImportError:
-            dense = None
+    if path not in ("fast", "exact"):
+        from ..errors import fail
+
+        raise fail(f"segmentation_path must be 'fast' or 'exact', got '{path}'")
+    window = int(getattr(embed_fn, "fg_size", 32))
+    fn = embed_fn
+    if path == "fast" and student is None and hasattr(embed_fn, "model"):
+        from ..dense import exact_embed_fn
+
+        fn = exact_embed_fn(embed_fn.model, embed_fn.cfg)
     out = []
     for f in frames:  # one segmentation per frame
         img = m.load_image(f)
-        if dense is not None and hasattr(dense, "segment_dense"):
-            out.append(dense.segment_dense(embed_fn.model, embed_fn.cfg, img, centres, roi=roi, stride=stride))
+        if path == "fast" and student is not None:
+            from ..dense import segment_fast
+
+            out.append(segment_fast(student, img, centres, roi=roi, stride=stride, window=window))
         else:
-            out.append(segment_exact(embed_fn, img, centres, roi=roi, stride=stride))
+            out.append(segment_exact(fn, img, centres, roi=roi, stride=stride, window=window))
     return out
 
 

@@ -276,6 +276,9 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
     paths = discover_notebooks(notebooks_dir)
     selected = _select(paths, only)
     base = dict(profile["parameters"], run_dir=str(run.root), manifests=[str(m) for m in mpaths])
+    for k, v in base.items():  # folders other than the run folder: relative to where the study is started
+        if k.endswith("_dir") and k != "run_dir" and isinstance(v, str) and v and not Path(v).is_absolute():
+            base[k] = str(Path(v).resolve())
     params = {}
     for p in paths:
         declared = notebook_parameters(p)

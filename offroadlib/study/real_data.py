@@ -1,0 +1,118 @@
+"""Real frames (notebook 08): RUGD and RELLIS-3D through the adapters, simulated anchors on grouped masks.
+
+The RUGD sample frames are split by sequence: frames of ``test_sequences`` are held out, the rest
+train an encoder (the main variant) on simulated anchors; class masks are first mapped to the shared
+class groups (:mod:`offroadlib.adapters.groups`) so that anchors and scores use one ontology for
+RUGD and RELLIS. Every model (trained on RUGD, trained on the synthetic subset, random-init,
+hand-made features) is clustered on the RUGD training anchors and scored on the held-out RUGD
+sequences and the RELLIS frame: anchor accuracy R, ARI, NMI, and pixel mIoU after Hungarian matching.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from ..manifest import Manifest, load_manifest, save_manifest
+from . import pipeline
+
+__all__ = ["available", "prepare_real", "embed_fns", "score_real"]
+
+
+def available(real_dir: str | Path) -> dict[str, bool]:
+    """Which real sample folders exist under ``real_dir`` (``rugd_dev``, ``rellis3d_example``)."""
+    root = Path(real_dir)
+    return {"rugd": (root / "rugd_dev" / "images").is_dir(), "rellis": (root / "rellis3d_example").is_dir()}
+
+
+def _with_anchors(m: Manifest, out: Path, per_frame: int, seed: int, frames: str = "all") -> Manifest:
+    from ..adapters.anchors_cli import simulate_manifest_anchors
+    from ..adapters.groups import grouped_manifest
+
+    g = grouped_manifest(m, None, out / "grouped")
+    new, _ = simulate_manifest_anchors(g, per_frame, seed, None, frames)
+    path = Path(g.path)
+    save_manifest(new, path)
+    return load_manifest(path)
+
+
+def prepare_real(real_dir: str | Path, out_dir: str | Path, test_sequences: Sequence[str], per_frame: int = 20,
+                 seed: int = 0) -> dict[str, Manifest]:
+    """Import RUGD (sequences ``test_sequences`` -> split ``test``) and RELLIS, group their masks, simulate
+    anchors on every frame. Returns ``{"rugd": manifest, "rellis": manifest}`` (those available)."""
+    from ..adapters.rellis3d import import_rellis3d
+    from ..adapters.rugd import import_rugd
+
+    root, out = Path(real_dir), Path(out_dir)
+    have = available(root)
+    res = {}
+    if have["rugd"]:
+        m = import_rugd(root / "rugd_dev", out / "rugd", test_sequences=tuple(test_sequences))
+        res["rugd"] = _with_anchors(m, out / "rugd", per_frame, seed)
+    if have["rellis"]:
+        m = import_rellis3d(root / "rellis3d_example", out / "rellis")
+        res["rellis"] = _with_anchors(m, out / "rellis", per_frame, seed)
+    return res
+
+
+def embed_fns(rugd_model, rugd_cfg, synth_model, synth_cfg, synth_width: int, width: int, K: int,
+              train: Manifest, seed: int) -> dict[str, tuple[Any, Any]]:
+    """``{name: (embed_fn, cfg)}``: RUGD-trained, synthetic-trained (clip rescaled to ``width`` so it covers
+    the same share of the image), random-init and hand-made features."""
+    scfg = dataclasses.replace(synth_cfg, fg_size=synth_cfg.fg_size * width / synth_width)
+    base = pipeline.baselines(rugd_cfg, train, K, seed)
+    return {"rugd_trained": (pipeline.model_embed_fn(rugd_model, rugd_cfg), rugd_cfg),
+            "synthetic_trained": (pipeline.model_embed_fn(synth_model, scfg), scfg),
+            "random_init": (base["random_init"][0], rugd_cfg), "handcrafted": (base["handcrafted"][0], rugd_cfg)}
+
+
+def _anchor_set(fn, m: Manifest, split: Optional[str]):
+    from ..patches import box_centers
+
+    frames = m.frames_with_anchors(split)
+    if not frames:
+        return None
+    z = np.concatenate([fn(m.load_image(f), box_centers(f.anchor_boxes())) for f in frames])
+    lab = np.concatenate([f.anchor_labels() for f in frames])
+    fi = np.concatenate([np.full(len(f.anchor_labels()), i) for i, f in enumerate(frames)])
+    return z, lab, fi, frames
+
+
+def score_real(fns: dict[str, tuple[Any, Any]], train: Manifest, evals: dict[str, tuple[Manifest, Optional[str]]],
+               K: int, seed: int, stride_1920: int = 24, segmentation_path: str = "fast") -> dict[str, dict]:
+    """Per model and eval set: K-means on ``train``'s training anchors, then R / ARI / NMI of the eval
+    anchors and Hungarian pixel mIoU / accuracy of the eval frames' segmentations.
+
+    Args:
+        evals: ``{name: (manifest, split)}`` (split None: every annotated frame).
+        stride_1920: segmentation stride at 1920 px width, scaled to each image.
+    Returns:
+        ``{model: {eval set: {accuracy, ari, nmi, n_frames, miou, pixel_accuracy}}}``.
+    """
+    from ..cluster import fit_centres
+
+    out: dict[str, dict] = {}
+    for name, (fn, _cfg) in fns.items():
+        tr = _anchor_set(fn, train, "train")
+        centres = fit_centres(tr[0], K, seed)
+        out[name] = {}
+        for ename, (m, split) in evals.items():
+            s = _anchor_set(fn, m, split)
+            if s is None:
+                continue
+            r = pipeline.anchor_scores(s[0], s[1], s[2], centres)
+            stride = max(1, int(round(stride_1920 * m.calibration.width / 1920)))
+            segs = pipeline.segment_frames(fn, m, s[3], centres, stride, segmentation_path)
+            px = pipeline.pixel_scores(segs, [m.load_mask(f) for f in s[3]], m.ignore_ids, n_pred=K, seed=seed)
+            r.update(miou=px["miou"], pixel_accuracy=px["pixel_accuracy"], segs=segs, frames=s[3])
+            out[name][ename] = r
+    return out
+
+
+def flat_scores(scores: dict[str, dict]) -> dict[str, float]:
+    """``{"<model>.<set>.<metric>": value}`` without the segmentations (for metrics.json)."""
+    return {f"{mo}.{e}.{k}": (float(v) if isinstance(v, (int, float)) else math.nan)
+            for mo, d in scores.items() for e, r in d.items() for k, v in r.items() if k not in ("segs", "frames")}
