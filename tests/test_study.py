@@ -158,3 +158,79 @@ def test_check_metrics_flags_missing_and_nan():
     merged["02_training"]["final_loss"] = math.nan
     del merged["02_training"]["steps"]
     assert runner.check_metrics(merged, ["02_training"]) == ["02_training: final_loss", "02_training: steps"]
+
+
+# --- the real notebooks, tiny profile ------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """One full tiny study (data generation included): the run folder, the data folder, the log."""
+    if not any(runner.DEFAULT_NOTEBOOKS.glob("0[1-8]_*.ipynb")):
+        pytest.skip("no study notebooks in notebooks/")
+    base = tmp_path_factory.mktemp("tiny")
+    logs: list[str] = []
+    prof = runner.load_profile("tiny")
+    rc = runner.run_study(prof, base / "run", data_dir=base / "data", log=logs.append)
+    return rc, base, "\n".join(logs)
+
+
+def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
+    rc, base, log = tiny_run
+    assert rc == 0, log
+    run = RunDir(base / "run")
+    names = [p.stem for p in runner.discover_notebooks(runner.DEFAULT_NOTEBOOKS)]
+    state = run.read_state()
+    for n in names:
+        assert state[n]["status"] == "ok" and run.notebook(n).is_file(), n
+        nb = nbformat.read(run.notebook(n), as_version=4)
+        assert not any(o.get("output_type") == "error" for c in nb.cells for o in c.get("outputs", []))
+    merged = json.loads(run.metrics.read_text())
+    assert set(merged) == set(names)
+    assert runner.check_metrics(merged, names) == []
+    m = merged
+    assert m["01_annotations"]["n_train_frames"] == 3 and m["01_annotations"]["n_test_frames"] == 2
+    assert m["02_training"]["steps"] == runner.load_profile("tiny")["parameters"]["steps"]
+    assert 0.0 <= m["03_clustering"]["anchor_accuracy_test"] <= 1.0
+    assert 0.0 <= m["04_segmentation"]["miou"] <= 1.0 and 0.0 <= m["06_mapping"]["map_accuracy_lidar"] <= 1.0
+    c = m["06_mapping"]["counts"]["lidar"]
+    assert c["n_in"] == c["invalid"] + c["behind"] + c["outside"] + c["unsegmented"] + c["labelled"]
+    for f in ("bev_flat_labels.png", "bev_lidar_counts.npz", "bev_lidar_points.ply"):
+        assert (run.root / "map" / f).is_file(), f
+    html = run.report.read_text()
+    assert all(n in html for n in names) and html.count("<img") >= 5
+    cfg = yaml.safe_load(run.config.read_text())
+    assert cfg["profile"] == "tiny" and cfg["parameters"]["K"] == runner.load_profile("tiny")["parameters"]["K"]
+    prov = json.loads(run.provenance.read_text())
+    assert len(prov["manifests"]) == 3 and all(len(h) == 64 for h in prov["manifests"].values())
+
+
+def test_tiny_rerun_is_deterministic_and_a_failing_notebook_is_named(tiny_run):
+    rc, base, _ = tiny_run
+    assert rc == 0
+    first = json.loads(RunDir(base / "run").metrics.read_text())
+    logs: list[str] = []
+    prof = runner.apply_overrides(runner.load_profile("tiny"), ["segmentation_path=bogus"])
+    rc = runner.run_study(prof, base / "rerun", data_dir=base / "data", only=["02", "03", "04"], log=logs.append,
+                          report=False)
+    log = "\n".join(logs)
+    assert rc == 1 and "04_segmentation: FAILED" in log and "segmentation_path must be 'fast' or 'exact'" in log
+    assert "Traceback" not in log
+    again = json.loads(RunDir(base / "rerun").metrics.read_text())
+    assert set(again) == {"02_training", "03_clustering"}  # the failed notebook wrote nothing
+    for nb in again:
+        a = {k: v for k, v in again[nb].items() if "seconds" not in k}
+        b = {k: v for k, v in first[nb].items() if "seconds" not in k}
+        assert a == b, nb
+
+
+def test_paper_profile_starts_on_cpu(tmp_path, tiny_run):
+    _, base, _ = tiny_run
+    prof = runner.apply_overrides(runner.load_profile("paper"), ["steps=2", "batch_size=2"])
+    manifests = sorted((base / "data").glob("*/manifest.yaml"))
+    logs: list[str] = []
+    rc = runner.run_study(prof, tmp_path / "paper", manifests=manifests, only=["01", "02"], log=logs.append,
+                          report=False)
+    assert rc == 0, "\n".join(logs)
+    m = json.loads((tmp_path / "paper" / "metrics.json").read_text())
+    assert m["02_training"]["steps"] == 2 and math.isfinite(m["02_training"]["final_loss"])
+    model_json = json.loads((tmp_path / "paper" / "model" / "model.json").read_text())
+    assert model_json["config"]["input_size"] == 224 and model_json["config"]["n_neg"] == 16

@@ -63,8 +63,8 @@ def front_page(run: RunDir, names: list[str], profile: dict[str, Any], timings: 
         "<h2>Notebooks</h2><table><tr><th>notebook</th><th>status</th><th>seconds</th><th>error</th></tr>",
         *rows, "</table>", "<h2>Key numbers</h2>",
     ]
-    for n in names:
-        flat = flatten_scalars(metrics.get(n, {}))
+    for n in names:  # top-level numbers only (nested tables stay in metrics.json and the notebook)
+        flat = {k: v for k, v in flatten_scalars(metrics.get(n, {})).items() if "." not in k}
         if not flat:
             continue
         cells = "".join(f"<tr><td>{html.escape(k)}</td><td>{_fmt(v)}</td></tr>" for k, v in flat.items())
