@@ -32,25 +32,33 @@ RECIPE_KEYS = {"subset", "frames", "seed", "width", "height", "annotated_fractio
                "anchors_per_frame", "box_size", "beams", "azimuths", "lidar", "description"}
 
 
-def choose_splits(frames: int, seed: int, train_fraction: float, test_fraction: float) -> list[str | None]:
+def choose_splits(eligible: np.ndarray, seed: int, train_fraction: float, test_fraction: float
+                  ) -> list[str | None]:
     """Seeded, disjoint train / test frame subsets; ``(F,)`` list of ``'train' | 'test' | None``.
 
+    The shares are of all ``F`` frames; frames are drawn in a seeded random order among the ``eligible``
+    ones (``(F,)`` bool: frames whose simulated anchors carry at least two labels, as an annotator skips
+    frames with nothing to contrast).
+
     Examples:
-        >>> s = choose_splits(20, 0, 0.1, 0.1)
+        >>> s = choose_splits(np.ones(20, bool), 0, 0.1, 0.1)
         >>> s.count("train"), s.count("test"), s.count(None)
         (2, 2, 16)
+        >>> ok = np.zeros(20, bool); ok[:3] = True
+        >>> s = choose_splits(ok, 0, 0.1, 0.1)
+        >>> s.count("train") + s.count("test"), all(s[i] is None for i in range(3, 20))
+        (3, True)
     """
+    frames = len(eligible)
     rng = np.random.default_rng([seed, 3])
-    perm = rng.permutation(frames)
-    n_tr = int(round(train_fraction * frames)) if train_fraction > 0 else 0
-    n_te = int(round(test_fraction * frames)) if test_fraction > 0 else 0
-    n_tr = max(n_tr, 1 if train_fraction > 0 and frames else 0)
-    n_te = min(max(n_te, 1 if test_fraction > 0 and frames > n_tr else 0), frames - n_tr)
+    perm = [int(i) for i in rng.permutation(frames) if eligible[i]]
+    n_tr = max(int(round(train_fraction * frames)), 1 if train_fraction > 0 else 0)
+    n_te = max(int(round(test_fraction * frames)), 1 if test_fraction > 0 else 0)
     out: list[str | None] = [None] * frames
     for i in perm[:n_tr]:
-        out[int(i)] = "train"
+        out[i] = "train"
     for i in perm[n_tr:n_tr + n_te]:
-        out[int(i)] = "test"
+        out[i] = "test"
     return out
 
 
@@ -91,8 +99,8 @@ def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: in
     poses = rig.trajectory(world, frames, np.random.default_rng([seed, 5]), step=FRAME_STEP)
     K = rig.intrinsics(width, height)
     cam_v, lid_v = rig.camera_from_vehicle(), rig.lidar_from_vehicle()
-    splits = choose_splits(frames, seed, annotated_fraction, test_fraction)
-    recs: list[Frame] = []
+    recs: list[dict[str, Any]] = []
+    anchors: list[tuple[np.ndarray, np.ndarray]] = []
     it: Any = range(frames)
     if progress:
         from tqdm import tqdm
@@ -113,13 +121,20 @@ def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: in
             write_bytes(out / "lidar" / f"{fid}.bin", pts.astype("<f4").tobytes())
             write_bytes(out / "lidar" / f"{fid}.label", lab.astype("<u4").tobytes())
             rec.update(lidar=f"lidar/{fid}.bin", lidar_labels=f"lidar/{fid}.label")
-        if splits[i] is not None:
-            y0 = int(np.clip(np.ceil(horizon_row(K, w_cam, width)), 0, height))
-            boxes, labels = simulate_anchors(mask, n=anchors_per_frame, box_size=box, rng=rng,
-                                             ignore_ids=(SKY_ID,), region=(0, y0, width, height))
-            rec.update(split=splits[i], anchors=[Anchor(box=tuple(float(v) for v in b), label=int(l))
-                                                 for b, l in zip(boxes, labels)])
-        recs.append(Frame(**rec))
+        # the annotator's clicks on every frame (cheap); only the chosen frames keep them
+        y0 = int(np.clip(np.ceil(horizon_row(K, w_cam, width)), 0, height))
+        arng = np.random.default_rng([seed, 200, i])
+        anchors.append(simulate_anchors(mask, n=anchors_per_frame, box_size=box, rng=arng, ignore_ids=(SKY_ID,),
+                                        region=(0, y0, width, height)))
+        recs.append(rec)
+    eligible = np.array([len(np.unique(lab)) >= 2 for _, lab in anchors], bool)
+    splits = choose_splits(eligible, seed, annotated_fraction, test_fraction)
+    frames_out = []
+    for rec, split, (boxes, labels) in zip(recs, splits, anchors):
+        if split is not None:
+            rec.update(split=split, anchors=[Anchor(box=tuple(float(v) for v in b), label=int(l))
+                                             for b, l in zip(boxes, labels)])
+        frames_out.append(Frame(**rec))
     write_png(out / "gt_map.png", world.classes)
     man = Manifest(
         dataset="synthetic", subset=subset,
@@ -129,7 +144,7 @@ def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: in
         ignore_ids=[SKY_ID],
         ground_truth_map=GroundTruthMap(path="gt_map.png", origin=(float(world.origin[0]), float(world.origin[1])),
                                         resolution=float(world.res)),
-        frames=recs,
+        frames=frames_out,
     )
     path = save_manifest(man, out / "manifest.yaml")
     load_manifest(path)  # re-validate what was written (files exist, boxes inside the image)

@@ -87,11 +87,11 @@ STYLES: dict[str, Style] = {
     "B": Style(
         name="B", road_half_width=4.5, road_width_var=0.8, road_amplitude=3.0, road_wavelength=140.0, hills=2.5,
         sun_elevation=30.0, sun_azimuth=-60.0, sun_rgb=(1.0, 0.92, 0.80), ambient=0.40,
-        sky_horizon=(0.88, 0.86, 0.82), sky_zenith=(0.42, 0.60, 0.90), clouds=0.15, haze=220.0,
-        exposure=1.15, noise_sigma=1.5, saturation=0.9,
+        sky_horizon=(0.80, 0.82, 0.84), sky_zenith=(0.30, 0.50, 0.85), clouds=0.15, haze=220.0,
+        exposure=0.95, noise_sigma=1.5, saturation=0.95,
         tints={
             "paved_road": ((0.38, 0.37, 0.36), (0.44, 0.43, 0.41)),
-            "hard_earth": ((0.58, 0.48, 0.34), (0.64, 0.54, 0.40)),
+            "hard_earth": ((0.46, 0.38, 0.27), (0.52, 0.43, 0.31)),
             "soft_earth": ((0.45, 0.34, 0.22), (0.50, 0.40, 0.26)),
             "grass": ((0.42, 0.45, 0.20), (0.30, 0.42, 0.14)),
             "bush": ((0.20, 0.30, 0.10), (0.26, 0.32, 0.12)),

@@ -161,10 +161,11 @@ def _layout(style: Style, d: np.ndarray, along: np.ndarray, hw: np.ndarray, n: d
         trees = ad > hw + 14.0
     else:  # C: woodland paths and flatland without road structure
         flat = n["along"] > 0.5                           # segments of open flatland
-        cls[:] = np.where(n["b"] > -0.2, C["soft_earth"], C["grass"])
+        cls[:] = np.where(n["b"] > np.where(flat, 0.5, -0.4), C["soft_earth"], C["grass"])   # leaves / grass
         path = road & ~flat
         cls[path] = np.where(n["e"][path] > 0.6, C["mud"], C["hard_earth"])
-        cls[flat & (n["e"] > 1.0)] = C["mud"]
+        cls[flat & (n["e"] > 0.8)] = C["mud"]
+        cls[flat & (n["a"] > 1.3) & (n["e"] <= 0.8)] = C["hard_earth"]   # bare patches in the open
         cls[(~road) & (n["f"] > 1.8)] = C["stones"]      # fallen wood and mossy stones
         bush = (~flat) & (ad > hw + 0.8) & (n["c"] > 0.2)
         bush |= flat & (ad > hw + 6) & (n["c"] > 1.5)
@@ -272,8 +273,9 @@ def build_world(style: Style, seed: int, length: float, res: float = 0.1, half_w
         floor_cls[trunk] = C["tree"]
     puddle &= cls != C["tree"]
 
-    normals = _normals(top, res)
-    floor_normals = _normals(floor, res)
+    # shading normals from a lightly smoothed surface (sub-cell roughness stays in the geometry, for LiDAR)
+    normals = _normals(ndimage.gaussian_filter(top, 0.8), res)
+    floor_normals = _normals(ndimage.gaussian_filter(floor, 0.8), res)
     shade = _cast_shadows(top, floor, res, style)
     tone = np.stack([fractal_noise(shape, rng, cell=40, octaves=4), fractal_noise(shape, rng, cell=6, octaves=3)],
                     axis=-1)
