@@ -293,11 +293,28 @@ def hungarian_mapping(pred: Any, true: Any, n_pred: Optional[int] = None, n_true
     return {int(r): int(c) for r, c in zip(rows, cols) if conf[r, c] > 0}
 
 
+def _majority_truth(grid: BevGrid, truth: BevGrid, gt: np.ndarray, ignore: list) -> np.ndarray:
+    """Majority true class ``(H * W,)`` of each map cell (-1 outside the truth or ignored)."""
+    s = int(np.clip(np.ceil(grid.cell / truth.cell - 1e-9), 1, 4))
+    off = (np.arange(s) + 0.5) / s * grid.cell
+    corners = grid.centers().reshape(-1, 2) - grid.cell / 2
+    sub = (corners[:, None, None, :] + np.stack(np.meshgrid(off, off, indexing="xy"), -1)[None]).reshape(-1, 2)
+    flat, ok = truth.index(sub)
+    cls = np.where(ok, gt.ravel()[flat], -1)
+    cls[np.isin(cls, ignore)] = -1
+    vals, inv = np.unique(cls, return_inverse=True)                     # compact ids (-1 first when present)
+    cell = np.repeat(np.arange(grid.height * grid.width), s * s)
+    votes = np.bincount(cell * len(vals) + inv.ravel(), minlength=grid.height * grid.width * len(vals))
+    return vals[votes.reshape(-1, len(vals)).argmax(1)]                  # ties go to -1 (skipped) or the lower id
+
+
 def score_map(semantic_map: SemanticMap, gt_map: Any, gt_meta: Any, mapping: Any = None,
               ignore_ids: Sequence[int] = ()) -> dict:
     """Compare a map with a ground-truth class map ``(Hg, Wg)`` (manifest ``ground_truth_map`` convention).
 
-    Each voted cell's centre looks up the true class (cells outside the truth or on ``ignore_ids`` skipped).
+    Each voted cell takes the majority true class of ``s x s`` sample points spread over it, ``s`` =
+    map cell / truth resolution (1..4); cells whose majority is outside the truth or an ``ignore_ids``
+    class are skipped.
 
     Args:
         gt_meta: a ``GroundTruthMap`` or a dict with ``origin`` (x0, y0) and ``resolution``.
@@ -311,12 +328,11 @@ def score_map(semantic_map: SemanticMap, gt_map: Any, gt_meta: Any, mapping: Any
     gt = np.asarray(gt_map).astype(np.int64)
     check_shape(gt, ("H", "W"), "gt_map")
     meta = gt_meta if isinstance(gt_meta, dict) else {"origin": gt_meta.origin, "resolution": gt_meta.resolution}
-    truth = SemanticMap(BevGrid((gt.shape[1] * meta["resolution"], gt.shape[0] * meta["resolution"]),
-                                meta["resolution"], meta["origin"]), 1).grid
+    res = float(meta["resolution"])
+    truth = BevGrid((gt.shape[1] * res, gt.shape[0] * res), res, meta["origin"])
     lab, conf = semantic_map.label_map().ravel(), semantic_map.confidence().ravel()
-    flat, ok = truth.index(semantic_map.grid.centers().reshape(-1, 2))
-    g = np.where(ok, gt.ravel()[flat], -1)
-    use = (lab >= 0) & ok & ~np.isin(g, list(ignore_ids)) & (g >= 0)
+    g = _majority_truth(semantic_map.grid, truth, gt, list(ignore_ids))
+    use = (lab >= 0) & (g >= 0)
     lab, conf, g = lab[use], conf[use], g[use]
     if mapping is None:
         mp = {i: i for i in range(semantic_map.n_labels)}

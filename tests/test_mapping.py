@@ -173,6 +173,25 @@ def test_add_points_matches_slow_reference():
         m32.add_points(xy[:2], np.array([0.0, 1.0]))
 
 
+def test_score_map_majority_truth_ignore_and_mapping():
+    gt = np.zeros((4, 4), np.int64)               # 0.1 m truth over [0, 0.4)^2
+    gt[0, 0] = 2                                  # map cell (0, 0) covers truth [0:2, 0:2]: 3 x class 0, 1 x class 2
+    gt[0:2, 2:4] = 7                              # map cell (0, 1): all class 7 (ignored)
+    gt[2:4, 0:2] = [[1, 1], [1, 3]]               # map cell (1, 0): majority 1
+    m = SemanticMap(BevGrid((0.4, 0.4), 0.2, origin=(0, 0)), 4)
+    m.add_points(np.array([[0.1, 0.1], [0.3, 0.1], [0.1, 0.3], [0.1, 0.3], [0.1, 0.3], [0.3, 0.3]]),
+                 np.array([0, 1, 1, 1, 2, 3]))
+    meta = {"origin": (0.0, 0.0), "resolution": 0.1}
+    r = score_map(m, gt, meta, ignore_ids=[7])
+    # cells: (0,0) label 0 vs truth 0 right; (0,1) ignored; (1,0) label 1 (2 of 3) vs 1 right; (1,1) label 3 vs 0 wrong
+    assert r["n_cells"] == 3 and r["accuracy"] == pytest.approx(2 / 3)
+    assert r["conf_right"] == pytest.approx((1.0 + 2 / 3) / 2, rel=1e-6) and r["conf_wrong"] == pytest.approx(1.0)
+    assert score_map(m, gt, meta, mapping={0: 0, 1: 1, 3: 0}, ignore_ids=[7])["accuracy"] == pytest.approx(1.0)
+    assert score_map(m, gt, meta)["n_cells"] == 4                       # class 7 scored when not ignored
+    far = score_map(m, gt, {"origin": (10.0, 10.0), "resolution": 0.1})
+    assert far["n_cells"] == 0 and np.isnan(far["accuracy"])
+
+
 # --- hand-made worlds ------------------------------------------------------------------------------
 def test_flat_mode_on_flat_world_is_accurate(worlds):
     # within 12 m (measured 0.98); at 20 m pixel footprints of the 160x90 image reach metres (0.94)
