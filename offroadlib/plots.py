@@ -212,11 +212,13 @@ def scores_figure(scores: Mapping[str, Mapping[str, float]], title: str = "") ->
 
 
 def maps_figure(panels: Sequence[tuple[str, np.ndarray]], cols: int = 3, cbar: Sequence[bool] = ()) -> Any:
-    """Top-down maps: ``(title, (H, W, 3) uint8 or (H, W) float)``; float panels get a colour bar."""
+    """Top-down maps: ``(title, (H, W, 3) uint8 or (H, W) float)``; float panels (NaN = blank) get a colour bar.
+    Row 0 is the grid's lowest y (``origin="lower"``), as :class:`~offroadlib.mapping.BevGrid` stores it."""
     fig, axes = _grid(len(panels), cols, (4.0, 4.0))
     for i, (title, m) in enumerate(panels):
         m = np.asarray(m)
-        im = axes[i].imshow(m, origin="lower", cmap="viridis" if m.ndim == 2 else None,
+        im = axes[i].imshow(np.ma.masked_invalid(m) if m.ndim == 2 else m, origin="lower",
+                            cmap="viridis" if m.ndim == 2 else None,
                             vmin=0 if m.ndim == 2 else None, vmax=1 if m.ndim == 2 else None)
         axes[i].set_title(title, fontsize=9)
         if m.ndim == 2:

@@ -52,6 +52,7 @@ def dummy(tmp_path):
 
 
 def _run(nbs, profile, out, sets=(), **kw):
+    kw.setdefault("code_key", "pinned")  # other engineers edit the library while tests run
     logs: list[str] = []
     prof = runner.apply_overrides(profile, sets)
     rc = runner.run_study(prof, out, notebooks_dir=nbs, log=logs.append, **kw)
@@ -114,6 +115,9 @@ def test_run_resume_and_change(dummy):
 
     rc, log = _run(nbs, profile, out, sets=["y=7"], only=["03"])
     assert rc == 0 and "03_third: ok" in log and "02_second" not in log.replace("03_third", "")
+
+    rc, log = _run(nbs, profile, out, sets=["y=7"], resume=True, code_key="library changed")
+    assert rc == 0 and "unchanged" not in log and log.count(": ok (") == 3
 
 
 def test_failing_notebook_stops_the_run_and_keeps_earlier_outputs(dummy):

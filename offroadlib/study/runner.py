@@ -252,7 +252,7 @@ def check_metrics(merged: dict[str, Any], names: Iterable[str]) -> list[str]:
 def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "data",
               manifests: Sequence[str | Path] = (), resume: bool = False, only: Optional[Sequence[str]] = None,
               notebooks_dir: str | Path = DEFAULT_NOTEBOOKS, report: bool = True,
-              log: Callable[[str], None] = print) -> int:
+              log: Callable[[str], None] = print, code_key: Optional[str] = None) -> int:
     """Run the study; return 0 when every selected notebook finished, 1 when one failed.
 
     Args:
@@ -264,6 +264,7 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
         only: run only these notebooks (names or prefixes like ``"04"``).
         notebooks_dir: the folder of numbered notebooks.
         report: write ``report.html`` at the end.
+        code_key: the library part of the resume key (default :func:`code_hash`; tests pin it).
     """
     import papermill as pm
     from papermill.exceptions import PapermillExecutionError
@@ -288,7 +289,7 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
                             "seeds": {"parameters": base.get("seed"), "data": profile.get("data", {}).get("seed")},
                             "parameters": base, "notebooks": [p.stem for p in paths]})
     write_json(run.provenance, dict(provenance.collect(REPO_ROOT, []), manifests=hashes))
-    keys = resume_keys(paths, params, hashes, code_hash())
+    keys = resume_keys(paths, params, hashes, code_hash() if code_key is None else code_key)
     state = run.read_state()
     names = [p.stem for p in paths]
     rc = 0
