@@ -353,7 +353,7 @@ def _synth_map(m, mode, perm=None, max_range=10.0):
 def test_synthetic_map_against_ground_truth(synth, subset):
     m = synth[subset]
     flat, lidar = _synth_map(m, "flat"), _synth_map(m, "lidar")
-    # measured (5 frames, 160x90, 10 m): flat 0.86 / 0.59, LiDAR 0.96 / 0.83 on A / C; flat ground
+    # measured (5 frames, 160x90, 10 m): flat 0.86 / 0.60, LiDAR 0.95 / 0.83 on A / C; flat ground
     # is limited by the synthetic hills (ground 0.1-0.5 m above the vehicle plane 5-15 m ahead)
     assert flat["accuracy"] > 0.5 and flat["n_cells"] > 1000, flat
     assert lidar["accuracy"] > 0.75 and lidar["n_cells"] > 500, lidar

@@ -110,8 +110,11 @@ def test_orfd_bev_map_of_six_frames(orfd, tmp_path):
         one = SemanticMap(grid, 4)
         one.add_frame_depth(seg, d, cam, pose, stride=2, max_depth=40.0)
         per_frame.append(one.label_map())
-    lm = terr.label_map()
-    assert (lm >= 0).sum() > 5000 and (flat.label_map() >= 0).sum() > 5000
+    lm, lf = terr.label_map(), flat.label_map()
+    assert (lm >= 0).sum() > 5000 and (lf >= 0).sum() > 5000
+    # flat ground at the measured plane height and the depth-based map agree on most cells (measured 0.75)
+    both = (lm >= 0) & (lf >= 0)
+    assert np.mean(lm[both] == lf[both]) > 0.65
     # consecutive frames agree where both voted (consistency of placement and segmentation)
     agree = [np.mean(a[(a >= 0) & (b >= 0)] == b[(a >= 0) & (b >= 0)]) for a, b in zip(per_frame, per_frame[1:])]
     assert min(agree) > 0.7, agree
