@@ -293,22 +293,25 @@ def pixel_rays(uv: Any, cam: CameraModel) -> np.ndarray:
     return np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
 
 
-def backproject_ground(uv: Any, cam: CameraModel, ground_z: float = 0.0, max_range: float = np.inf
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Intersect pixel rays with the vehicle-frame plane ``z = ground_z`` (flat-ground mode).
+def backproject_ground(uv: Any, cam: CameraModel, ground_z: float = 0.0, max_range: float = np.inf,
+                       target_from_camera: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
+    """Intersect pixel rays with the plane ``z = ground_z`` of a z-up frame (flat-ground mode).
 
     Args:
-        uv: pixels ``(N, 2)``; cam: :class:`CameraModel`; ground_z: plane height in the vehicle frame;
-        max_range: drop hits farther than this (horizontal distance from the camera, metres).
+        uv: pixels ``(N, 2)``; cam: :class:`CameraModel`; ground_z: plane height in the target frame;
+        max_range: drop hits farther than this (horizontal distance from the camera, metres);
+        target_from_camera: ``(4, 4)``, the frame of the plane and of the result; default
+            ``cam.vehicle_from_camera`` (the vehicle's ground plane); pass ``world_from_vehicle @
+            cam.vehicle_from_camera`` for a world plane.
 
     Returns:
-        xyz_vehicle ``(N, 3)`` (NaN where invalid) and valid ``(N,)`` bool: the ray goes down and meets
-        the plane in front of the camera within ``max_range`` (rays at or above the horizon are dropped).
+        xyz ``(N, 3)`` in the target frame (NaN where invalid) and valid ``(N,)`` bool: the ray goes down
+        and meets the plane in front of the camera within ``max_range`` (rays at or above the horizon dropped).
     """
     rays_c = pixel_rays(uv, cam)
-    vfc = cam.vehicle_from_camera
-    d = _affine(vfc[:3, :3], np.zeros(3), rays_c)
-    o = vfc[:3, 3]
+    tfc = cam.vehicle_from_camera if target_from_camera is None else check_rigid(target_from_camera, "target_from_camera")
+    d = _affine(tfc[:3, :3], np.zeros(3), rays_c)
+    o = tfc[:3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (ground_z - o[2]) / d[:, 2]
         xyz = o + t[:, None] * d

@@ -140,18 +140,27 @@ class SemanticMap:
                 "accumulated": int(use.sum())}
 
     def add_frame_flat(self, seg: Any, calibration: Any, world_from_vehicle: Any, stride: int = 1,
-                       ground_z: float = 0.0, max_range: float = np.inf) -> dict:
-        """Flat-ground mode: every ``stride``-th segmented pixel votes where its ray meets ``z = ground_z``
-        (vehicle frame). Returns counts: ``pixels`` (segmented, sampled), ``no_ground`` (at or above the
-        horizon, or beyond ``max_range``) and :meth:`add_points`'s counts of the rest."""
+                       ground_z: float = 0.0, max_range: float = np.inf, plane: str = "vehicle") -> dict:
+        """Flat-ground mode: every ``stride``-th segmented pixel votes where its ray meets the plane
+        ``z = ground_z`` of the vehicle frame (``plane="vehicle"``) or of the world (``plane="world"``).
+        Returns counts: ``pixels`` (segmented, sampled), ``no_ground`` (at or above the horizon, or beyond
+        ``max_range``) and :meth:`add_points`'s counts of the rest."""
         cam = camera_model(calibration)
+        if plane not in ("vehicle", "world"):
+            raise ValueError(f"plane must be 'vehicle' or 'world', got {plane!r}")
         labels, _, valid = segmentation_arrays(seg, (cam.height, cam.width))
         uv = pixel_grid(cam.width, cam.height, stride)
         ui, vi = uv[:, 0].astype(np.int64), uv[:, 1].astype(np.int64)
         sel = valid[vi, ui]
         uv, lab = uv[sel], labels[vi[sel], ui[sel]]
-        xyz, hit = backproject_ground(uv, cam, ground_z=ground_z, max_range=max_range)
-        w = transform_points(world_from_vehicle, xyz[hit])
+        wfv = np.asarray(world_from_vehicle, dtype=np.float64)
+        if plane == "vehicle":
+            xyz, hit = backproject_ground(uv, cam, ground_z=ground_z, max_range=max_range)
+            w = transform_points(wfv, xyz[hit])
+        else:
+            xyz, hit = backproject_ground(uv, cam, ground_z=ground_z, max_range=max_range,
+                                          target_from_camera=wfv @ cam.vehicle_from_camera)
+            w = xyz[hit]
         out = {"pixels": int(sel.sum()), "no_ground": int((~hit).sum())}
         out.update(self.add_points(w, lab[hit]))
         return out

@@ -301,6 +301,19 @@ def test_confidence_in_camera(worlds):
     np.testing.assert_allclose(conf_d[known], conf[known], atol=1e-6)
 
 
+def test_flat_mode_world_plane_equals_vehicle_plane_for_level_pose(worlds):
+    _, w = worlds
+    cam = _cam()
+    seg = w[False][2][2]
+    pose = g.make_transform(g.quat_to_matrix([np.cos(0.1), 0, 0, np.sin(0.1)]), [4.0, 0.5, 2.0])
+    a, b = SemanticMap(BevGrid.centered((15, 0), (40, 40)), 4), SemanticMap(BevGrid.centered((15, 0), (40, 40)), 4)
+    a.add_frame_flat(seg, cam, pose, ground_z=0.0, max_range=20.0)
+    b.add_frame_flat(seg, cam, pose, ground_z=2.0, max_range=20.0, plane="world")   # same plane, world z = 2
+    np.testing.assert_array_equal(a.counts, b.counts)
+    with pytest.raises(ValueError, match="plane"):
+        a.add_frame_flat(seg, cam, pose, plane="sea")
+
+
 def test_add_frame_depth_equals_flat_on_flat_ground(worlds):
     gt, w = worlds
     cam = _cam()
