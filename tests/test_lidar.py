@@ -172,3 +172,32 @@ def test_synthetic_lidar_height_order_on_true_classes(synth_b):
     top = max(mean_h, key=mean_h.get)
     assert top in (names["tree"], names["bush"]), mean_h
     assert mean_h[top] > mean_h[road] + 0.3
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 400), pitch=st.floats(-20, 30),
+       k1=st.floats(-0.3, 0.1))
+def test_transfer_counts_property(seed, n, pitch, k1):
+    """Any scan, camera tilt and distortion: the bins add up, and labelled points carry the label and
+    similarity of the pixel nearest their projection."""
+    rng = np.random.default_rng(seed)
+    cam = g.CameraModel(K=np.array([[90.0, 0, 79.5], [0, 90.0, 44.5], [0, 0, 1]]), width=W, height=H,
+                        distortion=[k1, 0, 0, 0, 0], lidar_from_vehicle=np.eye(4),
+                        camera_from_vehicle=g.camera_from_vehicle_looking_forward(1.5, 0.0, pitch))
+    labels = rng.integers(-1, 5, (H, W))
+    sim = rng.random((H, W)).astype(np.float32)
+    pts = rng.normal(0, 10, (n, 3))
+    pts[: n // 10] = 0.0                                           # some no-return points
+    r = L.transfer_labels(pts, (labels, sim, None), cam)
+    c = r.counts
+    assert c["n_in"] == n == c["invalid"] + c["behind"] + c["outside"] + c["unsegmented"] + c["labelled"]
+    assert c["invalid"] >= n // 10
+    m = r.labelled
+    col, row = np.rint(r.uv[m, 0]).astype(int), np.rint(r.uv[m, 1]).astype(int)
+    assert np.array_equal(r.labels[m], labels[row, col]) and np.all(r.labels[m] >= 0)
+    assert np.array_equal(r.similarity[m], sim[row, col])
+    assert np.all(r.labels[~m] == -1)
