@@ -69,8 +69,9 @@ def annotation_summary(manifests: Sequence[Manifest]) -> dict[str, dict[str, flo
 
 
 def eval_frames(m: Manifest, n: Optional[int] = None) -> list:
-    """Frames of split ``test`` (first ``n``, evenly spread over the drive)."""
-    frames = [f for f in m.frames if f.split == "test"]
+    """Frames of split ``test`` (``n`` of them, evenly spread over the drive); frames without a split
+    when the manifest has no test frame (never training frames)."""
+    frames = [f for f in m.frames if f.split == "test"] or [f for f in m.frames if f.split is None]
     if n is not None and len(frames) > n:
         frames = [frames[i] for i in np.linspace(0, len(frames) - 1, n).round().astype(int)]
     return frames
@@ -153,9 +154,11 @@ def fit_and_score(model, cfg, train: Manifest, evals: Sequence[Manifest], K: int
     tr = embed_anchors(model, train, cfg, "train")
     sets = {"train": tr}
     for m in evals:
-        sets[subset_name(m)] = embed_anchors(model, m, cfg, "test")
+        if m.frames_with_anchors("test"):
+            sets[subset_name(m)] = embed_anchors(model, m, cfg, "test")
     centres = fit_centres(tr.features, K, seed)
-    out: dict[str, Any] = {"centres": centres}
+    nan = {"accuracy": math.nan, "ari": math.nan, "nmi": math.nan, "n_frames": 0}
+    out: dict[str, Any] = {"centres": centres, **{subset_name(m): dict(nan) for m in evals}}
     for name, s in sets.items():
         out[name] = anchor_scores(s.features, s.labels, s.frame_index, centres)
     out["sweep"] = k_sweep(tr.features, {n: s for n, s in sets.items() if n != "train"}, ks, seed)
@@ -222,11 +225,14 @@ def segment_frames(embed_fn, m: Manifest, frames: Sequence, centres: np.ndarray,
 
 def pixel_scores(segs: Sequence, masks: Sequence[np.ndarray], ignore_ids: Sequence[int] = (),
                  n_pred: Optional[int] = None, max_pixels: int = 200_000, seed: int = 0) -> dict[str, float]:
-    """Hungarian mIoU and pixel accuracy (one matching over all frames), ARI and NMI of segmented pixels."""
+    """Hungarian mIoU and pixel accuracy (one matching over all frames), ARI and NMI of segmented pixels.
+    All NaN when a frame has no mask (``masks`` entry None)."""
     from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
 
     from ..metrics import hungarian_scores
 
+    if not segs or any(g is None for g in masks):
+        return {"miou": math.nan, "pixel_accuracy": math.nan, "ari": math.nan, "nmi": math.nan}
     preds = [np.asarray(s.labels) for s in segs]
     valid = [np.asarray(s.valid) & ~np.isin(g, list(ignore_ids)) for s, g in zip(segs, masks)]
     h = hungarian_scores(preds, list(masks), ignore_ids=ignore_ids, valid=valid, n_pred=n_pred)
@@ -241,6 +247,11 @@ def pixel_scores(segs: Sequence, masks: Sequence[np.ndarray], ignore_ids: Sequen
 
 
 # --- segmentation baselines, LiDAR analysis, mapping (notebooks 04-06) ----------------------------
+def masks_of(m: Manifest, frames: Sequence) -> list[Optional[np.ndarray]]:
+    """Ground-truth masks of ``frames`` (None for a frame without one)."""
+    return [m.load_mask(f) if f.mask else None for f in frames]
+
+
 def fn_centres(embed_fn, m: Manifest, K: int, seed: int) -> np.ndarray:
     """K-means centres ``(K, D)`` of ``embed_fn`` features of ``m``'s training anchors (baseline pipelines)."""
     from ..cluster import fit_centres
@@ -302,6 +313,9 @@ def lidar_heights(m: Manifest, frames: Sequence, segs: Sequence, cell: float = 0
                     else int(sum(s[k] for s in v)) for k in v[0]} for i, v in sorted(store.items())}
 
     ign = [i for i in m.ignore_ids]
+    if not frames:
+        return {"clusters": {}, "classes": {}, "counts": {"n_in": 0, "labelled": 0},
+                "point_scores": {"accuracy": math.nan, "miou": math.nan}}
     ps = hungarian_scores(np.concatenate(preds)[None], np.concatenate(trues)[None], ignore_ids=ign) if preds else {}
     return {"clusters": merge(per_c), "classes": merge(per_t), "counts": counts,
             "point_scores": {"accuracy": float(ps.get("accuracy", math.nan)), "miou": float(ps.get("miou", math.nan))}}
@@ -332,12 +346,14 @@ def build_maps(m: Manifest, frames: Sequence, segs: Sequence, n_labels: int, cel
 
 
 def map_scores(maps: dict[str, Any], m: Manifest) -> dict[str, dict[str, Any]]:
-    """Score the flat and LiDAR maps against the manifest's ground-truth class map (Hungarian matching)."""
+    """Score the flat and LiDAR maps against the manifest's ground-truth class map (Hungarian matching);
+    NaN scores when the manifest has no ground-truth map."""
     from ..io import read_mask
     from ..mapping import score_map
 
     if m.ground_truth_map is None:
-        return {}
+        return {mode: {"accuracy": math.nan, "n_cells": 0, "conf_right": math.nan, "conf_wrong": math.nan}
+                for mode in ("flat", "lidar")}
     gt = read_mask(m.resolve(m.ground_truth_map.path))
     return {mode: score_map(maps[mode], gt, m.ground_truth_map, mapping="hungarian", ignore_ids=m.ignore_ids)
             for mode in ("flat", "lidar")}
