@@ -73,10 +73,12 @@ def segmentation_arrays(seg: Any, shape: Optional[tuple[int, int]] = None
     if shape is not None and labels.shape != tuple(shape):
         raise ValueError(f"segmentation labels: expected shape {tuple(shape)} (image H, W), got {labels.shape}")
     sim = np.ones(labels.shape, np.float32) if sim is None else np.asarray(sim, dtype=np.float32)
-    valid = labels >= 0 if valid is None else (np.asarray(valid, dtype=bool) & (labels >= 0))
     check_shape(sim, labels.shape, "segmentation similarity")
+    if valid is None:
+        return labels, sim, labels >= 0
+    valid = np.asarray(valid, dtype=bool)
     check_shape(valid, labels.shape, "segmentation valid")
-    return labels, sim, valid
+    return labels, sim, valid & (labels >= 0)
 
 
 @dataclass

@@ -69,6 +69,11 @@ def test_transfer_labels_counts_invariant_random_and_empty():
     assert r0.counts["n_in"] == 0 and r0.labels.shape == (0,)
     with pytest.raises(ValueError, match="expected shape"):
         L.transfer_labels(pts, labels[:10], cam)
+    with pytest.raises(ValueError, match="segmentation valid"):
+        L.transfer_labels(pts, {"labels": labels, "valid": valid[:, :5]}, cam)
+    # a Segmentation-like object with attributes works like the tuple
+    seg = type("Seg", (), {"labels": labels, "similarity": sim, "valid": valid})()
+    assert L.transfer_labels(pts, seg, cam).counts == L.transfer_labels(pts, (labels, sim, valid), cam).counts
 
 
 def test_local_ground_on_slope_under_vegetation():
