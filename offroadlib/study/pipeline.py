@@ -36,19 +36,22 @@ def train_config(variant: str, image_width: int, fg_size_1920: float, input_size
 
     Pixel sizes follow the paper's convention: ``fg_size_1920`` is the clip side at 1920 px width,
     scaled to the frames (the background is ``bg_scale`` times the clip, per variant). ``steps`` is
-    split into epochs of at most 50 steps (a checkpoint each).
+    split into epochs of at most 50 steps (a checkpoint each). The positive/negative centre jitter is
+    half the clip side (the authors' code: +-32 px around a 64 px clip), unless ``extra`` sets it.
 
     Examples:
         >>> c = train_config("BG256", 640, 96, 64, 16, 8, 120, 1e-3, 0.07, 32, 0)
-        >>> c.fg_size, c.bg_scale, c.epochs * c.steps_per_epoch
-        (32.0, 4.0, 120)
+        >>> c.fg_size, c.bg_scale, c.jitter, c.epochs * c.steps_per_epoch
+        (32.0, 4.0, 16.0, 120)
     """
     from ..variants import variant_config
 
     spe = max(1, min(int(steps), 50))
     while steps % spe:
         spe -= 1
-    return variant_config(variant, fg_size=float(fg_size_1920) * image_width / 1920.0, input_size=int(input_size),
+    fg = float(fg_size_1920) * image_width / 1920.0
+    extra.setdefault("jitter", fg / 2.0)
+    return variant_config(variant, fg_size=fg, input_size=int(input_size),
                           n_neg=int(n_negatives), batch_size=int(batch_size), steps_per_epoch=spe,
                           epochs=int(steps) // spe, lr=float(lr), tau=float(temperature), dim=int(feature_dim),
                           seed=int(seed), device=device, **extra)
