@@ -75,7 +75,7 @@ def test_rellis_height_statistics_tree_bush_above_grass(rellis):
     s = L.height_stats(pts[ok, :3], lab[ok], ids=[GRASS, TREE, BUSH])
     med = {i: float(np.median(s[i]["cell_mean"])) for i in s}
     var = {i: float(np.median(s[i]["cell_var"])) for i in s}
-    # measured: cell mean height grass 0.11, bush 0.68, tree 1.73 m; variance grass 2e-4, bush 1.6e-2, tree 0.2
+    # measured: cell mean height grass 0.03, bush 0.45, tree 1.45 m; variance grass 2.9e-4, bush 2.5e-2, tree 0.29
     assert med[TREE] > med[GRASS] + 0.5 and med[BUSH] > med[GRASS] + 0.3, med
     assert var[TREE] > var[GRASS] and var[BUSH] > var[GRASS], var
     assert all(s[i]["n_cells"] >= 20 for i in s)
