@@ -149,11 +149,13 @@ def loss_figure(curves: Mapping[str, Sequence[float]], smooth: int = 10) -> Any:
 
 def similarity_figure(image: np.ndarray, boxes: np.ndarray, sims: np.ndarray, query: int,
                       title: str = "") -> Any:
-    """Paper Fig. 6: every anchor box filled by its cosine similarity to the query anchor (jet colours)."""
+    """Paper Fig. 6: every anchor box filled by its cosine similarity to the query anchor (jet colours,
+    from the lowest similarity shown (blue) to 1 (red), so that the contrast is visible)."""
     fig, ax = plt.subplots(figsize=(7, 7 * image.shape[0] / image.shape[1] + 0.6))
     ax.imshow(image)
     ax.axis("off")
-    cmap, norm = plt.get_cmap("jet"), plt.Normalize(-1.0, 1.0)
+    lo = float(np.min(sims)) if len(sims) else -1.0
+    cmap, norm = plt.get_cmap("jet"), plt.Normalize(min(lo, 0.999), 1.0)
     for i, ((x, y, w, h), s) in enumerate(zip(np.asarray(boxes), np.asarray(sims))):
         ax.add_patch(Rectangle((x, y), w, h, fc=cmap(norm(s)), alpha=0.75, ec="white" if i == query else "none",
                                lw=2.5))
