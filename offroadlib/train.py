@@ -13,6 +13,7 @@ than a CPU budget allows). Defaults are the quick CPU profile (see :class:`Train
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import sys
 import time
@@ -28,7 +29,7 @@ from .checkpoint import load_checkpoint, load_model, rng_state, save_checkpoint,
 from .device import resolve_device
 from .encoder import PatchEncoder
 from .errors import OffroadError
-from .io import write_json, write_text
+from .io import sha256_file, write_json, write_text
 from .losses import MIN_TAU, info_nce
 from .manifest import Manifest
 from .patches import compose, to_image_tensor
@@ -154,27 +155,33 @@ def prepare(manifests: Manifest | Sequence[Manifest], split: Optional[str] = "tr
 
     With ``split="train"`` and a manifest that has no splits at all, every annotated frame is used
     (and a note says so). Frames whose anchors carry a single label are skipped and counted.
+    ``manifest_hashes``: per manifest, SHA-256 over the manifest file and the images used (not every
+    file the manifest lists: LiDAR scans of thousands of frames would make every start slow).
     """
     ms = [manifests] if isinstance(manifests, Manifest) else list(manifests)
-    ims, boxes, labels, refs, notes = [], [], [], [], []
+    ims, boxes, labels, refs, notes, digests = [], [], [], [], [], []
     for mi, m in enumerate(ms):
+        h = hashlib.sha256(m.path.read_bytes()) if hashes else None
         frames = m.frames_with_anchors(split)
         if split == "train" and not any(f.split for f in m.frames):
             frames = m.frames_with_anchors(None)
             notes.append(f"{m.path}: no frame has a split; training on all {len(frames)} annotated frames")
         for f in frames:  # one load per frame at set-up
             ims.append(to_image_tensor(m.load_image(f), device))
+            if h is not None:
+                h.update(f.image.encode())
+                h.update(sha256_file(m.resolve(f.image)).encode())
             boxes.append(f.anchor_boxes())
             labels.append(f.anchor_labels())
             refs.append((mi, f.id))
+        digests.append(h.hexdigest() if h is not None else "")
     if not ims:
         raise OffroadError(f"no annotated frames with split '{split}' in {[str(m.path) for m in ms]}")
     table = AnchorTable(boxes, labels)
     if table.skipped_frames:
         notes.append(f"skipped {len(table.skipped_frames)} frame(s) whose anchors carry a single label")
     same = len({tuple(t.shape) for t in ims}) == 1
-    return TrainData(torch.stack(ims) if same else ims, table, refs,
-                     [m.data_hash() if hashes else "" for m in ms], notes)
+    return TrainData(torch.stack(ims) if same else ims, table, refs, digests, notes)
 
 
 def _step_inputs(data: TrainData, cfg: TrainConfig, rng: np.random.Generator, gen: torch.Generator,

@@ -157,3 +157,12 @@ def test_cli_train(manifest, tmp_path, capsys):
     model, cfg = load_model(tmp_path)
     assert cfg.bg_scale is None and model.in_channels == 3 and not cfg.augment
     assert main(["train", "--manifest", str(manifest.path), "--out", str(tmp_path), "--set", "nope=1"]) == 1
+
+
+def test_resume_refuses_changed_images(tmp_path):
+    m = make_texture_manifest(tmp_path / "d", n_train=2, n_test=0)
+    train(m, TrainConfig(**{**TINY, "epochs": 1}), tmp_path / "run", progress=False)
+    img = m.load_image(m.frames[0])
+    write_png(m.resolve(m.frames[0].image), 255 - img)
+    with pytest.raises(OffroadError, match="data hashes differ"):
+        train(m, TrainConfig(**TINY), tmp_path / "run", resume=True, progress=False)
