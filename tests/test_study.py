@@ -11,6 +11,7 @@ from pathlib import Path
 
 import nbformat
 import pytest
+import numpy as np
 import yaml
 
 from offroadlib.cli import main
@@ -238,3 +239,39 @@ def test_paper_profile_starts_on_cpu(tmp_path, tiny_run):
     assert m["02_training"]["steps"] == 2 and math.isfinite(m["02_training"]["final_loss"])
     model_json = json.loads((tmp_path / "paper" / "model" / "model.json").read_text())
     assert model_json["config"]["input_size"] == 224 and model_json["config"]["n_neg"] == 16
+
+
+# --- cross-scene table and its summary (no training) ---------------------------------------------
+def _fake_result(mean_other: dict[str, float]):
+    from offroadlib.study import cross_scene as cs
+
+    res = cs.CrossSceneResult(["A", "B", "C"], list(mean_other), [2, 3])
+    for r, v in mean_other.items():
+        res.scores[r] = {(t, e): {"accuracy": 0.99 if t == e else v, "ari": 0.5, "nmi": 0.5, "miou": 0.3}
+                         for t, e in cs.columns(["A", "B", "C"])}
+    return res
+
+
+def test_cross_scene_table_layout_and_paper_means():
+    from offroadlib.study import cross_scene as cs
+
+    rows, cols, v = cs.paper_table()
+    assert cols[:3] == ["A->A", "A->B", "A->C"] and cols[3:6] == ["B->B", "B->A", "B->C"] and cols[-1] == "mean other"
+    off = [i for i, c in enumerate(cols[:-1]) if c[0] != c[-1]]
+    np.testing.assert_allclose(v[:, off].mean(1), v[:, -1], atol=1e-4)  # the paper's mean column is that mean
+    res = _fake_result({"base": 0.8, "BG256": 0.9})
+    rows, cols, v = cs.table(res)
+    assert rows == ["base", "BG256"] and v.shape == (2, 10)
+    np.testing.assert_allclose(v[:, -1], [0.8, 0.9])
+    assert "| BG256 | 0.9900 | 0.9000" in cs.markdown_table(rows, cols, v)
+
+
+def test_cross_scene_summary_reads_the_numbers():
+    from offroadlib.study import cross_scene as cs
+
+    good = cs.summary(_fake_result({"base": 0.80, "base_DA": 0.82, "BG192": 0.85, "BG256": 0.86, "BG320": 0.84,
+                                    "random_init": 0.7, "handcrafted": 0.75}))
+    assert "3 of 3 BG variants beat base_DA" in good and "as in the paper" in good
+    assert "by +0.0200" in good and "Best trained model on other subsets: BG256 (0.8600)" in good
+    bad = cs.summary(_fake_result({"base": 0.80, "base_DA": 0.90, "BG192": 0.85, "BG256": 0.86, "BG320": 0.84}))
+    assert "0 of 3 BG variants beat base_DA" in bad and "none is" in bad and "as in the paper" not in bad
