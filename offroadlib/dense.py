@@ -37,7 +37,8 @@ from .patches import compose, to_image_tensor
 from .segment import Roi, Segmentation, resolve_roi, window_centers
 
 __all__ = ["reflect_index", "region_input", "dense_map", "DenseEmbed", "dense_embed_fn", "segment_fast",
-           "ExactEmbed", "exact_embed_fn", "frozen"]
+           "ExactEmbed", "exact_embed_fn", "frozen",
+           "attach_student", "segment_dense"]
 
 
 def reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
@@ -259,3 +260,31 @@ def exact_embed_fn(model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = 
                    ) -> ExactEmbed:
     """The teacher's fastest exact :data:`~offroadlib.segment.EmbedFn` (see :class:`ExactEmbed`)."""
     return ExactEmbed(model, cfg, batch, bf16, jit=jit)
+
+
+def attach_student(model: torch.nn.Module, student: Optional[DenseStudent]) -> torch.nn.Module:
+    """Attach a distilled ``student`` to its teacher ``model`` (None detaches): :func:`segment_dense` then
+    takes the fast path for this model. Returns ``model``."""
+    model.__dict__["_offroad_student"] = student
+    return model
+
+
+def segment_dense(model: torch.nn.Module, cfg, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
+                  stride: int = 3, path: str = "fast", student: Optional[DenseStudent] = None,
+                  **kw) -> Segmentation:
+    """Segment with a teacher ``model`` (its ``TrainConfig`` ``cfg``): the fast path through its student
+    (``student=`` or the one :func:`attach_student` attached), the exact batched path when
+    ``path="exact"`` or when the model has no student (with a warning: distil one with
+    :func:`offroadlib.distill.train_student`)."""
+    if path not in ("fast", "exact"):
+        raise fail(f"path must be 'fast' or 'exact', got '{path}'")
+    student = student if student is not None else model.__dict__.get("_offroad_student")
+    if path == "fast" and student is not None:
+        return segment_fast(student, image, centres, roi=roi, stride=stride, **kw)
+    if path == "fast":
+        warnings.warn("segment_dense: this model has no distilled student; using the exact batched path",
+                      RuntimeWarning, stacklevel=2)
+    from .segment import segment_exact
+
+    return segment_exact(exact_embed_fn(model, cfg, bf16=kw.get("bf16", False)), image, centres, roi=roi,
+                         stride=stride, batch=4096)

@@ -1,0 +1,211 @@
+"""Dense student, fast segmentation, fast exact embedding and distillation (no timing here)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from offroadlib.baselines import random_encoder
+from offroadlib.dense import (ExactEmbed, attach_student, dense_embed_fn, dense_map, frozen, reflect_index,
+                              region_input, segment_dense, segment_fast)
+from offroadlib.dense_encoder import DenseConfig, DenseStudent, sample_map
+from offroadlib.distill import DistillConfig, load_student, save_student, target_centers, train_student
+from offroadlib.errors import OffroadError
+from offroadlib.evaluate import encoder_embed_fn
+from offroadlib.patches import crop_and_resize, to_image_tensor
+from offroadlib.segment import segment_exact
+from offroadlib.train import TrainConfig
+
+TINY = DenseConfig(dim=8, widths=(8, 8, 16, 16), margin=16, fg_size=8)
+TCFG = TrainConfig(fg_size=8, bg_scale=4.0, input_size=32, width=0.25, dim=8)
+
+
+class ColourTeacher(torch.nn.Module):
+    """A non-degenerate early-fusion teacher: mean colour of the foreground and background halves
+    ``(B, 6, S, S)``, centred, through a fixed random projection to 8 dims, L2-normalised."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.dim = 8
+        self.proj = torch.nn.Linear(6, 8, bias=False)
+        torch.nn.init.orthogonal_(self.proj.weight, generator=torch.Generator().manual_seed(0))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.nn.functional.normalize(self.proj(x.mean(dim=(2, 3)) - 0.4), dim=1)
+
+
+def _img(h=64, w=96, seed=0):
+    return (np.random.default_rng(seed).random((h, w, 3)) * 255).astype(np.uint8)
+
+
+def _student(seed=0, cfg=TINY):
+    torch.manual_seed(seed)
+    return DenseStudent(cfg).eval()
+
+
+def test_reflect_index_matches_grid_sample_reflection():
+    # region_input must show what the teacher's mirrored windows show: compare with crop_and_resize
+    img = to_image_tensor(_img(20, 30))
+    x, (ox, oy) = region_input(img, (0, 0, 16, 16), margin=8)          # 32 x 32 input from (-8, -8)
+    assert x.shape == (1, 3, 32, 32) and (ox, oy) == (-8, -8)
+    ref = crop_and_resize(img[None], torch.tensor([[7.5, 7.5]]), torch.tensor([0]), 32, 32)
+    assert torch.allclose(x, ref, atol=1e-6)
+    assert reflect_index(np.array([-1, 0, 3, 4, 9]), 4).tolist() == [0, 0, 3, 3, 1]
+
+
+def test_region_input_pads_to_multiple_of_16_and_keeps_pixels():
+    img = to_image_tensor(_img(40, 50))
+    x, (ox, oy) = region_input(img, (5, 20, 45, 40), margin=3)
+    assert x.shape[2] % 16 == 0 and x.shape[3] % 16 == 0 and x.shape[2] >= 26 and x.shape[3] >= 46
+    assert torch.equal(x[0, :, 20 - oy, 5 - ox], img[:, 20, 5])
+
+
+def test_student_shapes_and_errors():
+    m = _student()
+    assert m(torch.rand(2, 3, 32, 48)).shape == (2, 8, 4, 6)
+    assert DenseStudent(DenseConfig(dim=4, widths=(4, 4, 4, 4), out_stride=4)).eval()(
+        torch.rand(1, 3, 32, 32)).shape == (1, 4, 8, 8)
+    with pytest.raises(OffroadError, match="multiples of 16"):
+        m(torch.rand(1, 3, 30, 48))
+    with pytest.raises(ValueError, match="expected shape"):
+        m(torch.rand(3, 32, 48))
+    with pytest.raises(OffroadError, match="out_stride"):
+        DenseConfig(out_stride=2)
+    with pytest.raises(OffroadError, match="unknown dense config"):
+        DenseConfig.from_dict({"depth": 3})
+
+
+def test_sample_map_known_values():
+    # map of stride 4 over a 16 x 32 input; channel 0 = column index, channel 1 = 1
+    fmap = torch.stack([torch.arange(8.0).expand(4, 8), torch.ones(4, 8)])[None]
+    # the centre of cell j sits at input u = 4 j + 1.5; between cells 2 and 3 -> value 2.5
+    z = sample_map(fmap, torch.tensor([[[9.5, 5.5], [11.5, 1.5]]]), (16, 32))
+    want = torch.nn.functional.normalize(torch.tensor([[2.0, 1.0], [2.5, 1.0]]), dim=1)
+    assert z.shape == (1, 2, 2) and torch.allclose(z[0], want, atol=1e-6)
+    g = sample_map(fmap, torch.zeros(1, 3, 5, 2), (16, 32))
+    assert g.shape == (1, 3, 5, 2)
+
+
+def test_segment_fast_matches_exact_geometry_and_dense_embed():
+    img, st = _img(), _student()
+    centres = np.random.default_rng(1).normal(size=(4, 8)).astype(np.float32)
+    fast = segment_fast(st, img, centres, stride=3, jit=False)
+    ref = segment_exact(dense_embed_fn(st, jit=False), img, centres, stride=3, batch=100)  # several batches
+    assert fast.labels.shape == (64, 96) and fast.n_windows == ref.n_windows > 0
+    assert np.array_equal(fast.valid, ref.valid) and fast.valid[32:].all() and not fast.valid[:32].any()
+    assert np.array_equal(fast.labels, ref.labels)
+    assert np.allclose(fast.similarity, ref.similarity, atol=1e-5)
+    assert (fast.labels[~fast.valid] == -1).all() and set(np.unique(fast.labels[fast.valid])) <= set(range(4))
+    # the frozen TorchScript copy gives the same labels (up to float ties)
+    assert (segment_fast(st, img, centres, stride=3).labels == fast.labels).mean() > 0.99
+
+
+def test_segment_fast_checks_centres_and_tiny_roi():
+    st = _student()
+    with pytest.raises(ValueError, match="centres"):
+        segment_fast(st, _img(), np.zeros((3, 5), np.float32))
+    with pytest.warns(RuntimeWarning, match="nothing segmented"):
+        s = segment_fast(st, _img(10, 96), np.eye(8, dtype=np.float32)[:3])
+    assert (s.labels == -1).all() and s.n_windows == 0
+
+
+def test_frozen_retraces_after_weight_update():
+    st = _student()
+    x = torch.rand(1, 3, 32, 32)
+    with torch.inference_mode():
+        a = frozen(st, x)(x)
+        assert torch.allclose(a, st(x), atol=1e-5)
+    with torch.no_grad():
+        st.head[-1].bias.add_(1.0)
+    with torch.inference_mode():
+        b = frozen(st, x)(x)
+        assert torch.allclose(b, st(x), atol=1e-5) and not torch.allclose(a, b)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_exact_embed_equals_reference_encoder(jit):
+    model = random_encoder(TCFG, seed=0)
+    img = _img()
+    c = np.array([[10.0, 40.0], [50.5, 50.0], [90.0, 60.0]], np.float32)
+    ref = encoder_embed_fn(model, TCFG)(img, c)
+    got = ExactEmbed(model, TCFG, batch=2, jit=jit)(img, c)  # two batches of different size
+    assert got.shape == (3, 8) and np.allclose(got, ref, atol=1e-4)
+
+
+def test_segment_dense_uses_attached_student_or_exact():
+    model, img = random_encoder(TCFG, seed=0), _img()
+    centres = np.random.default_rng(2).normal(size=(3, 8)).astype(np.float32)
+    with pytest.warns(RuntimeWarning, match="no distilled student"):
+        ex = segment_dense(model, TCFG, img, centres)
+    assert np.array_equal(ex.labels, segment_exact(encoder_embed_fn(model, TCFG), img, centres).labels)
+    st = _student()
+    attach_student(model, st)
+    assert np.array_equal(segment_dense(model, TCFG, img, centres).labels, segment_fast(st, img, centres).labels)
+    with pytest.raises(OffroadError, match="path"):
+        segment_dense(model, TCFG, img, centres, path="slow")
+
+
+def test_target_centers_inside_roi_windows():
+    c = target_centers(64, 96, 500, 8, "bottom_half", np.random.default_rng(0))
+    assert c.shape == (500, 2) and c[:, 1].min() >= 32 + 3.5 and c[:, 1].max() <= 63 - 3.5
+    assert c[:, 0].min() >= 3.5 and c[:, 0].max() <= 95 - 3.5
+
+
+@pytest.fixture(scope="module")
+def tiny_manifest(tmp_path_factory):
+    from offroadlib.manifest import load_manifest
+    from offroadlib.synth import generate
+
+    d = tmp_path_factory.mktemp("dense_synth")
+    return load_manifest(generate("A", 6, 0, d, width=128, height=96, annotated_fraction=0.34,
+                                  test_fraction=0.34, lidar=False, progress=False))
+
+
+def test_distillation_raises_agreement_and_round_trips(tiny_manifest, tmp_path):
+    m = tiny_manifest
+    teacher = ColourTeacher()
+    test = [f for f in m.frames if f.split == "test"]
+    img = m.load_image(test[0])
+    fn = ExactEmbed(teacher, TCFG, jit=False)
+    from offroadlib.evaluate import train_centres
+
+    centres, _ = train_centres(fn, m, k=4, seed=0)
+    exact = segment_exact(fn, img, centres)
+    assert len(np.unique(exact.labels[exact.valid])) >= 2
+    cfg = DistillConfig(steps=40, batch=2, targets_per_frame=256, widths=(8, 16, 16, 16), lr=1e-2, seed=0,
+                        device="cpu")
+    res = train_student(teacher, m, cfg, tmp_path / "st", teacher_cfg=TCFG, centres=centres, progress=False)
+    assert res.log["frames"] and not set(res.log["frames"]) & {f.id for f in test}  # test frames unused
+    assert res.student.cfg.margin == 16 and res.student.cfg.fg_size == 8
+    first, last = res.history[0]["cos"], np.mean([h["cos"] for h in res.history[-5:]])
+    assert last > first + 0.1
+    untrained = DenseStudent(res.student.cfg).eval()
+    agree = lambda s: float((segment_fast(s, img, centres).labels == exact.labels)[exact.valid].mean())  # noqa: E731
+    a_trained, a_untrained = agree(res.student), agree(untrained)
+    assert a_trained > 0.7 and a_trained > a_untrained + 0.2, (a_trained, a_untrained)
+    # save / load: same weights, same maps; metadata readable
+    loaded = load_student(tmp_path / "st")
+    box = (0, 48, 128, 96)
+    assert torch.allclose(dense_map(loaded, img, box, jit=False)[0], dense_map(res.student, img, box, jit=False)[0],
+                          atol=1e-6)
+    meta = json.loads((tmp_path / "st" / "student.json").read_text())
+    assert meta["dense_config"]["dim"] == 8 and meta["distill_config"]["steps"] == 40
+    assert len(meta["history"]) == 40
+
+
+def test_load_student_refuses_foreign_and_corrupt_files(tmp_path):
+    paths = save_student(tmp_path / "s", _student())
+    assert load_student(paths["student"]).dim == 8
+    paths["student"].write_bytes(b"not a safetensors file")
+    with pytest.raises(OffroadError, match="cannot read safetensors"):
+        load_student(tmp_path / "s")
+    paths["student_json"].write_text(json.dumps({"format": "other"}))
+    with pytest.raises(OffroadError, match="not an offroadlib dense student"):
+        load_student(tmp_path / "s")
+
+
+def test_train_student_needs_teacher_cfg(tiny_manifest):
+    with pytest.raises(OffroadError, match="teacher_cfg"):
+        train_student(random_encoder(TCFG, seed=0), tiny_manifest, DistillConfig(steps=1), progress=False)
