@@ -2,8 +2,8 @@
 
 The authors' tool records a click as a box of the foreground patch size centred on it (64 px at
 1920 wide, i.e. 32 px at 640 wide). The simulated annotator clicks only where one class (or one group of
-classes) covers at least ``purity`` of the box, spreads its clicks over the visible classes (round-robin,
-at least two per class where there is room), avoids heavy overlap between the boxes of one frame,
+classes) covers at least ``purity`` of the box, spreads its clicks over the visible classes (at least two per
+class where there is room, the rest weighted by the square root of each class's pure area), avoids heavy overlap between the boxes of one frame,
 prefers the bottom half of the image, and labels the anchors with a fresh random permutation of the
 classes it clicked, so that a label means nothing across frames.
 Purity is computed for every box position at once from integral images (one per class).
@@ -116,9 +116,9 @@ def simulate_anchors(mask: np.ndarray, n: int = 20, box_size: int = 32, purity: 
     order = rng.permutation(np.nonzero(counts > 0)[0])
     if order.size == 0:
         return empty
-    # schedule: min_per_class rounds over every visible group, then round-robin weighted by area
+    # schedule: min_per_class rounds over every visible group, then draws weighted by the square root of the area
     sched = list(np.tile(order, min_per_class))
-    share = counts[order] / counts[order].sum()
+    share = np.sqrt(counts[order]) / np.sqrt(counts[order]).sum()       # big classes get more, not all
     extra = max(0, n - len(sched))
     sched += list(rng.choice(order, size=extra, p=share)) if extra else []
     sched = sched[:n] if len(sched) > n else sched

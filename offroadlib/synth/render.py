@@ -89,10 +89,10 @@ def _albedo(world: World, style: Style, cls: np.ndarray, p: np.ndarray, nrm: np.
         foot = t[sel] / fx / np.maximum(cos_inc[sel], 0.15)
         level = np.clip(np.round(np.log2(np.maximum(foot / texel, 1e-6))), 0, len(tex.levels) - 1).astype(np.int64)
         detail = tex.sample(u, v, level)
-        mix = 1 / (1 + np.exp(-2.5 * tone[sel, 0]))
+        mix = 1 / (1 + np.exp(-2.0 * tone[sel, 0]))
         base = a[None] * (1 - mix[:, None]) + b[None] * mix[:, None]
         k = style.contrast[name]
-        val = base * np.clip(1 + k * detail + 0.08 * tone[sel, 1], 0.2, 2.5)[:, None]
+        val = base * np.clip(1 + k * detail + 0.15 * tone[sel, 1], 0.2, 2.5)[:, None]
         if name == "bush":                                      # darker deep inside, near the ground
             val *= (0.55 + 0.45 * np.clip(above[sel], 0, 1))[:, None]
         out[sel] = val
@@ -159,7 +159,7 @@ def render_frame(world: World, K: np.ndarray, world_from_camera: np.ndarray, wid
     img[hit] = col
     img = img.reshape(height, width, 3)
     # camera response
-    exposure = style.exposure * float(np.exp(rng.normal(0, 0.05)))
+    exposure = style.exposure * float(np.exp(rng.normal(0, 0.12)))    # auto-exposure, passing clouds
     img = ndimage.gaussian_filter(img, (0.5, 0.5, 0))
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
     rr = ((xx - width / 2) / width) ** 2 + ((yy - height / 2) / width) ** 2
