@@ -30,7 +30,7 @@ from ..errors import OffroadError
 __all__ = ["add_arguments", "run", "hardware", "bench_dense", "bench_train", "QUICK"]
 
 # tiny sizes for tests and smoke runs (seconds, not minutes)
-QUICK = {"synth_frames": 8, "width": 192, "height": 128, "teacher_steps": 6, "distill_steps": 30,
+QUICK = {"synth_frames": 8, "width": 160, "height": 96, "teacher_steps": 6, "distill_steps": 30,
          "teacher": {"fg_size": 8.0, "input_size": 32, "width": 0.25, "dim": 16, "batch_size": 8, "n_neg": 4},
          "targets_per_frame": 256}
 
