@@ -213,18 +213,19 @@ def test_tiny_rerun_is_deterministic_and_a_failing_notebook_is_named(tiny_run):
     assert rc == 0
     first = json.loads(RunDir(base / "run").metrics.read_text())
     logs: list[str] = []
-    prof = runner.apply_overrides(runner.load_profile("tiny"), ["segmentation_path=bogus"])
-    rc = runner.run_study(prof, base / "rerun", data_dir=base / "data", only=["02", "03", "04"], log=logs.append,
+    prof = runner.apply_overrides(runner.load_profile("tiny"), ["K=1"])  # 02 ignores K; 03 must reject it
+    rc = runner.run_study(prof, base / "rerun", data_dir=base / "data", only=["02", "03"], log=logs.append,
                           report=False)
     log = "\n".join(logs)
-    assert rc == 1 and "04_segmentation: FAILED" in log and "segmentation_path must be 'fast' or 'exact'" in log
+    assert rc == 1 and "03_clustering: FAILED" in log and "k must be >= 2 clusters, got 1" in log
     assert "Traceback" not in log
-    again = json.loads(RunDir(base / "rerun").metrics.read_text())
-    assert set(again) == {"02_training", "03_clustering"}  # the failed notebook wrote nothing
-    for nb in again:
-        a = {k: v for k, v in again[nb].items() if "seconds" not in k}
-        b = {k: v for k, v in first[nb].items() if "seconds" not in k}
-        assert a == b, nb
+    run = RunDir(base / "rerun")
+    assert run.notebook("02_training").is_file() and (run.root / "model" / "model.safetensors").is_file()
+    again = json.loads(run.metrics.read_text())
+    assert set(again) == {"02_training"}  # the failed notebook wrote nothing
+    a = {k: v for k, v in again["02_training"].items() if "seconds" not in k}
+    b = {k: v for k, v in first["02_training"].items() if "seconds" not in k}
+    assert a == b  # same profile, same seeds: the same losses and similarities on CPU
 
 
 def test_paper_profile_starts_on_cpu(tmp_path, tiny_run):
