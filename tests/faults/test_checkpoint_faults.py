@@ -18,7 +18,7 @@ from offroadlib.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, load_model
 from offroadlib.cluster import load_centres, save_centres
 from offroadlib.train import TrainConfig, build_model
 
-TINY = dict(dim=8, width=0.25, input_size=32)
+TINY = dict(dim=8, width=0.0625, input_size=32)
 
 
 class Payload:

@@ -12,7 +12,7 @@ import yaml
 
 from faultkit import make_dataset, read_doc, write_doc
 
-TINY = ["--set", "dim=8", "--set", "width=0.25", "--set", "input_size=32", "--set", "fg_size=4", "--set", "bg_scale=2",
+TINY = ["--set", "dim=8", "--set", "width=0.0625", "--set", "input_size=32", "--set", "fg_size=4", "--set", "bg_scale=2",
         "--set", "batch_size=4", "--set", "n_neg=2", "--set", "steps_per_epoch=2", "--set", "epochs=1",
         "--set", "device=cpu", "--set", "num_threads=1", "--no-progress"]
 

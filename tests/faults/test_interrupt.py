@@ -20,8 +20,8 @@ from safetensors.torch import load_file
 from faultkit import PY, REPO, make_dataset
 from offroadlib.checkpoint import load_checkpoint
 
-SETS = {"epochs": 3, "steps_per_epoch": 20, "batch_size": 4, "n_neg": 2, "fg_size": 4, "bg_scale": 2,
-        "input_size": 32, "dim": 8, "width": 0.25, "num_threads": 1, "device": "cpu", "seed": 7}
+SETS = {"epochs": 3, "steps_per_epoch": 60, "batch_size": 4, "n_neg": 2, "fg_size": 4, "bg_scale": 2,
+        "input_size": 32, "dim": 8, "width": 0.0625, "num_threads": 1, "device": "cpu", "seed": 7}
 ENV = dict(os.environ, PYTHONWARNINGS="ignore", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
 
 
@@ -56,7 +56,9 @@ def test_killed_training_resumes_bit_identical(tmp_path):
     try:
         ck = cut / "checkpoint.pt"
         assert _wait_for(ck.exists, 240, p_cut), f"no epoch-1 checkpoint: {p_cut.communicate()[1][-2000:]!r}"
-        time.sleep(0.5)  # into epoch 2 (an epoch takes seconds)
+        t_seen = time.monotonic()
+        epoch1_s = float(load_checkpoint(ck)["epoch_s"][0])  # how long an epoch takes on this machine
+        time.sleep(max(0.0, 0.4 * epoch1_s - (time.monotonic() - t_seen)))  # ~40 % into epoch 2
         p_cut.send_signal(signal.SIGKILL)
         p_cut.wait(30)
     finally:
