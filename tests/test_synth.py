@@ -207,3 +207,13 @@ def test_subsets_differ_in_appearance(data_a, data_c):
         px = np.concatenate([m.load_image(f)[m.load_mask(f) != SKY_ID] for f in m.frames]).astype(float)
         stats.append(px.mean(0))
     assert np.abs(stats[0] - stats[1]).max() > 10
+
+
+def test_cli_writes_a_valid_manifest(tmp_path, capsys):
+    from offroadlib.cli import main
+    rc = main(["synth", "--subset", "C", "--frames", "2", "--seed", "3", "--out", str(tmp_path / "c"), "--width", "64",
+               "--height", "36", "--beams", "8", "--azimuths", "64", "--quiet"])
+    assert rc == 0 and "wrote" in capsys.readouterr().out
+    m = load_manifest(tmp_path / "c" / "manifest.yaml")
+    assert m.subset == "C" and len(m.frames) == 2
+    assert main(["synth", "--frames", "2", "--out", str(tmp_path / "x")]) == 1      # no subset, no recipe
