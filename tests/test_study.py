@@ -120,6 +120,14 @@ def test_run_resume_and_change(dummy):
     rc, log = _run(nbs, profile, out, sets=["y=7"], resume=True, code_key="library changed")
     assert rc == 0 and "unchanged" not in log and log.count(": ok (") == 3
 
+    # a failure after a good run: the failed and later notebooks' old numbers are not merged
+    rc, log = _run(nbs, profile, out, sets=["y=7", "explode=true"], resume=True)
+    state = run.read_state()
+    assert rc == 1 and state["02_second"]["status"] == "failed" and state["03_third"]["status"] == "stale"
+    assert list(json.loads(run.metrics.read_text())) == ["01_first"] and not run.metrics_file("02_second").exists()
+    rc, log = _run(nbs, profile, out, sets=["y=7"], resume=True)
+    assert rc == 0 and "01_first: unchanged" in log and "02_second: ok" in log and "03_third: ok" in log
+
 
 def test_failing_notebook_stops_the_run_and_keeps_earlier_outputs(dummy):
     nbs, profile, out = dummy

@@ -308,6 +308,7 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
         t0 = time.perf_counter()
         state[name] = {"key": keys[name], "status": "running"}
         run.write_state(state)
+        run.metrics_file(name).unlink(missing_ok=True)  # never merge a previous run's numbers
         try:
             pm.execute_notebook(str(p), str(run.notebook(name)), parameters=params[name], kernel_name="python3",
                                 cwd=str(run.root), progress_bar=False, log_output=False)
@@ -326,10 +327,14 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
         run.write_state(state)
         if error is not None:
             log(f"{tag}: FAILED after {elapsed:.1f} s\n  {error}")
+            for later in [q.stem for q in paths[i:]]:  # outputs of later notebooks no longer follow
+                if later in state:
+                    state[later]["status"] = "stale"
+            run.write_state(state)
             rc = 1
             break
         log(f"{tag}: ok ({elapsed:.1f} s)")
-    merged = run.merge_metrics(names)
+    merged = run.merge_metrics([n for n in names if state.get(n, {}).get("status") == "ok"])
     missing = check_metrics(merged, [n for n in names if state.get(n, {}).get("status") == "ok"])
     if missing:
         log("warning: missing or non-finite metrics: " + ", ".join(missing))
