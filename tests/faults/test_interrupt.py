@@ -179,3 +179,41 @@ def test_killed_study_resumes_only_the_killed_notebook(tmp_path):
     state = json.loads((run / "state.json").read_text())["notebooks"]
     assert {k: v["status"] for k, v in state.items()} == {"01_first": "ok", "02_second": "ok", "03_third": "ok"}
     assert json.loads((run / "metrics.json").read_text()) == {n: {"value": 1} for n in ("01_first", "02_second", "03_third")}
+
+
+@pytest.mark.xfail(strict=True, reason="bug: study.runner lets papermill write the executed notebook in place: a kill "
+                   "while a notebook reruns leaves a half-run notebooks/<nb>.ipynb where the good one was "
+                   "(fix: /tmp/fault_fixes/12_runner_atomic_notebooks.diff)")
+def test_kill_during_a_rerun_keeps_the_previous_executed_notebook(tmp_path):
+    nbs = tmp_path / "nbs"
+    nbs.mkdir()
+    flag = tmp_path / "SLOW"
+    _nb(nbs, "01_first", False)
+    _nb(nbs, "02_second", True)
+    nb2 = nbformat.read(nbs / "02_second.ipynb", as_version=4)
+    nb2.cells[0].source += "\nversion = 1"  # a parameter only 02 declares: changing it reruns 02 alone
+    nbformat.write(nb2, nbs / "02_second.ipynb")
+    prof = tmp_path / "dummy.yaml"
+    run = tmp_path / "run"
+
+    def cmd(version):
+        prof.write_text(yaml.safe_dump({"name": "dummy", "data": {}, "parameters": {"slow_flag": str(flag), "version": version}}))
+        return [PY, "-m", "offroadlib", "study", "--profile", str(prof), "--notebooks", str(nbs), "--out", str(run),
+                "--no-report", "--resume"]
+
+    r = subprocess.run(cmd(1), cwd=REPO, env=ENV, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    good = (run / "notebooks" / "02_second.ipynb").read_bytes()
+    flag.write_text("x")
+    p = subprocess.Popen(cmd(2), cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        assert _wait_for((run / "02_second.started").exists, 240, p), p.communicate(timeout=5)[0][-2000:]
+        time.sleep(0.5)
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait(30)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert json.loads((run / "state.json").read_text())["notebooks"]["02_second"]["status"] == "running"
+    assert (run / "notebooks" / "02_second.ipynb").read_bytes() == good, "a half-run notebook replaced the good one"
