@@ -2,10 +2,11 @@
 
 The authors' tool records a click as a box of the foreground patch size centred on it (64 px at
 1920 wide, i.e. 32 px at 640 wide). The simulated annotator clicks only where one class (or one group of
-classes) covers at least ``purity`` of the box, spreads its clicks over the visible classes (at least two per
-class where there is room, the rest weighted by the square root of each class's pure area), avoids heavy overlap between the boxes of one frame,
-prefers the bottom half of the image, and labels the anchors with a fresh random permutation of the
-classes it clicked, so that a label means nothing across frames.
+classes) covers at least ``purity`` of the box and no ignored pixel (sky), spreads its clicks over the
+visible classes (at least two per class where there is room, the rest weighted by the square root of each
+class's pure area), avoids heavy overlap between the boxes of one frame, prefers the bottom half of the
+image, and labels the anchors with a fresh random permutation of the classes it clicked, so that a label
+means nothing across frames.
 Purity is computed for every box position at once from integral images (one per class).
 """
 from __future__ import annotations

@@ -135,7 +135,8 @@ def test_lidar_class_height_statistics(data_a, data_c):
 
 def _project_check(m) -> float:
     K = m.calibration.K_array()
-    cam_l = m.calibration.transform("camera_from_vehicle") @ np.linalg.inv(m.calibration.transform("lidar_from_vehicle"))
+    cal = m.calibration
+    cam_l = cal.transform("camera_from_vehicle") @ np.linalg.inv(cal.transform("lidar_from_vehicle"))
     agree, total = 0, 0
     w, h = m.calibration.image_size
     for f in m.frames:

@@ -1,7 +1,8 @@
 """A spinning multi-beam LiDAR ray-cast against the same world as the camera.
 
 Default: 32 beams from -25 to +15 degrees elevation, 1024 azimuths, 60 m range limit, 1.5 cm range noise,
-0.5 % dropouts (90 % on still water); intensity from a per-class reflectivity and the incidence angle. Points are returned in
+0.5 % dropouts (90 % on still water); intensity from a per-class reflectivity and the incidence angle.
+Points are returned in
 the LiDAR frame (x forward, y left, z up) with their ground-truth class.
 """
 from __future__ import annotations

@@ -60,7 +60,8 @@ def cast_rays(world: World, origin: np.ndarray, dirs: np.ndarray, t_min: float |
         ax, ay = np.clip(fx - c, 0, 1), np.clip(fy - r, 0, 1)
         i = r * ncol + c
         with np.errstate(invalid="ignore"):
-            h = (flat[i] * (1 - ax) + flat[i + 1] * ax) * (1 - ay) + (flat[i + ncol] * (1 - ax) + flat[i + ncol + 1] * ax) * ay
+            h = ((flat[i] * (1 - ax) + flat[i + 1] * ax) * (1 - ay)
+                 + (flat[i + ncol] * (1 - ax) + flat[i + ncol + 1] * ax) * ay)
         return np.where(np.isnan(h), -np.inf, h)
 
     def solid(x: np.ndarray, y: np.ndarray, z: np.ndarray, smooth: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -114,7 +115,8 @@ def _padded(world: World) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]
     """Top, floor and bottom grids with a one-cell border of -inf, flattened (cached on the world)."""
     cache = getattr(world, "_padded_cache", None)
     if cache is None:
-        g = [np.pad(a.astype(np.float32), 1, constant_values=-np.inf) for a in (world.height, world.floor, world.bottom)]
+        g = [np.pad(a.astype(np.float32), 1, constant_values=-np.inf)
+             for a in (world.height, world.floor, world.bottom)]
         cache = (g[0].ravel(), g[1].ravel(), g[2].ravel(), g[0].shape[1], g[0].shape[0])
         world._padded_cache = cache
     return cache

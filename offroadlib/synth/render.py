@@ -22,8 +22,8 @@ from .world import World
 __all__ = ["pixel_rays", "render_frame", "sun_direction", "world_from_sensor"]
 
 _NAMES = {v: k for k, v in CLASS_IDS.items()}
-_BARK = 1000
-_RAISED = np.array([CLASS_IDS["bush"], CLASS_IDS["tree"]])           # material id of tree trunks (their class stays 'tree')
+_BARK = 1000                                                  # material id of tree trunks (class stays 'tree')
+_RAISED = np.array([CLASS_IDS["bush"], CLASS_IDS["tree"]])   # classes whose sides get side-mapped texture
 
 
 def pixel_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
