@@ -77,7 +77,7 @@ def _score_sets(embed_fn, centres: np.ndarray, evals: dict[str, Manifest], ancho
         frames = pipeline.eval_frames(m, n_seg) if n_seg > 0 else []
         if frames:
             segs = pipeline.segment_frames(embed_fn, m, frames, centres, stride, path)
-            px = pipeline.pixel_scores(segs, [m.load_mask(f) for f in frames], m.ignore_ids, n_pred=K, seed=seed)
+            px = pipeline.pixel_scores(segs, pipeline.masks_of(m, frames), m.ignore_ids, n_pred=K, seed=seed)
             r["miou"] = px["miou"]
         else:
             r["miou"] = math.nan

@@ -324,16 +324,27 @@ def lidar_heights(m: Manifest, frames: Sequence, segs: Sequence, cell: float = 0
             "point_scores": {"accuracy": float(ps.get("accuracy", math.nan)), "miou": float(ps.get("miou", math.nan))}}
 
 
+def mapping_frames(m: Manifest) -> tuple[list, np.ndarray, str]:
+    """Frames to map and their poses ``(F, 4, 4)``: every frame with a pose; without any pose, the middle
+    frame alone at the identity pose (an ego-centred single-frame map). Also a one-line note."""
+    posed = [f for f in m.frames if f.pose is not None]
+    if posed:
+        return posed, np.stack([m.pose(f) for f in posed]), f"{len(posed)} of {len(m.frames)} frames have a pose"
+    f = m.frames[len(m.frames) // 2]
+    return [f], np.eye(4)[None], f"no frame has a pose: frame {f.id} alone is mapped, around the vehicle"
+
+
 def build_maps(m: Manifest, frames: Sequence, segs: Sequence, n_labels: int, cell: float, margin: float,
-               keep_points: bool = True) -> dict[str, Any]:
+               keep_points: bool = True, poses: Optional[np.ndarray] = None) -> dict[str, Any]:
     """Accumulate the drive into BEV maps in flat-ground and LiDAR modes (paper III-E).
 
-    The grid covers every pose plus ``margin`` metres. Returns ``flat`` and ``lidar``
-    :class:`~offroadlib.mapping.SemanticMap` objects and per-mode vote ``counts``.
+    The grid covers every pose plus ``margin`` metres. ``poses`` ``(F, 4, 4)`` default to the
+    manifest's. Returns ``flat`` and ``lidar`` :class:`~offroadlib.mapping.SemanticMap` objects and
+    per-mode vote ``counts`` (``lidar`` empty when no frame has a scan).
     """
     from ..mapping import BevGrid, SemanticMap
 
-    poses = np.stack([m.pose(f) for f in frames])
+    poses = np.stack([m.pose(f) for f in frames]) if poses is None else np.asarray(poses)
     lo, hi = poses[:, :2, 3].min(0) - margin / 2, poses[:, :2, 3].max(0) + margin / 2
     grid = BevGrid(tuple(hi - lo), cell, tuple(lo))
     maps = {"flat": SemanticMap(grid, n_labels), "lidar": SemanticMap(grid, n_labels, keep_points=keep_points)}
