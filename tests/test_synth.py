@@ -47,6 +47,9 @@ def test_manifest_round_trip(data_a):
         assert (len(f.anchors) > 0) == (f.split is not None)
         img, mask = m.load_image(f), m.load_mask(f)
         assert img.shape == (90, 160, 3) and mask.shape == (90, 160)
+        depth = m.load_depth(f)
+        np.testing.assert_array_equal(depth > 0, mask != SKY_ID)     # z-depth everywhere but the sky
+        assert 0.5 < depth[-1, 80] < 6.0                              # bottom centre: road a few metres ahead
         pts = m.load_lidar(f)
         assert pts.shape[1] == 4 and m.load_lidar_labels(f, pts.shape[0]).shape == (pts.shape[0],)
     # the drive: about 1 m per frame, on the terrain
@@ -65,7 +68,7 @@ def test_manifest_round_trip(data_a):
 def test_same_seed_same_bytes(data_a, tmp_path):
     again = generate("A", 5, 0, tmp_path / "a2", **KW)
     files = sorted(p.relative_to(data_a.parent) for p in data_a.parent.rglob("*") if p.is_file())
-    assert len(files) == 1 + 1 + 4 * 5
+    assert len(files) == 1 + 1 + 5 * 5
     for rel in files:
         assert (data_a.parent / rel).read_bytes() == (again.parent / rel).read_bytes(), rel
     other = generate("A", 2, 1, tmp_path / "a3", **KW)

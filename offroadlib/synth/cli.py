@@ -19,6 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--beams", type=int, default=None, help="LiDAR beams (32)")
     p.add_argument("--azimuths", type=int, default=None, help="LiDAR azimuth steps (1024)")
     p.add_argument("--no-lidar", action="store_true", help="skip the LiDAR scans")
+    p.add_argument("--no-depth", action="store_true", help="skip the per-pixel depth PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -32,6 +33,8 @@ def run(args: argparse.Namespace) -> int:
           if v is not None}
     if args.no_lidar:
         kw["lidar"] = False
+    if args.no_depth:
+        kw["depth"] = False
     kw["progress"] = not args.quiet
     t0 = time.perf_counter()
     if args.recipe:

@@ -2,7 +2,8 @@
 
 Layout of ``out_dir``::
 
-    manifest.yaml  gt_map.png  images/000000.png  masks/000000.png  lidar/000000.bin  lidar/000000.label
+    manifest.yaml  gt_map.png  images/000000.png  masks/000000.png  depth/000000.png
+    lidar/000000.bin  lidar/000000.label
 
 Same arguments, same bytes: every random draw comes from ``numpy.random.default_rng([seed, ...])``.
 """
@@ -16,11 +17,11 @@ import numpy as np
 from ..annotate import simulate_anchors
 from ..errors import fail
 from ..io import read_yaml, write_bytes, write_png
-from ..manifest import (Anchor, Calibration, ClassInfo, Frame, GroundTruthMap, Manifest, Pose, load_manifest,
-                        save_manifest)
+from ..manifest import (Anchor, Calibration, ClassInfo, Depth, Frame, GroundTruthMap, Manifest, Pose,
+                        load_manifest, save_manifest)
 from . import rig
 from .lidar_sim import simulate_scan
-from .render import render_frame, world_from_sensor
+from .render import pixel_rays, render_frame, world_from_sensor
 from .styles import CLASSES, SKY_ID, get_style
 from .world import build_world
 
@@ -28,8 +29,9 @@ __all__ = ["generate", "generate_from_recipe", "choose_splits", "horizon_row", "
 
 FRAME_STEP = 1.0        # metres per frame
 SPEED = 3.0             # metres per second (timestamps)
+DEPTH_SCALE = 256.0     # depth PNG: metres = value / 256
 RECIPE_KEYS = {"subset", "frames", "seed", "width", "height", "annotated_fraction", "test_fraction",
-               "anchors_per_frame", "box_size", "beams", "azimuths", "lidar", "description"}
+               "anchors_per_frame", "box_size", "beams", "azimuths", "lidar", "depth", "description"}
 
 
 def choose_splits(eligible: np.ndarray, seed: int, train_fraction: float, test_fraction: float
@@ -76,7 +78,7 @@ def horizon_row(K: np.ndarray, world_from_camera: np.ndarray, width: int) -> flo
 def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: int = 640, height: int = 360,
              annotated_fraction: float = 0.1, test_fraction: float = 0.1, anchors_per_frame: int = 20,
              box_size: int | None = None, beams: int = 32, azimuths: int = 1024, lidar: bool = True,
-             progress: bool = True) -> Path:
+             depth: bool = True, progress: bool = True) -> Path:
     """Generate subset ``subset`` (``'A' | 'B' | 'C'``) into ``out_dir``; returns the manifest path.
 
     Args:
@@ -84,6 +86,7 @@ def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: in
         width, height: image size; ``box_size`` defaults to 32 px per 640 px of width.
         annotated_fraction, test_fraction: shares of frames given training / evaluation anchors (disjoint).
         beams, azimuths: LiDAR resolution; ``lidar=False`` skips the scans.
+        depth: also write per-pixel z-depth PNGs (uint16, metres = value / 256, 0 = sky).
 
     Raises:
         OffroadError: bad arguments.
@@ -99,6 +102,7 @@ def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: in
     poses = rig.trajectory(world, frames, np.random.default_rng([seed, 5]), step=FRAME_STEP)
     K = rig.intrinsics(width, height)
     cam_v, lid_v = rig.camera_from_vehicle(), rig.lidar_from_vehicle()
+    ray_z = pixel_rays(K, width, height)[:, 2].reshape(height, width)      # z-depth = range * ray_z
     recs: list[dict[str, Any]] = []
     anchors: list[tuple[np.ndarray, np.ndarray]] = []
     it: Any = range(frames)
@@ -110,12 +114,16 @@ def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: in
         fid = f"{i:06d}"
         rng = np.random.default_rng([seed, 100, i])
         w_cam = world_from_sensor(poses[i], cam_v)
-        img, mask, _ = render_frame(world, K, w_cam, width, height, rng, seed=seed)
+        img, mask, rng_m = render_frame(world, K, w_cam, width, height, rng, seed=seed)
         write_png(out / "images" / f"{fid}.png", img)
         write_png(out / "masks" / f"{fid}.png", mask)
         rec: dict[str, Any] = dict(id=fid, image=f"images/{fid}.png", mask=f"masks/{fid}.png",
                                    timestamp=round(i * FRAME_STEP / SPEED, 6), sequence=f"{subset}{seed}",
                                    pose=Pose(matrix=poses[i].tolist()))
+        if depth:
+            z = np.where(np.isfinite(rng_m), rng_m * ray_z, 0.0)
+            write_png(out / "depth" / f"{fid}.png", np.clip(np.round(z * DEPTH_SCALE), 0, 65535).astype(np.uint16))
+            rec["depth"] = Depth(path=f"depth/{fid}.png", scale=DEPTH_SCALE)
         if lidar:
             pts, lab = simulate_scan(world, world_from_sensor(poses[i], lid_v), rng, beams=beams, azimuths=azimuths)
             write_bytes(out / "lidar" / f"{fid}.bin", pts.astype("<f4").tobytes())

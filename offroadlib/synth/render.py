@@ -163,7 +163,8 @@ def render_frame(world: World, K: np.ndarray, world_from_camera: np.ndarray, wid
     img = ndimage.gaussian_filter(img, (0.5, 0.5, 0))
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
     rr = ((xx - width / 2) / width) ** 2 + ((yy - height / 2) / width) ** 2
-    img = img * exposure * (1 - 0.8 * rr)[..., None]
+    balance = np.exp(rng.normal(0, 0.04, 3)).astype(np.float32)        # white-balance jitter per frame
+    img = img * exposure * balance * (1 - 0.8 * rr)[..., None]
     grey = img.mean(2, keepdims=True)
     img = grey + style.saturation * (img - grey)
     img = np.clip(img, 0, 1) ** (1 / 2.2) * 255
