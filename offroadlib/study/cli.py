@@ -5,6 +5,12 @@ Examples::
     python -m offroadlib study --profile quick --data data --out runs/quick
     python -m offroadlib study --profile tiny --out runs/tiny --set steps=5 --only 02 03 --resume
     python -m offroadlib study --profile quick --only-data --data data
+    python -m offroadlib study --profile quick --manifest my/manifest.yaml --out runs/mine
+
+With ``--manifest`` the first manifest trains (it needs anchors on ``train`` frames); scores that need
+what a manifest lacks (masks, LiDAR, poses, a ground-truth map) are NaN and the notebooks say so.
+A run stops at the first failing notebook (exit 1), naming it and the failing cell's error; rerun
+with ``--resume`` after a fix and only that notebook and the later ones run again.
 """
 from __future__ import annotations
 
