@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from faultkit import RECORDER, Fault, make_dataset
+from .faultkit import RECORDER, Fault, make_dataset
 
 
 @pytest.fixture

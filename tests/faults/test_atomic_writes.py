@@ -63,7 +63,7 @@ def _writers():
 
 
 def _save_manifest(d: Path):
-    from faultkit import make_dataset
+    from .faultkit import make_dataset
     from offroadlib.manifest import load_manifest, save_manifest
 
     m = load_manifest(make_dataset(d / "ds", n_frames=1))

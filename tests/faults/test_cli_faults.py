@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from faultkit import make_dataset, read_doc, write_doc
+from .faultkit import make_dataset, read_doc, write_doc
 
 TINY = ["--set", "dim=8", "--set", "width=0.0625", "--set", "input_size=32", "--set", "fg_size=4", "--set", "bg_scale=2",
         "--set", "batch_size=4", "--set", "n_neg=2", "--set", "steps_per_epoch=2", "--set", "epochs=1",

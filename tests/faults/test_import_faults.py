@@ -190,7 +190,7 @@ SIM_CASES = [
 @pytest.mark.parametrize("case,extra,names", SIM_CASES,
                          ids=[c.values[0] if hasattr(c, "marks") else c[0] for c in SIM_CASES])
 def test_simulate_refused(dataset, fault, tmp_path, case, extra, names):
-    from faultkit import read_doc, write_doc
+    from .faultkit import read_doc, write_doc
 
     if case == "split without masks":
         doc = read_doc(dataset)

@@ -17,7 +17,7 @@ import torch
 import yaml
 from safetensors.torch import load_file
 
-from faultkit import PY, REPO, make_dataset
+from .faultkit import PY, REPO, make_dataset
 from offroadlib.checkpoint import load_checkpoint
 
 SETS = {"epochs": 3, "steps_per_epoch": 60, "batch_size": 4, "n_neg": 2, "fg_size": 4, "bg_scale": 2,

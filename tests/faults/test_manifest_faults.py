@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from faultkit import H, W, read_doc, write_doc
+from .faultkit import H, W, read_doc, write_doc
 from offroadlib.manifest import load_manifest
 
 NAN, INF = float("nan"), float("inf")

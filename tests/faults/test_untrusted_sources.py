@@ -6,7 +6,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from faultkit import REPO
+from .faultkit import REPO
 
 PKG = REPO / "offroadlib"
 

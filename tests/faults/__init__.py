@@ -1,0 +1,1 @@
+"""Fault suite (a package, so its conftest does not shadow tests/conftest.py as the module 'conftest')."""
