@@ -30,7 +30,6 @@ import numpy as np
 import torch
 
 from .checks import check_shape
-from .cluster import assign
 from .dense_encoder import MULTIPLE, DenseStudent, sample_map
 from .errors import fail
 from .patches import compose, to_image_tensor
@@ -84,7 +83,8 @@ def _ctx(device: torch.device, bf16: bool):
 
 def frozen(module: torch.nn.Module, x: torch.Tensor, bf16: bool = False):
     """An inference-only TorchScript copy of ``module`` for inputs shaped like ``x`` (traced, frozen:
-    BatchNorm folded into the convolutions and conv + ReLU fused by oneDNN), cached on the module per
+    BatchNorm folded into the convolutions; oneDNN graph fusion, switched on process-wide here, fuses
+    conv + ReLU after the first two or three calls), cached on the module per
     input shape, device, dtype mode and weight version (a weight update retraces). Falls back to the
     eager module when tracing fails."""
     cache = module.__dict__.setdefault("_offroad_frozen", {})
@@ -94,6 +94,7 @@ def frozen(module: torch.nn.Module, x: torch.Tensor, bf16: bool = False):
         cache.clear()
         cache["version"] = version
     if key not in cache:
+        torch.jit.enable_onednn_fusion(True)  # process-wide: oneDNN graph fuses conv + ReLU (3-4x on CPU)
         try:
             with warnings.catch_warnings(), torch.no_grad(), _ctx(x.device, bf16):
                 warnings.simplefilter("ignore")
@@ -176,6 +177,17 @@ def dense_embed_fn(student: DenseStudent, roi: Roi = "bottom_half", bf16: bool =
     return DenseEmbed(student, roi, bf16, jit)
 
 
+def _assign_columns(z: torch.Tensor, centres: torch.Tensor):
+    """:func:`offroadlib.cluster.assign` for columns: ``z (D, M)`` (not normalised), ``centres (K, D)`` ->
+    ``labels, best cosine, margin`` ``(M,)`` each; the ``(K, M)`` cosines avoid normalising ``z`` itself."""
+    c = torch.nn.functional.normalize(centres.float(), dim=1)
+    cos = (c @ z.float()) / torch.linalg.vector_norm(z.float(), dim=0).clamp_min(1e-12)  # (K, M)
+    if c.shape[0] >= 2:
+        top = torch.topk(cos, 2, dim=0)
+        return top.indices[0], top.values[0], top.values[0] - top.values[1]
+    return torch.zeros(cos.shape[1], dtype=torch.int64, device=z.device), cos[0], cos[0] + 1.0
+
+
 def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
                  stride: int = 3, window: Optional[int] = None, border: str = "clamp",
                  bf16: bool = False, jit: bool = True) -> Segmentation:
@@ -212,8 +224,8 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
         gy = torch.as_tensor(grid.ys - oy, dtype=torch.float32, device=dev)
         uv = torch.stack(torch.broadcast_tensors(gx[None, :], gy[:, None]), dim=-1)[None]  # (1, gh, gw, 2)
         with torch.inference_mode():
-            z = sample_map(fmap, uv, in_hw).reshape(-1, fmap.shape[1])  # (gh * gw, D), row-major
-            lab_t, sim_t, mar_t = assign(z, torch.as_tensor(centres, device=dev))
+            z = sample_map(fmap, uv, in_hw, raw=True)[0].reshape(fmap.shape[1], -1)  # (D, gh * gw), row-major
+            lab_t, sim_t, mar_t = _assign_columns(z, torch.as_tensor(centres, device=dev))
         lab, sim, mar = lab_t.cpu().numpy(), sim_t.cpu().numpy(), mar_t.cpu().numpy()
     return Segmentation(labels=grid.fill(lab, -1), similarity=grid.fill(sim, 0.0), margin=grid.fill(mar, 0.0),
                         valid=grid.fill(np.ones(m, bool), False), roi=grid.roi, stride=grid.stride, n_windows=m,
@@ -246,13 +258,16 @@ class ExactEmbed:
         out = np.empty((c.shape[0], self.model.dim), np.float32)
         for s in range(0, c.shape[0], self.batch):  # batches of windows
             cc = c[s:s + self.batch]
+            n = cc.shape[0]
+            if self.jit and n < self.batch and c.shape[0] > self.batch:  # pad the last batch: one traced shape
+                cc = torch.cat([cc, cc[-1:].expand(self.batch - n, 2)])
             x = compose(self._img, cc, torch.zeros(cc.shape[0], dtype=torch.long, device=dev), self.cfg.fg_size,
                         self.cfg.bg_scale, self.cfg.input_size)
             if self.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
             net = frozen(self.model, x, self.bf16) if self.jit else self.model
             with _ctx(dev, self.bf16):
-                out[s:s + self.batch] = net(x).float().cpu().numpy()
+                out[s:s + n] = net(x)[:n].float().cpu().numpy()
         return out
 
 

@@ -112,13 +112,14 @@ class DenseStudent(nn.Module):
         return self.head(torch.cat(parts, dim=1))
 
 
-def sample_map(fmap: torch.Tensor, uv: torch.Tensor, in_hw: tuple[int, int]) -> torch.Tensor:
+def sample_map(fmap: torch.Tensor, uv: torch.Tensor, in_hw: tuple[int, int], raw: bool = False) -> torch.Tensor:
     """Bilinearly read a map at input-pixel positions and L2-normalise.
 
     Args:
         fmap: ``(B, D, h, w)`` map of inputs of size ``in_hw = (H, W)``.
         uv: ``(B, N, 2)`` ``[u, v]`` positions in input pixels (pixel-centre convention), or
             ``(B, gh, gw, 2)`` for a grid of positions.
+        raw: return the interpolated map ``(B, D, gh, gw)`` (or ``(B, D, N, 1)``), not normalised.
     Returns:
         ``(B, N, D)`` (or ``(B, gh, gw, D)``) float32 unit vectors.
     """
@@ -127,5 +128,7 @@ def sample_map(fmap: torch.Tensor, uv: torch.Tensor, in_hw: tuple[int, int]) -> 
     h, w = in_hw
     g = torch.stack([(2 * grid[..., 0] + 1) / w - 1, (2 * grid[..., 1] + 1) / h - 1], dim=-1).to(fmap.dtype)
     z = F.grid_sample(fmap, g, mode="bilinear", padding_mode="border", align_corners=False)  # (B, D, gh, gw)
+    if raw:
+        return z
     z = F.normalize(z.float(), dim=1).permute(0, 2, 3, 1)
     return z if uv.ndim == 4 else z[:, :, 0, :]

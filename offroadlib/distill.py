@@ -99,7 +99,13 @@ class DistillResult:
 
 def target_centers(height: int, width: int, n: int, window: float, roi: Any, rng: np.random.Generator
                    ) -> np.ndarray:
-    """``(n, 2)`` float32 uniform window centres whose ``window``-px window lies inside the ROI."""
+    """``(n, 2)`` float32 uniform window centres whose ``window``-px window lies inside the ROI.
+
+    Examples:
+        >>> c = target_centers(360, 640, 1000, 32, "bottom_half", np.random.default_rng(0))
+        >>> c.shape, bool(c[:, 1].min() >= 180 + 15.5), bool(c[:, 0].max() <= 639 - 15.5)
+        ((1000, 2), True, True)
+    """
     x0, y0, x1, y1 = resolve_roi(height, width, roi)
     lo = np.array([x0, y0]) - 0.5 + window / 2
     hi = np.array([x1, y1]) - 0.5 - window / 2

@@ -29,6 +29,7 @@ def test_bench_dense_json(dense_json):
         assert k in r
     row = r["per_frame"][0]
     assert r["frames"] == 1 and row["ratio"] == pytest.approx(row["exact_s"] / row["fast_s"])
+    assert row["exact_cpu_s"] > 0 and row["fast_cpu_s"] > 0 and r["cpu_ratio"] == pytest.approx(row["cpu_ratio"])
     assert 0.0 <= r["agreement"] <= 1.0 and row["n_pixels"] > 0 and r["n_windows"] > 0
     for path in ("exact", "fast"):
         assert 0.0 <= r[path]["miou"] <= 1.0 and 0.0 <= r[path]["anchor_accuracy"] <= 1.0
@@ -55,6 +56,7 @@ def test_bench_train_json(dense_json, capsys):
     assert r["step_s"] == pytest.approx(r["sample_s"] + r["augment_s"] + r["forward_backward_s"])
     assert r["data_share"] == pytest.approx((r["sample_s"] + r["augment_s"]) / r["step_s"])
     assert r["patches_per_step"] == 8 * (2 + 4)
+    assert r["cpu_s_total"] > 0 and 0 < r["cpu_share"] <= 1.5
 
 
 def test_bench_bev_json(capsys, tmp_path):

@@ -111,7 +111,8 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
     Returns:
         dict with ``per_frame`` rows (``exact_s``, ``fast_s``, ``ratio``, ``agreement``, ``n_windows``) and
         the summary ``exact_s``, ``fast_s`` (medians), ``ratio`` (median of per-frame ratios),
-        ``agreement`` (pooled), ``exact`` / ``fast`` scores (``anchor_accuracy``, ``miou``,
+        ``agreement`` (pooled), the same in process CPU seconds (``exact_cpu_s``, ``fast_cpu_s``,
+        ``cpu_ratio``: robust to other users of a shared machine), ``exact`` / ``fast`` scores (``anchor_accuracy``, ``miou``,
         ``pixel_accuracy``), ``targets`` and their pass/fail.
     """
     from ..dense import dense_embed_fn, exact_embed_fn, segment_fast
@@ -124,14 +125,19 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
     exact_fn = exact_embed_fn(teacher, tcfg, batch=exact_batch, bf16=bf16)
     rows, preds_e, preds_f, masks = [], [], [], []
     img0 = m.load_image(evalf[0])
-    segment_fast(student, img0, centres, roi=roi, stride=stride, bf16=bf16)  # warm-up: traces the student once
-    exact_fn(img0, np.array([[img0.shape[1] / 2, img0.shape[0] * 0.75]], np.float32))
+    for _ in range(3):  # warm-up: trace, freeze and let oneDNN fuse (the first calls profile the graph)
+        segment_fast(student, img0, centres, roi=roi, stride=stride, bf16=bf16)
+        exact_fn(img0, np.repeat(np.array([[img0.shape[1] / 2, img0.shape[0] * 0.75]], np.float32), exact_batch, 0))
     for f in evalf:  # one exact and one fast segmentation per frame, same process, back to back
         img = m.load_image(f)
+        c0 = time.process_time()
         se = segment_exact(exact_fn, img, centres, roi=roi, stride=stride, batch=max(exact_batch, 4096))
+        c1 = time.process_time()
         sf = segment_fast(student, img, centres, roi=roi, stride=stride, bf16=bf16)
+        c2 = time.process_time()
         both = se.valid & sf.valid
         rows.append({"frame": f.id, "exact_s": se.seconds, "fast_s": sf.seconds, "ratio": se.seconds / sf.seconds,
+                     "exact_cpu_s": c1 - c0, "fast_cpu_s": c2 - c1, "cpu_ratio": (c1 - c0) / max(c2 - c1, 1e-9),
                      "agreement": float((se.labels[both] == sf.labels[both]).mean()) if both.any() else float("nan"),
                      "n_windows": se.n_windows, "n_pixels": int(both.sum())})
         preds_e.append(se.labels)
@@ -145,6 +151,9 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
         "exact_s": float(np.median([r["exact_s"] for r in rows])),
         "fast_s": float(np.median([r["fast_s"] for r in rows])),
         "ratio": float(np.median([r["ratio"] for r in rows])),
+        "exact_cpu_s": float(np.median([r["exact_cpu_s"] for r in rows])),
+        "fast_cpu_s": float(np.median([r["fast_cpu_s"] for r in rows])),
+        "cpu_ratio": float(np.median([r["cpu_ratio"] for r in rows])),
         "agreement": float(sum(r["agreement"] * r["n_pixels"] for r in rows) / max(n_pix, 1)),
     }
     n_gt = max([c.id for c in m.classes or []] + [0]) + 1
@@ -162,12 +171,17 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
 
 
 def bench_train(m, steps: int = 10, variant: str = "BG256", **overrides) -> dict[str, Any]:
-    """:func:`offroadlib.train.profile_step` plus the share of sampling + crop + augmentation (target < 0.25)."""
+    """:func:`offroadlib.train.profile_step` plus the share of sampling + crop + augmentation (target < 0.25)
+    and ``cpu_share``: the process's CPU seconds per wall second and thread (1 = it had the cores alone)."""
     from ..train import profile_step
     from ..variants import variant_config
 
     cfg = variant_config(variant, **overrides)
+    w0, c0 = time.perf_counter(), time.process_time()
     r = profile_step(m, cfg, steps=steps)
+    r["wall_s_total"], r["cpu_s_total"] = time.perf_counter() - w0, time.process_time() - c0
+    # CPU seconds used per wall second, divided by the threads: < 1 when other processes share the cores
+    r["cpu_share"] = r["cpu_s_total"] / max(r["wall_s_total"], 1e-9) / max(1, __import__("torch").get_num_threads())
     r["data_share"] = (r["sample_s"] + r["augment_s"]) / r["step_s"]
     r["targets"] = {"data_share<0.25": r["data_share"] < 0.25}
     r.update(variant=variant, batch_size=cfg.batch_size, n_neg=cfg.n_neg, input_size=cfg.input_size,
@@ -223,11 +237,13 @@ def _print_dense(r: dict) -> None:
           f"stride {r['stride']}, {r['n_windows']} windows/frame, bf16={r['bf16']}")
     print(f"hardware: {hw['cpu']}, {hw['cores']} core(s), {hw['torch_threads']} torch thread(s), "
           f"load {hw['load_average_1min']}, torch {hw['torch']}" + (f", GPU {hw['gpu']}" if hw["gpu"] else ""))
-    print(f"{'frame':>10} {'exact s':>9} {'fast s':>8} {'ratio':>7} {'agree':>7}")
+    print(f"{'frame':>10} {'exact s':>9} {'fast s':>8} {'ratio':>7} {'exact cpu':>10} {'fast cpu':>9} "
+          f"{'cpu ratio':>9} {'agree':>7}")
     for row in r["per_frame"]:
-        print(f"{row['frame']:>10} {row['exact_s']:9.3f} {row['fast_s']:8.4f} {row['ratio']:7.1f} {row['agreement']:7.4f}")
+        print(f"{row['frame']:>10} {row['exact_s']:9.3f} {row['fast_s']:8.4f} {row['ratio']:7.1f} "
+              f"{row['exact_cpu_s']:10.3f} {row['fast_cpu_s']:9.4f} {row['cpu_ratio']:9.1f} {row['agreement']:7.4f}")
     print(f"median: exact {r['exact_s']:.3f} s/frame, fast {r['fast_s']:.4f} s/frame, ratio {r['ratio']:.1f}x "
-          f"(measured in this run); pixel agreement {r['agreement']:.4f}")
+          f"(wall, this run); CPU time ratio {r['cpu_ratio']:.1f}x; pixel agreement {r['agreement']:.4f}")
     print(f"{'path':>6} {'anchor R':>9} {'mIoU':>7} {'pix acc':>8}")
     for name in ("exact", "fast"):
         s = r[name]
