@@ -51,24 +51,35 @@ def reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
     return np.where(j >= n, 2 * n - 1 - j, j)
 
 
-def region_input(image: torch.Tensor, box: tuple[int, int, int, int], margin: int
-                 ) -> tuple[torch.Tensor, tuple[int, int]]:
+def region_input(image: torch.Tensor | np.ndarray, box: tuple[int, int, int, int], margin: int,
+                 device: torch.device | str | None = None) -> tuple[torch.Tensor, tuple[int, int]]:
     """The student's input for the pixel box ``(x0, y0, x1, y1)``: the box plus ``margin`` on every side
     (reflected outside the image), padded up to multiples of 16 on the right and bottom.
 
     Args:
-        image: ``(3, H, W)`` float.
+        image: ``(3, H, W)`` float tensor in [0, 1], or an ``(H, W, 3)`` uint8 array (gathered as
+            bytes first, then converted: cheaper, and the result is channels-last already).
+        device: where a numpy image goes (default CPU).
     Returns:
-        ``(1, 3, Hp, Wp)`` and the image coordinates ``(ox, oy)`` of its pixel (0, 0).
+        ``(1, 3, Hp, Wp)`` float32 and the image coordinates ``(ox, oy)`` of its pixel (0, 0).
     """
-    check_shape(image, (3, "H", "W"), "image")
     x0, y0, x1, y1 = (int(v) for v in box)
-    h, w = image.shape[1:]
+    if isinstance(image, np.ndarray):
+        check_shape(image, ("H", "W", 3), "image")
+        h, w = image.shape[:2]
+    else:
+        check_shape(image, (3, "H", "W"), "image")
+        h, w = image.shape[1:]
     hp = -(-(y1 - y0 + 2 * margin) // MULTIPLE) * MULTIPLE
     wp = -(-(x1 - x0 + 2 * margin) // MULTIPLE) * MULTIPLE
-    rows = torch.from_numpy(reflect_index(np.arange(y0 - margin, y0 - margin + hp), h)).to(image.device)
-    cols = torch.from_numpy(reflect_index(np.arange(x0 - margin, x0 - margin + wp), w)).to(image.device)
-    return image.index_select(1, rows).index_select(2, cols)[None], (x0 - margin, y0 - margin)
+    rows = reflect_index(np.arange(y0 - margin, y0 - margin + hp), h)
+    cols = reflect_index(np.arange(x0 - margin, x0 - margin + wp), w)
+    if isinstance(image, np.ndarray):
+        a = torch.from_numpy(np.ascontiguousarray(image[rows[:, None], cols[None, :]])).to(device or "cpu")
+        x = a.permute(2, 0, 1)[None].float()  # (1, 3, Hp, Wp), channels-last strides
+        return (x / 255.0 if image.dtype == np.uint8 else x), (x0 - margin, y0 - margin)
+    r, c = torch.from_numpy(rows).to(image.device), torch.from_numpy(cols).to(image.device)
+    return image.index_select(1, r).index_select(2, c)[None], (x0 - margin, y0 - margin)
 
 
 def _image_key(image: np.ndarray) -> tuple:
@@ -112,8 +123,8 @@ def dense_map(student: DenseStudent, image: np.ndarray | torch.Tensor, box: tupl
     ``jit``: run the :func:`frozen` TorchScript copy (same numbers to float rounding, ~2x faster on CPU).
     """
     dev = next(student.parameters()).device
-    img = to_image_tensor(image, dev)
-    x, origin = region_input(img, box, student.cfg.margin)
+    img = image if isinstance(image, np.ndarray) and image.dtype == np.uint8 else to_image_tensor(image, dev)
+    x, origin = region_input(img, box, student.cfg.margin, dev)
     x = x.contiguous(memory_format=torch.channels_last)
     student.eval()
     net = frozen(student, x, bf16) if jit else student

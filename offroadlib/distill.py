@@ -133,7 +133,7 @@ def _resolve_teacher(teacher, teacher_cfg, device):
 
 def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Optional[DistillConfig] = None,
                   out_dir: str | Path | None = None, teacher_cfg=None, centres: Optional[np.ndarray] = None,
-                  progress: bool = True) -> DistillResult:
+                  progress: bool = True, init: Optional[DenseStudent] = None) -> DistillResult:
     """Distil ``teacher`` into a :class:`DenseStudent`.
 
     Args:
@@ -142,6 +142,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
         cfg: :class:`DistillConfig` (default one when None).
         out_dir: where ``student.safetensors`` / ``student.json`` go (None: not saved).
         centres: ``(K, D)`` teacher K-means centres for the cross-entropy term (None: cosine only).
+        init: continue from this student's weights (its architecture replaces ``cfg``'s widths/stride).
     Returns:
         :class:`DistillResult` (student in eval mode, per-step history, paths, log).
     """
@@ -178,7 +179,14 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
     X, UV, ZT = torch.stack(xs), torch.stack(uvs).to(device), torch.stack(zts).to(device)  # (F,3,Hp,Wp) (F,N,2) (F,N,D)
     C = None if centres is None else F.normalize(torch.as_tensor(np.asarray(centres, np.float32), device=device), dim=1)
     tgt_lab = None if C is None else (ZT @ C.T).argmax(-1)  # (F, N) teacher labels
+    if init is not None:
+        if init.dim != dcfg.dim or init.cfg.margin != margin:
+            raise OffroadError(f"init student has dim {init.dim}, margin {init.cfg.margin}; the teacher needs "
+                               f"{dcfg.dim}, {margin}")
+        dcfg = init.cfg
     student = DenseStudent(dcfg).to(device).to(memory_format=torch.channels_last)
+    if init is not None:
+        student.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(student.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / cfg.steps)))
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -209,7 +217,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
     student.eval()
     log = {"teacher_targets_s": teacher_s, "train_s": time.perf_counter() - t1, "n_frames": len(frames),
            "frames": [f.id for _, f in frames], "targets": int(UV.shape[0] * UV.shape[1]),
-           "final": history[-1] if history else None, "device": str(device)}
+           "final": history[-1] if history else None, "device": str(device), "continued": init is not None}
     paths: dict[str, Path] = {}
     if out_dir is not None:
         paths = save_student(out_dir, student, cfg, {"teacher_config": tcfg.to_dict(), "history": history, "log": log})

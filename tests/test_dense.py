@@ -60,6 +60,8 @@ def test_region_input_pads_to_multiple_of_16_and_keeps_pixels():
     x, (ox, oy) = region_input(img, (5, 20, 45, 40), margin=3)
     assert x.shape[2] % 16 == 0 and x.shape[3] % 16 == 0 and x.shape[2] >= 26 and x.shape[3] >= 46
     assert torch.equal(x[0, :, 20 - oy, 5 - ox], img[:, 20, 5])
+    xn, on = region_input(_img(40, 50), (5, 20, 45, 40), margin=3)  # the uint8 array path: same input
+    assert on == (ox, oy) and torch.equal(xn, x) and xn.is_contiguous(memory_format=torch.channels_last)
 
 
 def test_student_shapes_and_errors():
