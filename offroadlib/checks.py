@@ -3,11 +3,13 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
+from .errors import OffroadError
+
 __all__ = ["check_shape"]
 
 
 def check_shape(x: Any, shape: Sequence[int | str | None], name: str = "input") -> None:
-    """Raise ``ValueError`` unless ``x.shape`` matches ``shape``.
+    """Raise :class:`~offroadlib.errors.OffroadError` (a ``ValueError``) unless ``x.shape`` matches ``shape``.
 
     ``shape`` entries: an int (exact), ``None`` or a letter (any size), and a trailing ``"..."``
     for any further dimensions. The message says what was expected and what came.
@@ -18,7 +20,7 @@ def check_shape(x: Any, shape: Sequence[int | str | None], name: str = "input") 
         >>> check_shape(np.zeros((5, 2)), ("N", 3), "points")
         Traceback (most recent call last):
         ...
-        ValueError: points: expected shape (N, 3), got (5, 2)
+        offroadlib.errors.OffroadError: points: expected shape (N, 3), got (5, 2)
     """
     got = tuple(getattr(x, "shape", ()))
     spec = list(shape)
@@ -33,4 +35,4 @@ def check_shape(x: Any, shape: Sequence[int | str | None], name: str = "input") 
                 break
     if not ok:
         want = "(" + ", ".join(str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
-        raise ValueError(f"{name}: expected shape {want}, got {got}")
+        raise OffroadError(f"{name}: expected shape {want}, got {got}")

@@ -12,6 +12,7 @@ of the TRAINING frames only (the authors' code fits on the evaluated set; we do 
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 from typing import Any, Optional
 
@@ -166,7 +167,7 @@ def load_centres(path: str | Path) -> tuple[np.ndarray, dict[str, Any]]:
         with np.load(path, allow_pickle=False) as data:
             c = np.asarray(data["centres"], dtype=np.float32)
             meta = json.loads(str(data["meta_json"])) if "meta_json" in data.files else {}
-    except (KeyError, ValueError, OSError) as exc:
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         raise fail(f"not a centres file ({type(exc).__name__}: {exc})", path) from None
     if c.ndim != 2 or not np.all(np.isfinite(c)):
         raise fail(f"centres must be a finite (K, D) array, got shape {c.shape}", path)

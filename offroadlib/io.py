@@ -20,6 +20,13 @@ import yaml
 
 from .errors import fail
 
+
+def _first_line(exc: BaseException) -> str:
+    """``Type: first line of the message`` (decoders raise long multi-line texts)."""
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
+
+
 __all__ = [
     "atomic_path", "write_bytes", "write_text", "write_json", "write_yaml", "write_npz",
     "write_png", "read_yaml", "read_json", "read_image", "read_mask", "sha256_file",
@@ -87,9 +94,24 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _finite(obj: Any) -> Any:
+    """``obj`` with NaN / inf floats (also inside numpy arrays) replaced by None: strict JSON (RFC 8259)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _finite(obj.tolist())
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    return obj
+
+
 def write_json(dest: str | Path, obj: Any) -> Path:
-    """Atomically write ``obj`` as indented JSON (numpy scalars and arrays converted)."""
-    return write_text(dest, json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
+    """Atomically write ``obj`` as indented, strict JSON (numpy scalars and arrays converted; NaN and
+    inf, which JSON cannot hold, written as ``null``)."""
+    return write_text(dest, json.dumps(_finite(obj), indent=2, sort_keys=True, default=_json_default,
+                                       allow_nan=False) + "\n")
 
 
 def write_yaml(dest: str | Path, obj: Any) -> Path:
@@ -156,7 +178,7 @@ def read_image(path: str | Path, record: str | None = None, field: str = "image"
     try:
         img = skio.imread(path)
     except Exception as exc:  # truncated or not an image: imageio/PIL raise many types
-        raise fail(f"cannot decode image {path} ({type(exc).__name__}: {exc})", None, record, field) from None
+        raise fail(f"cannot decode image {path} ({_first_line(exc)})", None, record, field) from None
     img = np.asarray(img)
     if img.ndim == 2:
         img = np.repeat(img[..., None], 3, axis=2)
@@ -181,7 +203,7 @@ def read_mask(path: str | Path, record: str | None = None, field: str = "mask") 
     try:
         m = np.asarray(skio.imread(path))
     except Exception as exc:
-        raise fail(f"cannot decode mask {path} ({type(exc).__name__}: {exc})", None, record, field) from None
+        raise fail(f"cannot decode mask {path} ({_first_line(exc)})", None, record, field) from None
     if m.ndim == 3 and m.shape[2] in (3, 4) and np.all(m[..., 0:1] == m[..., :3]):
         m = m[..., 0]
     if m.ndim != 2:

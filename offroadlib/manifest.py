@@ -217,13 +217,13 @@ class Anchor(_Model):
 
 class Depth(_Model):
     path: str
-    scale: float = Field(default=256.0, gt=0)
+    scale: float = Field(default=256.0, gt=0, allow_inf_nan=False)
 
 
 class Frame(_Model):
     id: str
     image: str
-    timestamp: Optional[float] = None
+    timestamp: Optional[float] = Field(default=None, allow_inf_nan=False)
     sequence: Optional[str] = None
     split: Optional[Literal["train", "test"]] = None
     pose: Optional[Pose] = None
@@ -271,7 +271,14 @@ class Frame(_Model):
 class GroundTruthMap(_Model):
     path: str
     origin: tuple[float, float]
-    resolution: float = Field(gt=0)
+    resolution: float = Field(gt=0, allow_inf_nan=False)
+
+    @field_validator("origin")
+    @classmethod
+    def _origin(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"origin [x0, y0] has non-finite entries: {list(v)}")
+        return v
 
 
 class Manifest(_Model):

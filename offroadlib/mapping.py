@@ -32,6 +32,7 @@ import numpy as np
 from .checks import check_shape
 from .geometry import (CameraModel, backproject_depth, backproject_ground, camera_model, invert_transform,
                        pixel_grid, transform_points)
+from .errors import fail
 from .io import atomic_path, write_npz, write_png
 from .lidar import LabelTransfer, segmentation_arrays, transfer_labels
 
@@ -260,6 +261,8 @@ class SemanticMap:
             raise ValueError("this SemanticMap was made with keep_points=False: no points to write")
         pts = np.concatenate(self._points) if self._points else np.zeros((0, 3))
         lab = np.concatenate(self._labels) if self._labels else np.zeros(0, np.int64)
+        if len(pts) == 0:
+            raise fail("the map has no points to write (no vote landed in the grid)", path)
         return write_ply(path, pts, lab, _palette(palette, self.n_labels))
 
 

@@ -218,9 +218,42 @@ def image_size(path: Path) -> tuple[int, int]:
 
     try:
         with Image.open(path) as im:
-            return int(im.size[0]), int(im.size[1])
+            size = int(im.size[0]), int(im.size[1])
+            im.verify()  # walks the chunks / markers and their checksums without decoding: catches truncation
+        return size
     except Exception as exc:
-        raise fail(f"cannot read image ({type(exc).__name__}: {exc})", path) from None
+        raise fail(f"cannot read image ({_first_line(exc)})", path) from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
+
+
+def read_pixels(path: Path, what: str = "mask") -> np.ndarray:
+    """Decode an image file's pixels (a mask, a depth map); a truncated or foreign file is an OffroadError."""
+    from skimage import io as skio
+
+    try:
+        return np.asarray(skio.imread(path))
+    except Exception as exc:  # imageio / PIL raise many types
+        raise fail(f"cannot decode {what} ({_first_line(exc)})", path) from None
+
+
+@contextlib.contextmanager
+def from_source(path: Path | str, fields: Optional[dict[str, str]] = None) -> Iterator[None]:
+    """Turn a pydantic ValidationError raised while building manifest models from ``path``'s values
+    into one OffroadError naming ``path`` and the field (``fields`` maps model names to the file's names)."""
+    from pydantic import ValidationError
+
+    try:
+        yield
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(x) for x in err["loc"]) or None
+        if fields and loc:
+            loc = fields.get(loc.split(".")[0], loc)
+        raise fail(err["msg"].removeprefix("Value error, "), path, None, loc) from None
 
 
 def rigid(R: np.ndarray, t: np.ndarray) -> np.ndarray:

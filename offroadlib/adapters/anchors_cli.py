@@ -81,7 +81,9 @@ def simulate_manifest_anchors(m, per_frame: int = 20, seed: int = 0, groups=None
                    m.path, None, "--frames")
     gm = groups.map_for(m.classes or []) if groups is not None else None
     ignore = [groups.ignore_id] if groups is not None else list(m.ignore_ids)
-    side = box_size or default_box_size(m.calibration.width)
+    side = default_box_size(m.calibration.width) if box_size is None else int(box_size)
+    if not 1 <= side <= min(m.calibration.image_size):
+        raise fail(f"box side must lie in [1, {min(m.calibration.image_size)}] px, got {side}", None, None, "--box-size")
     new = m.model_copy(deep=True)
     by_id = {f.id: f for f in new.frames}
     stats = Counter()

@@ -102,6 +102,8 @@ def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRec
                     pts = [tuple(float(v) for v in p.split(",")) for p in el.attrib["points"].split(";") if p]
                 except (KeyError, ValueError):
                     raise fail("'points' must be 'x,y[;x,y...]'", path, rec, "points") from None
+                if not pts or any(len(p) != 2 for p in pts):
+                    raise fail(f"'points' must be 'x,y[;x,y...]', got {el.attrib['points']!r}", path, rec, "points")
                 if size is None:
                     raise fail("points need the image's width/height to fit their boxes", path, rec, "width")
                 side = box_size or default_box_size(size[0])

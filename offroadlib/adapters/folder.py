@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import fail
 from ..manifest import Calibration, Frame, Manifest
 from ._common import (apply_split, check_one_size, image_size, output_layout, place_file, read_split_file,
-                      staged_output, write_manifest)
+                      read_pixels, staged_output, write_manifest)
 
 __all__ = ["import_folder", "IMAGE_SUFFIXES"]
 
@@ -86,7 +86,7 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
             f = Frame(id=fid, image=lay.rel(lay.data / "images" / f"{fid}{p.suffix.lower()}"), sequence=seq)
             if p.stem in mask_of:
                 mp = mask_of[p.stem]
-                m = np.asarray(skio.imread(mp))
+                m = read_pixels(mp, "mask")
                 if m.ndim != 2 or m.shape != (h, w):
                     raise fail(f"mask has shape {m.shape}, expected ({h}, {w}) class ids", mp)
                 place_file(mp, stage / "masks" / f"{fid}.png", link=link)

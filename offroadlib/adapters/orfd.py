@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import fail
 from ..manifest import Calibration, Depth, Frame, Manifest
 from ._common import (apply_split, check_one_size, image_size, output_layout, place_file, read_split_file,
-                      rigid, staged_output, write_manifest)
+                      from_source, rigid, staged_output, write_manifest)
 
 __all__ = ["read_orfd_calib", "orfd_calibration", "import_orfd", "L_FROM_VEHICLE", "DEPTH_SCALE"]
 
@@ -47,6 +47,8 @@ def read_orfd_calib(path: Path) -> dict[str, np.ndarray]:
             out[k.strip()] = np.array(v.split(), dtype=np.float64)
         except ValueError:
             raise fail(f"non-numeric values {v.strip()!r}", path, f"line {i}", k.strip()) from None
+        if not np.all(np.isfinite(out[k.strip()])):
+            raise fail(f"non-finite values {v.strip()!r}", path, f"line {i}", k.strip())
     for k, n in (("cam_K", 9), ("cam_RT", 16)):
         if k not in out or out[k].size != n:
             raise fail(f"needs {n} values", path, None, k)
@@ -90,6 +92,8 @@ def import_orfd(root: str | Path, out: str | Path, split: Optional[str | Path] =
         OffroadError: no frames, a frame without calib or depth, calibration differing between frames.
     """
     root = Path(root)
+    if not root.is_dir():
+        raise fail("dataset folder not found", root, None, "--root")
     seqs = _seq_dirs(root)
     if not seqs:
         raise fail("no ORFD sequence found (expected <seq>/image_data/<ts>.png)", root)
@@ -126,10 +130,14 @@ def import_orfd(root: str | Path, out: str | Path, split: Optional[str | Path] =
                 pass
             lid = seq / "lidar_data" / f"{ts}.bin"
             if lid.is_file():
+                if lid.stat().st_size % 16:
+                    raise fail(f"size {lid.stat().st_size} is not a multiple of 16 bytes (float32 x y z intensity)", lid)
                 place_file(lid, stage / "lidar" / f"{fid}.bin", link=link)
                 f.lidar = lay.rel(lay.data / "lidar" / f"{fid}.bin")
             frames.append(f)
         apply_split(frames, read_split_file(split, split_column) if split else None, test_sequences,
                     str(split) if split else "--test-sequences")
-        m = Manifest(dataset="orfd", calibration=orfd_calibration(calib, (w, h)), frames=frames)
+        with from_source(calib_file, {"K": "cam_K", "camera_from_vehicle": "cam_RT", "lidar_from_vehicle": "lidar_R"}):
+            cal = orfd_calibration(calib, (w, h))
+        m = Manifest(dataset="orfd", calibration=cal, frames=frames)
     return write_manifest(m, lay)

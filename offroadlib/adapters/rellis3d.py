@@ -34,7 +34,7 @@ from ..errors import fail
 from ..io import read_yaml, write_bytes
 from ..manifest import Calibration, ClassInfo, Frame, Manifest, Pose
 from ._common import (apply_split, check_one_size, image_size, output_layout, place_file, quat_to_matrix,
-                      read_split_file, rigid, staged_output, write_manifest)
+                      from_source, read_pixels, read_split_file, rigid, staged_output, write_manifest)
 
 __all__ = ["load_ontology", "read_camera_info", "read_lidar_to_camera", "read_kitti_poses", "import_rellis3d",
            "LIDAR_FROM_VEHICLE", "RELLIS_DISTORTION"]
@@ -73,7 +73,11 @@ def read_lidar_to_camera(path: Path, key: str = TRANSFORM_KEY) -> np.ndarray:
     raw = read_yaml(path)
     try:
         q, t = raw[key]["q"], raw[key]["t"]
-        R = quat_to_matrix(float(q["w"]), float(q["x"]), float(q["y"]), float(q["z"]))
+        qv = np.array([float(q["w"]), float(q["x"]), float(q["y"]), float(q["z"])])
+        if not np.all(np.isfinite(qv)) or abs(float(np.linalg.norm(qv)) - 1.0) > 1e-3:
+            raise fail(f"quaternion q [w, x, y, z] = {qv.tolist()} must be finite and unit (norm {np.linalg.norm(qv):.4f})",
+                       path, None, f"{key}.q")
+        R = quat_to_matrix(*qv)
         T = rigid(R, [float(t["x"]), float(t["y"]), float(t["z"])])
     except (KeyError, TypeError, ValueError) as exc:
         raise fail(f"expected {key}: {{q: {{w, x, y, z}}, t: {{x, y, z}}}} ({type(exc).__name__}: {exc})",
@@ -99,7 +103,10 @@ def read_kitti_calib_tr(path: Path) -> Optional[np.ndarray]:
     for line in path.read_text().splitlines():
         k, _, v = line.partition(":")
         if k.strip() == "Tr":
-            vals = [float(x) for x in v.split()]
+            try:
+                vals = [float(x) for x in v.split()]
+            except ValueError:
+                raise fail(f"non-numeric values {v.strip()!r}", path, None, "Tr") from None
             if len(vals) != 12:
                 raise fail(f"Tr needs 12 values, got {len(vals)}", path, None, "Tr")
             m = np.eye(4)
@@ -141,8 +148,15 @@ def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Pat
     if not imgs:
         raise fail("no RELLIS-3D images found (frameNNNNNN-<sec>_<ms>.jpg)", root)
     if isinstance(distortion, str):
-        distortion = (RELLIS_DISTORTION if distortion == "rellis" else None if distortion in ("none", "")
-                      else [float(x) for x in distortion.split(",")])
+        try:
+            distortion = (RELLIS_DISTORTION if distortion == "rellis" else None if distortion in ("none", "")
+                          else [float(x) for x in distortion.split(",")])
+        except ValueError:
+            raise fail(f"expected 'rellis', 'none' or comma-separated numbers, got {distortion!r}",
+                       None, None, "--distortion") from None
+        if distortion is not None and (len(distortion) not in (4, 5) or not np.all(np.isfinite(distortion))):
+            raise fail(f"needs 4 or 5 finite plumb-bob coefficients k1,k2,p1,p2[,k3], got {distortion}",
+                       None, None, "--distortion")
     classes, ignore = load_ontology()
     known = np.zeros(65536, bool)
     known[[c.id for c in classes]] = True
@@ -174,7 +188,7 @@ def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Pat
             place_file(img, stage / "images" / seq / img.name, link=link)
             mpath = _first(_sibling(img, "pylon_camera_node_label_id", img.stem + ".png"))
             if mpath is not None:
-                mask = np.asarray(skio.imread(mpath))
+                mask = read_pixels(mpath, "mask")
                 if mask.shape != (h, w):
                     raise fail(f"mask has shape {mask.shape}, expected ({h}, {w}) ids", mpath)
                 bad = np.unique(mask[~known[mask]])
@@ -217,11 +231,13 @@ def import_rellis3d(root: str | Path, out: str | Path, split: Optional[str | Pat
             if P is not None:
                 if int(num) >= len(P):
                     raise fail(f"no pose line for scan {num} ({len(P)} lines)", pp)
-                f.pose = Pose(matrix=P[int(num)].tolist())
+                with from_source(pp, {"matrix": f"line {int(num) + 1} (pose)"}):
+                    f.pose = Pose(matrix=P[int(num)].tolist())
             frames.append(f)
         apply_split(frames, read_split_file(split, split_column) if split else None, test_sequences,
                     str(split) if split else "--test-sequences")
-        cal = Calibration(image_size=(w, h), K=K, distortion=list(distortion) if distortion else None)
+        with from_source(ci, {"K": "fx fy cx cy (K)"}):
+            cal = Calibration(image_size=(w, h), K=K, distortion=list(distortion) if distortion else None)
         if cam_from_lidar is not None:
             cal.camera_from_vehicle = (cam_from_lidar @ LIDAR_FROM_VEHICLE).tolist()
             cal.lidar_from_vehicle = LIDAR_FROM_VEHICLE.tolist()

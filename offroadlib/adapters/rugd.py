@@ -28,7 +28,7 @@ from ..errors import fail
 from ..io import write_png
 from ..manifest import Calibration, ClassInfo, Frame, Manifest
 from ._common import (apply_split, check_one_size, image_size, output_layout, place_file, read_split_file,
-                      staged_output, write_manifest)
+                      read_pixels, staged_output, write_manifest)
 
 __all__ = ["read_colormap", "colors_to_ids", "sequence_of", "import_rugd", "COLORMAP_NAME"]
 
@@ -141,7 +141,7 @@ def import_rugd(root: str | Path, out: str | Path, split: Optional[str | Path] =
             f = Frame(id=stem, image=lay.rel(lay.data / "images" / img.name), sequence=sequence_of(stem))
             place_file(img, stage / "images" / img.name, link=link)
             if stem in masks:
-                rgb = np.asarray(skio.imread(masks[stem]))[..., :3]
+                rgb = read_pixels(masks[stem], "mask")[..., :3]
                 if rgb.shape[:2] != (h, w):
                     raise fail(f"mask is {rgb.shape[1]}x{rgb.shape[0]}, image is {w}x{h}", masks[stem])
                 ids, unknown = colors_to_ids(rgb, classes)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..annotate import simulate_anchors
-from ..errors import fail
+from ..errors import OffroadError, fail
 from ..io import read_yaml, write_bytes, write_png
 from ..manifest import (Anchor, Calibration, ClassInfo, Depth, Frame, GroundTruthMap, Manifest, Pose,
                         load_manifest, save_manifest)
@@ -96,6 +96,11 @@ def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: in
         raise fail(f"need frames >= 1 and an image of at least 16x16, got frames={frames}, {width}x{height}")
     if not (0 <= annotated_fraction <= 1 and 0 <= test_fraction <= 1 and annotated_fraction + test_fraction <= 1):
         raise fail("annotated_fraction and test_fraction must lie in [0, 1] and sum to at most 1")
+    for name, v in (("anchors_per_frame", anchors_per_frame), ("beams", beams), ("azimuths", azimuths)):
+        if int(v) < 1:
+            raise fail(f"{name} must be >= 1, got {v}", None, None, name)
+    if box_size is not None and not 1 <= int(box_size) <= min(width, height):
+        raise fail(f"box_size must lie in [1, {min(width, height)}], got {box_size}", None, None, "box_size")
     out = Path(out_dir)
     box = int(box_size) if box_size else max(8, int(round(32 * width / 640)))
     world = build_world(style, seed, length=frames * FRAME_STEP + 5.0)
@@ -171,7 +176,16 @@ def generate_from_recipe(recipe_path: str | Path, out_dir: str | Path, **overrid
     if bad:
         raise fail(f"unknown recipe keys {sorted(bad)} (known: {sorted(RECIPE_KEYS)})", recipe_path)
     args = {k: v for k, v in recipe.items() if k != "description"}
+    for k, v in args.items():  # recipe values are user input: check their types before use
+        want = (str,) if k == "subset" else (bool,) if k == "lidar" else (int, float) if k.endswith("fraction") else (int,)
+        if v is None and k == "box_size":
+            continue
+        if not isinstance(v, want) or (isinstance(v, bool) and bool not in want):
+            raise fail(f"expected {' or '.join(t.__name__ for t in want)}, got {v!r}", recipe_path, None, k)
     args.update(overrides)
     args.setdefault("frames", 100)
     args.setdefault("seed", 0)
-    return generate(out_dir=out_dir, **args)
+    try:
+        return generate(out_dir=out_dir, **args)
+    except OffroadError as exc:
+        raise fail(str(exc), recipe_path) from None
