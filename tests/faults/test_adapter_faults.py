@@ -92,26 +92,13 @@ ORFD = "training/s1"
 TS = "1623721491895"
 
 
-def xbug(reason: str, diff: str):
-    return pytest.mark.xfail(strict=True, reason=f"bug: {reason} (fix: /tmp/fault_fixes/{diff})")
-
-
-BUG_MASK_READ = xbug("adapters read masks with skimage.io.imread unguarded: a truncated mask escapes as a raw "
-                     "decoder exception", "08_adapters_guard_reads.diff")
-BUG_VALIDATION = xbug("adapters build Frame/Pose/Calibration/Manifest from file values; a pydantic "
-                      "ValidationError (not an OffroadError) escapes with a traceback", "08_adapters_guard_reads.diff")
-BUG_TRUNC_IMG = xbug("adapters only read image headers (PIL size): a truncated image is imported", "08_adapters_guard_reads.diff")
-BUG_ORFD_LIDAR = xbug("orfd places lidar_data/*.bin without checking the size is a multiple of 16", "08_adapters_guard_reads.diff")
-
 # (kind, case, break(root), extra CLI args, names in the error line)
 CASES = [
     ("rugd", "root missing", lambda r: None, {"root": "nope"}, ["nope", "images"]),
     ("rugd", "image unreadable", lambda r: (r / "images/park-2_00001.png").write_text("x"), {}, ["park-2_00001.png", "image"]),
-    pytest.param("rugd", "image truncated", lambda r: _truncate(r / "images/park-2_00001.png"), {}, ["park-2_00001.png"],
-                 marks=BUG_TRUNC_IMG),
+    ("rugd", "image truncated", lambda r: _truncate(r / "images/park-2_00001.png"), {}, ["park-2_00001.png"]),
     ("rugd", "images of two sizes", lambda r: _img(r / "images/park-2_00001.png", 7, 8), {}, ["images", "all images must have one size"]),
-    pytest.param("rugd", "mask truncated", lambda r: _truncate(r / "annotations/park-2_00001.png", 40), {}, ["park-2_00001.png"],
-                 marks=BUG_MASK_READ),
+    ("rugd", "mask truncated", lambda r: _truncate(r / "annotations/park-2_00001.png", 40), {}, ["park-2_00001.png"]),
     ("rugd", "mask wrong size", lambda r: write_png(r / "annotations/park-2_00001.png", PAL[np.zeros((5, 8), int)]), {},
      ["park-2_00001.png", "mask"]),
     ("rugd", "mask colour unknown", lambda r: write_png(r / "annotations/park-2_00001.png", np.full((6, 8, 3), 7, np.uint8)),
@@ -133,13 +120,12 @@ CASES = [
     ("folder", "root missing", lambda r: None, {"root": "nope"}, ["nope", "not found"]),
     ("folder", "no images", lambda r: [p.unlink() for p in (r / "imgs").iterdir()], {}, ["imgs", "no images"]),
     ("folder", "image unreadable", lambda r: (r / "imgs/b.png").write_text("x"), {}, ["b.png", "image"]),
-    pytest.param("folder", "image truncated", lambda r: _truncate(r / "imgs/b.png"), {}, ["b.png"], marks=BUG_TRUNC_IMG),
+    ("folder", "image truncated", lambda r: _truncate(r / "imgs/b.png"), {}, ["b.png"]),
     ("folder", "mask wrong size", lambda r: write_png(r / "masks/b.png", np.zeros((6, 9), np.uint8)), {}, ["b.png", "mask"]),
-    pytest.param("folder", "mask truncated", lambda r: _truncate(r / "masks/b.png", 40), {}, ["b.png"], marks=BUG_MASK_READ),
+    ("folder", "mask truncated", lambda r: _truncate(r / "masks/b.png", 40), {}, ["b.png"]),
     ("folder", "mask without image", lambda r: write_png(r / "masks/zz.png", np.zeros((6, 8), np.uint8)), {}, ["masks", "zz"]),
     ("folder", "mask folder missing", lambda r: None, {"masks": "nomasks"}, ["nomasks", "not found"]),
-    pytest.param("orfd", "root missing", lambda r: None, {"root": "nope"}, ["nope"],
-                 marks=xbug("orfd._seq_dirs iterates a missing root (FileNotFoundError)", "08_adapters_guard_reads.diff")),
+    ("orfd", "root missing", lambda r: None, {"root": "nope"}, ["nope"]),
     ("orfd", "no sequence", lambda r: [p.rename(p.with_name("imgs")) for p in [r / ORFD / "image_data"]], {}, ["data", "ORFD"]),
     ("orfd", "calib missing", lambda r: (r / ORFD / "calib" / f"{TS}.txt").unlink(), {}, [f"{TS}.txt", "calibration"]),
     ("orfd", "calib non-numeric", lambda r: (r / ORFD / "calib" / f"{TS}.txt").write_text("cam_K: a b c\n"), {},
@@ -148,18 +134,15 @@ CASES = [
      {}, [f"{TS}.txt", "cam_K"]),
     ("orfd", "calib differs", lambda r: (r / ORFD / "calib" / f"{TS}.txt").write_text(f"cam_K: 30 0 8 0 30 6 0 0 1\ncam_RT: {RT}\n"),
      {}, [".txt", "calibration differs"]),
-    pytest.param("orfd", "calib RT non-rigid", lambda r: [p.write_text(f"cam_K: 20 0 8 0 20 6 0 0 1\ncam_RT: 2 0 0 0 0 2 0 0 0 0 2 0 0 0 0 1\n")
-                                                          for p in (r / ORFD / "calib").iterdir()], {}, [".txt", "cam_RT"],
-                 marks=BUG_VALIDATION),
-    pytest.param("orfd", "calib K NaN", lambda r: [p.write_text(f"cam_K: nan 0 8 0 20 6 0 0 1\ncam_RT: {RT}\n")
-                                                   for p in (r / ORFD / "calib").iterdir()], {}, [".txt", "cam_K"],
-                 marks=xbug("orfd: NaN in cam_K is reported as 'calibration differs' (NaN != NaN), not as non-finite",
-                            "08_adapters_guard_reads.diff")),
+    ("orfd", "calib RT non-rigid", lambda r: [p.write_text(f"cam_K: 20 0 8 0 20 6 0 0 1\ncam_RT: 2 0 0 0 0 2 0 0 0 0 2 0 0 0 0 1\n")
+                                              for p in (r / ORFD / "calib").iterdir()], {}, [".txt", "cam_RT"]),
+    ("orfd", "calib K NaN", lambda r: [p.write_text(f"cam_K: nan 0 8 0 20 6 0 0 1\ncam_RT: {RT}\n")
+                                       for p in (r / ORFD / "calib").iterdir()], {}, [".txt", "cam_K"]),
     ("orfd", "depth missing", lambda r: (r / ORFD / "dense_depth" / f"{TS}.png").unlink(), {}, [f"{TS}.png", "depth"]),
     ("orfd", "depth wrong size", lambda r: write_png(r / ORFD / "dense_depth" / f"{TS}.png", np.zeros((5, 5), np.uint16)), {},
      [f"{TS}.png", "depth"]),
-    pytest.param("orfd", "lidar 17 bytes", lambda r: (r / ORFD / "lidar_data" / f"{TS}.bin").write_bytes(b"\0" * 17), {},
-                 [f"{TS}.bin", "16"], marks=BUG_ORFD_LIDAR),
+    ("orfd", "lidar 17 bytes", lambda r: (r / ORFD / "lidar_data" / f"{TS}.bin").write_bytes(b"\0" * 17), {},
+     [f"{TS}.bin", "16"]),
     ("rellis3d", "no images", lambda r: None, {"root": "nope"}, ["nope", "RELLIS-3D"]),
     ("rellis3d", "image unreadable", lambda r: _jpg_text(r / RELLIS_IMG), {}, ["frame000000-1581624600_050.jpg", "image"]),
     ("rellis3d", "camera_info missing", lambda r: (r / "calibration/00003/camera_info.txt").unlink(), {}, ["00003", "camera_info.txt"]),
@@ -167,16 +150,15 @@ CASES = [
      ["camera_info.txt", "fx fy cx cy"]),
     ("rellis3d", "camera_info words", lambda r: (r / "calibration/00003/camera_info.txt").write_text("fx fy cx cy\n"), {},
      ["camera_info.txt", "fx fy cx cy"]),
-    pytest.param("rellis3d", "camera_info zero focal", lambda r: (r / "calibration/00003/camera_info.txt").write_text("0 21 8 6\n"),
-                 {}, ["camera_info.txt", "K"], marks=BUG_VALIDATION),
+    ("rellis3d", "camera_info zero focal", lambda r: (r / "calibration/00003/camera_info.txt").write_text("0 21 8 6\n"),
+     {}, ["camera_info.txt", "K"]),
     ("rellis3d", "transforms malformed", lambda r: (r / "calibration/00003/transforms.yaml").write_text("a: [\n"), {},
      ["transforms.yaml", "malformed YAML"]),
     ("rellis3d", "transforms missing key", lambda r: (r / "calibration/00003/transforms.yaml").write_text("other: 1\n"), {},
      ["transforms.yaml", "os1_cloud_node-pylon_camera_node"]),
-    pytest.param("rellis3d", "transforms quaternion norm 2",
-                 lambda r: (r / "calibration/00003/transforms.yaml").write_text(TF.replace("w: -0.50507811", "w: -1.9")), {},
-                 ["transforms.yaml", "q"], marks=xbug("rellis3d.read_lidar_to_camera normalises any quaternion silently "
-                                                      "(norm 2 accepted)", "08_adapters_guard_reads.diff")),
+    ("rellis3d", "transforms quaternion norm 2",
+     lambda r: (r / "calibration/00003/transforms.yaml").write_text(TF.replace("w: -0.50507811", "w: -1.9")), {},
+     ["transforms.yaml", "q"]),
     ("rellis3d", "lidar 17 bytes", lambda r: (r / "00003/os1_cloud_node_kitti_bin/000000.bin").write_bytes(b"\0" * 17), {},
      ["000000.bin", "16"]),
     ("rellis3d", "labels count differs", lambda r: np.arange(7, dtype=np.uint32).tofile(
@@ -185,22 +167,16 @@ CASES = [
      ["frame000000-1581624600_050.png", "mask"]),
     ("rellis3d", "mask id outside ontology", lambda r: write_png(r / RELLIS_MASK, np.full((12, 16), 200, np.uint8)), {},
      ["frame000000-1581624600_050.png", "ontology"]),
-    pytest.param("rellis3d", "mask truncated", lambda r: _truncate(r / RELLIS_MASK, 40), {}, ["frame000000-1581624600_050.png"],
-                 marks=BUG_MASK_READ),
+    ("rellis3d", "mask truncated", lambda r: _truncate(r / RELLIS_MASK, 40), {}, ["frame000000-1581624600_050.png"]),
     ("rellis3d", "poses 11 columns", lambda r: np.savetxt(r / "00003/poses.txt", np.zeros((2, 11))), {}, ["poses.txt", "12 values"]),
     ("rellis3d", "poses one line", lambda r: np.savetxt(r / "00003/poses.txt", np.eye(4)[:3].reshape(1, 12)), {},
      ["poses.txt", "no pose line"]),
-    pytest.param("rellis3d", "pose NaN", lambda r: np.savetxt(r / "00003/poses.txt", np.full((2, 12), np.nan)), {},
-                 ["poses.txt", "pose"], marks=BUG_VALIDATION),
-    pytest.param("rellis3d", "pose non-rigid", lambda r: np.savetxt(r / "00003/poses.txt", np.tile((2 * np.eye(4))[:3].ravel(), (2, 1))),
-                 {}, ["poses.txt", "pose"], marks=BUG_VALIDATION),
-    pytest.param("rellis3d", "calib Tr words", lambda r: (r / "00003/calib.txt").write_text("Tr: a b c\n"), {},
-                 ["calib.txt", "Tr"], marks=xbug("rellis3d.read_kitti_calib_tr calls float() unguarded (ValueError)",
-                                                 "08_adapters_guard_reads.diff")),
-    pytest.param("rellis3d", "distortion words", lambda r: None, {"distortion": "a,b"}, ["--distortion"],
-                 marks=xbug("rellis3d: --distortion 'a,b' -> float() ValueError escapes", "08_adapters_guard_reads.diff")),
-    pytest.param("rellis3d", "distortion 3 values", lambda r: None, {"distortion": "0.1,0.2,0.3"}, ["distortion"],
-                 marks=BUG_VALIDATION),
+    ("rellis3d", "pose NaN", lambda r: np.savetxt(r / "00003/poses.txt", np.full((2, 12), np.nan)), {}, ["poses.txt", "pose"]),
+    ("rellis3d", "pose non-rigid", lambda r: np.savetxt(r / "00003/poses.txt", np.tile((2 * np.eye(4))[:3].ravel(), (2, 1))),
+     {}, ["poses.txt", "pose"]),
+    ("rellis3d", "calib Tr words", lambda r: (r / "00003/calib.txt").write_text("Tr: a b c\n"), {}, ["calib.txt", "Tr"]),
+    ("rellis3d", "distortion words", lambda r: None, {"distortion": "a,b"}, ["--distortion"]),
+    ("rellis3d", "distortion 3 values", lambda r: None, {"distortion": "0.1,0.2,0.3"}, ["distortion"]),
 ]
 
 

@@ -201,12 +201,8 @@ def test_no_model_in_folder(tmp_path, fault):
 
 
 # --- cluster centres (.npz without pickles) ------------------------------------------------------------
-BUG_NPZ = pytest.mark.xfail(strict=True, reason="bug: cluster.load_centres lets zipfile.BadZipFile escape on a "
-                            "truncated .npz (fix: /tmp/fault_fixes/04_centres_badzip.diff)")
-
-
 @pytest.mark.parametrize("case", ["pickled object array", "NaN centres", "wrong key", "1-D centres",
-                                  pytest.param("truncated", marks=BUG_NPZ), "text"])
+                                  "truncated", "text"])
 def test_malformed_centres_refused(tmp_path, fault, case):
     p = tmp_path / "centres.npz"
     marker = tmp_path / "PWNED"

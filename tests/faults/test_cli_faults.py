@@ -75,9 +75,7 @@ SET_CASES = [
     ("augment a string", "augment=yes please", ["augment"]),
     ("dim a list", "dim=[1, 2]", ["dim"]),
     ("lr NaN", "lr=.nan", ["lr"]),
-    pytest.param("unknown device", "device=tpu", ["device"], marks=pytest.mark.xfail(
-        strict=True, reason="bug: device.resolve_device passes any string to torch.device (RuntimeError) "
-        "(fix: /tmp/fault_fixes/07_device_unknown.diff)")),
+    ("unknown device", "device=tpu", ["device"]),
 ]
 
 
@@ -162,18 +160,10 @@ SYNTH_CASES = [
     ("malformed recipe", ["--recipe", "RECIPE_MALFORMED"], ["recipe.yaml", "malformed YAML"]),
     ("recipe a list", ["--recipe", "RECIPE_LIST"], ["recipe.yaml", "subset"]),
     ("recipe unknown key", ["--recipe", "RECIPE_EXTRA"], ["recipe.yaml", "colour"]),
-    pytest.param("recipe frames a word", ["--recipe", "RECIPE_TYPE"], ["recipe.yaml", "frames"],
-                 marks=pytest.mark.xfail(strict=True, reason="bug: generate_from_recipe passes recipe values unchecked: "
-                                         "frames: ten -> TypeError in generate (fix: /tmp/fault_fixes/06_synth_recipe_types.diff)")),
-    pytest.param("recipe unknown subset", ["--recipe", "RECIPE_SUBSET"], ["recipe.yaml", "subset"],
-                 marks=pytest.mark.xfail(strict=True, reason="bug: errors of generate() called from a recipe do not "
-                                         "name the recipe file (fix: /tmp/fault_fixes/06_synth_recipe_types.diff)")),
-    pytest.param("negative anchors", ["--subset", "A", "--annotated-fraction", "1", "--test-fraction", "0", "--anchors", "-1"],
-                 ["anchors"], marks=pytest.mark.xfail(strict=True, reason="bug: synth does not check anchors_per_frame "
-                                                      "(fix: /tmp/fault_fixes/06_synth_recipe_types.diff)")),
-    pytest.param("zero beams", ["--subset", "A", "--beams", "0"], ["beams"],
-                 marks=pytest.mark.xfail(strict=True, reason="bug: synth does not check beams/azimuths >= 1 "
-                                         "(fix: /tmp/fault_fixes/06_synth_recipe_types.diff)")),
+    ("recipe frames a word", ["--recipe", "RECIPE_TYPE"], ["recipe.yaml", "frames"]),
+    ("recipe unknown subset", ["--recipe", "RECIPE_SUBSET"], ["recipe.yaml", "subset"]),
+    ("negative anchors", ["--subset", "A", "--annotated-fraction", "1", "--test-fraction", "0", "--anchors", "-1"], ["anchors"]),
+    ("zero beams", ["--subset", "A", "--beams", "0"], ["beams"]),
 ]
 
 

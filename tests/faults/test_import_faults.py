@@ -128,9 +128,7 @@ CVAT_CASES = [
     ("zero-size box", CVAT.replace('xbr="4"', 'xbr="0"'), ["ann.xml", "positive"]),
     ("inverted box", CVAT.replace('xtl="0" ytl="0" xbr="4"', 'xtl="4" ytl="0" xbr="0"'), ["ann.xml", "positive"]),
     ("NaN corner", CVAT.replace('ytl="0"', 'ytl="nan"'), ["ann.xml"]),
-    pytest.param("points malformed", CVAT.replace("</image>", '<points label="a" points="1;2"/></image>'), ["ann.xml", "points"],
-                 marks=pytest.mark.xfail(strict=True, reason="bug: cvat.read_cvat indexes p[1] of a one-number point "
-                                         "(IndexError) (fix: /tmp/fault_fixes/09_anchor_import_points.diff)")),
+    ("points malformed", CVAT.replace("</image>", '<points label="a" points="1;2"/></image>'), ["ann.xml", "points"]),
     ("unknown image", CVAT.replace("000000.png", "zzz.png"), ["ann.xml", "zzz.png"]),
     ("size mismatch", CVAT.replace('height="12"', 'height="99"'), ["ann.xml", "16x99"]),
 ]
@@ -177,9 +175,7 @@ def test_output_outside_the_manifest_folder_refused(dataset, fault, tmp_path, ca
 SIM_CASES = [
     ("zero per frame", ["--per-frame", "0"], ["--per-frame"]),
     ("split without masks", ["--frames", "test"], ["--frames"]),
-    pytest.param("box size 0", ["--box-size", "0"], ["--box-size"], marks=pytest.mark.xfail(
-        strict=True, reason="bug: anchors simulate treats --box-size 0 as 'default' (box_size or default) and exits 0 "
-        "(fix: /tmp/fault_fixes/09_anchor_import_points.diff)")),
+    ("box size 0", ["--box-size", "0"], ["--box-size"]),
     ("purity 0", ["--purity", "0"], ["purity"]),
     ("purity 2", ["--purity", "2"], ["purity"]),
     ("groups table missing", ["--groups", "NOPE"], ["nope_groups.yaml"]),

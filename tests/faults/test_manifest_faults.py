@@ -42,10 +42,6 @@ def _del(doc, path):
 
 
 DELETE = object()
-BUG_FINITE = pytest.mark.xfail(strict=True, reason="bug: manifest.py accepts NaN/inf in Frame.timestamp, "
-                               "GroundTruthMap.origin/resolution and Depth.scale (fix: /tmp/fault_fixes/01_manifest_finite.diff)")
-BUG_MULTILINE = pytest.mark.xfail(strict=True, reason="bug: io.read_image/read_mask put the decoder's multi-line "
-                                  "exception text in the message (fix: /tmp/fault_fixes/02_io_one_line.diff)")
 F0 = "frames.0"
 # (case name, dotted path, new value or DELETE, names the message must contain)
 SCHEMA_CASES = [
@@ -112,14 +108,13 @@ SCHEMA_CASES = [
     ("gt map resolution 0", "ground_truth_map", {"path": "images/000000.png", "origin": [0, 0], "resolution": 0},
      ["ground_truth_map.resolution"]),
     ("depth scale negative", f"{F0}.depth", {"path": "images/000000.png", "scale": -1}, ["frame '000000'", "depth.scale"]),
-    pytest.param("timestamp NaN", f"{F0}.timestamp", NAN, ["frame '000000'", "timestamp"], marks=BUG_FINITE),
-    pytest.param("timestamp inf", f"{F0}.timestamp", INF, ["frame '000000'", "timestamp"], marks=BUG_FINITE),
-    pytest.param("gt map origin NaN", "ground_truth_map", {"path": "images/000000.png", "origin": [NAN, 0], "resolution": 0.1},
-                 ["ground_truth_map.origin"], marks=BUG_FINITE),
-    pytest.param("gt map resolution inf", "ground_truth_map", {"path": "images/000000.png", "origin": [0, 0], "resolution": INF},
-                 ["ground_truth_map.resolution"], marks=BUG_FINITE),
-    pytest.param("depth scale inf", f"{F0}.depth", {"path": "images/000000.png", "scale": INF},
-                 ["frame '000000'", "depth.scale"], marks=BUG_FINITE),
+    ("timestamp NaN", f"{F0}.timestamp", NAN, ["frame '000000'", "timestamp"]),
+    ("timestamp inf", f"{F0}.timestamp", INF, ["frame '000000'", "timestamp"]),
+    ("gt map origin NaN", "ground_truth_map", {"path": "images/000000.png", "origin": [NAN, 0], "resolution": 0.1},
+     ["ground_truth_map.origin"]),
+    ("gt map resolution inf", "ground_truth_map", {"path": "images/000000.png", "origin": [0, 0], "resolution": INF},
+     ["ground_truth_map.resolution"]),
+    ("depth scale inf", f"{F0}.depth", {"path": "images/000000.png", "scale": INF}, ["frame '000000'", "depth.scale"]),
     # files and paths
     ("image file missing", f"{F0}.image", "images/nope.png", ["frame '000000'", "image", "not found"]),
     ("mask file missing", f"{F0}.mask", "masks/nope.png", ["frame '000000'", "mask", "not found"]),
@@ -219,10 +214,8 @@ def _png_bytes(arr) -> bytes:
 READER_CASES = [
     # (name, file to overwrite, bytes or callable(path), reader, names)
     ("truncated image", "images/000000.png", lambda p: p.write_bytes(p.read_bytes()[:40]), "image", ["000000.png", "image"]),
-    pytest.param("image is text", "images/000000.png", lambda p: p.write_text("not a png"), "image",
-                 ["000000.png", "image"], marks=BUG_MULTILINE),
-    pytest.param("mask is text", "masks/000000.png", lambda p: p.write_text("not a png"), "mask",
-                 ["000000.png", "mask"], marks=BUG_MULTILINE),
+    ("image is text", "images/000000.png", lambda p: p.write_text("not a png"), "image", ["000000.png", "image"]),
+    ("mask is text", "masks/000000.png", lambda p: p.write_text("not a png"), "mask", ["000000.png", "mask"]),
     ("image wrong size", "images/000000.png", lambda p: p.write_bytes(_png_bytes(np.zeros((8, 8, 3), np.uint8))),
      "image", ["frame '000000'", "image", "8x8"]),
     ("image float tiff", "images/000000.png",

@@ -31,11 +31,6 @@ def test_k_larger_than_anchors_refused(fault):
     fault.refuses(lambda: fit_centres(g, k=2), ["inf"], name="inf feature")
 
 
-BUG_SHAPE = pytest.mark.xfail(strict=True, reason="bug: checks.check_shape raises a bare ValueError, not an "
-                              "OffroadError (the CLI prints a traceback) (fix: /tmp/fault_fixes/11_checks_offroaderror.diff)")
-
-
-@BUG_SHAPE
 def test_shape_errors_are_offroad_errors(fault):
     f = np.random.default_rng(0).normal(size=(5, 4))
     fault.refuses(lambda: fit_centres(f[:, 0], k=2), ["features", "(N, D)"], name="1-D features")
@@ -92,7 +87,6 @@ def test_bad_windows_and_rois_refused(fault):
     fault.refuses(lambda: segment_exact(e, img, cen, border="wrap"), ["border"], name="unknown border")
 
 
-@BUG_SHAPE
 def test_segment_shape_errors_are_offroad_errors(fault):
     img = np.zeros((20, 20, 3), np.uint8)
     cen = np.eye(3, dtype=np.float32)
@@ -110,11 +104,6 @@ def test_all_void_masks_score_documented_nan_not_a_crash():
     assert confusion(np.full((6, 6), -1), np.zeros((6, 6), int), 2, 2).sum() == 0  # nothing segmented
 
 
-BUG_JSON_NAN = pytest.mark.xfail(strict=True, reason="bug: io.write_json writes NaN/Infinity (not JSON, RFC 8259): "
-                                 "metrics.json of an all-void frame breaks strict readers (fix: /tmp/fault_fixes/10_json_nan_and_empty_ply.diff)")
-
-
-@BUG_JSON_NAN
 def test_nan_scores_are_written_as_strict_json(tmp_path):
     from offroadlib.io import write_json
 
@@ -167,8 +156,6 @@ def test_bad_votes_refused():
     assert m.counts.sum() == 0  # a refused batch adds nothing
 
 
-@pytest.mark.xfail(strict=True, reason="bug: SemanticMap.to_ply of a map without points raises a bare OSError from "
-                   "open3d (fix: /tmp/fault_fixes/10_json_nan_and_empty_ply.diff)")
 def test_empty_map_to_ply_refused_cleanly(tmp_path, fault):
     fault.refuses(lambda: _map().to_ply(tmp_path / "empty.ply"), ["empty.ply", "no points"], watch=[tmp_path],
                   name="PLY of an empty map")
