@@ -102,10 +102,11 @@ def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_
                     fg_size_1920: float, input_size: int, n_negatives: int, batch_size: int, steps: int,
                     lr: float, temperature: float, feature_dim: int, K: int, ks: Sequence[int], stride: int,
                     n_seg_frames: int, segmentation_path: str = "fast", seed: int = 0, device: str = "auto",
-                    baselines: bool = True, log=print) -> CrossSceneResult:
+                    baselines: bool = True, keep_models: bool = False, log=print) -> CrossSceneResult:
     """Train every variant on every subset and score every (train, test) pair; see the module docstring.
 
-    Models go to ``out_dir/<variant>/<subset>/``. ``steps`` is the training length of every variant.
+    Models go to ``out_dir/<variant>/<subset>/`` (loss log and config always; the weights only with
+    ``keep_models``: 15 encoders take hundreds of MB). ``steps`` is the training length of every variant.
     """
     from ..cluster import fit_centres
     from ..train import train
@@ -126,7 +127,9 @@ def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_
                 fn = pipeline.model_embed_fn(result.model, cfg)
                 res.train_seconds[row][tname] = float(result.log["total_s"])
                 res.steps[row] = len(result.history)
-                result.paths["checkpoint"].unlink(missing_ok=True)  # keep model.safetensors only (disk)
+                result.paths["checkpoint"].unlink(missing_ok=True)
+                if not keep_models:
+                    result.paths["model"].unlink(missing_ok=True)
             else:
                 fn, _ = pipeline.baselines(cfg, tm, K, seed)[row]
                 res.train_seconds[row][tname], res.steps[row] = 0.0, 0
