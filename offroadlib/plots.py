@@ -222,6 +222,8 @@ def maps_figure(panels: Sequence[tuple[str, np.ndarray]], cols: int = 3, cbar: S
         im = axes[i].imshow(np.ma.masked_invalid(m) if m.ndim == 2 else m, origin="lower",
                             cmap="viridis" if m.ndim == 2 else None,
                             vmin=0 if m.ndim == 2 else None, vmax=1 if m.ndim == 2 else None)
+        axes[i].axis("on")  # a frame shows the grid's extent (white cells have no votes)
+        axes[i].set_xticks([]), axes[i].set_yticks([])
         axes[i].set_title(title, fontsize=9)
         if m.ndim == 2:
             fig.colorbar(im, ax=axes[i], fraction=0.045)
