@@ -96,20 +96,25 @@ def frozen(module: torch.nn.Module, x: torch.Tensor, bf16: bool = False):
     """An inference-only TorchScript copy of ``module`` for inputs shaped like ``x`` (traced, frozen:
     BatchNorm folded into the convolutions; oneDNN graph fusion, switched on process-wide here, fuses
     conv + ReLU after the first two or three calls), cached on the module per
-    input shape, device, dtype mode and weight version (a weight update retraces). Falls back to the
-    eager module when tracing fails."""
+    input shape, device, dtype mode and weight version (a weight update retraces). With ``bf16`` the
+    eager module is returned (bf16 autocast does not go through the oneDNN graph: it fails to build);
+    it is returned too when tracing or a first trial run fails."""
     cache = module.__dict__.setdefault("_offroad_frozen", {})
     version = tuple(p._version for p in module.parameters())
     key = (tuple(x.shape), str(x.device), bool(bf16))
     if cache.get("version") != version or len(cache) > 8:  # new weights (or many shapes): start afresh
         cache.clear()
         cache["version"] = version
+    if key not in cache and bf16:
+        cache[key] = module
     if key not in cache:
         torch.jit.enable_onednn_fusion(True)  # process-wide: oneDNN graph fuses conv + ReLU (3-4x on CPU)
         try:
-            with warnings.catch_warnings(), torch.no_grad(), _ctx(x.device, bf16):
+            with warnings.catch_warnings(), torch.no_grad():
                 warnings.simplefilter("ignore")
-                cache[key] = torch.jit.freeze(torch.jit.trace(module.eval(), x, check_trace=False))
+                net = torch.jit.freeze(torch.jit.trace(module.eval(), x, check_trace=False))
+                net(x)  # trial run: graph-building errors surface here, not in the caller
+            cache[key] = net
         except Exception:  # noqa: BLE001  (any tracing failure: run eagerly, same numbers)
             cache[key] = module
     return cache[key]

@@ -100,8 +100,9 @@ def test_segment_fast_matches_exact_geometry_and_dense_embed():
     assert np.array_equal(fast.labels, ref.labels)
     assert np.allclose(fast.similarity, ref.similarity, atol=1e-5)
     assert (fast.labels[~fast.valid] == -1).all() and set(np.unique(fast.labels[fast.valid])) <= set(range(4))
-    # the frozen TorchScript copy gives the same labels (up to float ties)
+    # the frozen TorchScript copy gives the same labels (up to float ties); bf16 runs (eagerly) and mostly agrees
     assert (segment_fast(st, img, centres, stride=3).labels == fast.labels).mean() > 0.99
+    assert (segment_fast(st, img, centres, stride=3, bf16=True).labels == fast.labels)[fast.valid].mean() > 0.8
 
 
 def test_segment_fast_checks_centres_and_tiny_roi():
