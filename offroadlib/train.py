@@ -49,14 +49,15 @@ class TrainConfig:
     Sizes are pixels of the source frames (defaults for 640 px wide frames); ``bg_scale=None`` turns
     the background off (3-channel input). ``jitter`` is the max positive/negative centre offset (px).
 
-    Defaults (quick CPU profile, 640x360 frames): 2 epochs x 50 steps x 32 queries (576 patches a step),
-    width 0.5, Adam lr 1e-3. Measured on synthetic subset A (10 train frames, 198 anchors; 10 held-out
-    frames), sklearn KMeans(6) on train anchors, mean per-frame Rand index on held-out frames: 0.929
-    and 0.799 in two runs at these defaults (100 steps; losses equal at step 1, differing in the 7th digit from step 2:
-    float noise of 2-thread CPU kernels, and the outcome is that sensitive), 0.825 at 200 steps, 0.839 at
-    width 0.25 / batch 16 / 300 steps, 0.863 with dim 8; the 0.95 target was not reached. Longer training lowers the score (the within-frame objective
-    does not tie one class's features together across frames). These three runs were scored on the
-    held-out frames of A, so A's number is optimistic; other subsets are untouched by the choice.
+    Defaults (quick CPU profile, 640x360 frames): 2 epochs x 50 steps x 32 queries (576 patches a
+    step), width 0.5, Adam lr 1e-3; about 2 minutes on 2 idle CPU cores. Measured on synthetic subset
+    A (10 train frames, 198 anchors; 10 held-out frames), sklearn KMeans(6) fitted on train anchors,
+    mean per-frame Rand index on held-out frames: 0.929 and 0.799 in two runs of these defaults (the
+    losses agree at step 1 and differ in the 7th digit from step 2 on: float noise of 2-thread CPU
+    kernels, and the outcome is that sensitive); 0.825 at 200 steps; 0.839 at width 0.25, batch 16,
+    300 steps; 0.863 with dim 8. The 0.95 target was NOT reached. Longer training lowered the score:
+    the within-frame objective does not tie one class's features together across frames. These
+    runs were scored on A's held-out frames, so A's number is optimistic (other subsets untouched).
     """
 
     fg_size: float = 32.0
