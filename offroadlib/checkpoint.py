@@ -121,11 +121,19 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"):
             state = load_file(str(path))
         except Exception as exc:  # safetensors raises its own error types on corrupt files
             raise fail(f"cannot read safetensors ({type(exc).__name__}: {exc})", path) from None
-        cfg_dict = meta["config"]
+        cfg_dict, cfg_file = meta["config"], meta_path
     else:
         ck = load_checkpoint(path)
-        state, cfg_dict = ck["model"], ck["config"]
-    cfg = TrainConfig.from_dict(cfg_dict)
+        missing = [k for k in ("model", "config") if not isinstance(ck.get(k), dict)]
+        if missing:
+            raise fail(f"checkpoint has no {' / '.join(repr(k) for k in missing)} mapping", path, None, missing[0])
+        state, cfg_dict, cfg_file = ck["model"], ck["config"], path
+    if not isinstance(cfg_dict, dict):
+        raise fail(f"'config' must be a mapping, got {type(cfg_dict).__name__}", cfg_file, None, "config")
+    try:
+        cfg = TrainConfig.from_dict(cfg_dict)
+    except OffroadError as exc:
+        raise fail(str(exc), cfg_file, None, "config") from None
     model = build_model(cfg)
     try:
         model.load_state_dict(state)

@@ -187,7 +187,10 @@ def prepare(manifests: Manifest | Sequence[Manifest], split: Optional[str] = "tr
         digests.append(h.hexdigest() if h is not None else "")
     if not ims:
         raise OffroadError(f"no annotated frames with split '{split}' in {[str(m.path) for m in ms]}")
-    table = AnchorTable(boxes, labels)
+    try:
+        table = AnchorTable(boxes, labels)
+    except OffroadError as exc:
+        raise OffroadError(f"{', '.join(str(m.path) for m in ms)}: split '{split}': {exc}") from None
     if table.skipped_frames:
         notes.append(f"skipped {len(table.skipped_frames)} frame(s) whose anchors carry a single label")
     same = len({tuple(t.shape) for t in ims}) == 1
@@ -252,9 +255,14 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     from tqdm import tqdm
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise OffroadError(f"{out}: field '--out': exists and is not a folder")
     device, model, opt, rng, gen = _setup(cfg)
     data = prepare(manifests, split, device)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OffroadError(f"{out}: field '--out': cannot create the run folder ({exc.strerror})") from None
     for n in data.notes:
         print(f"note: {n}", file=sys.stderr)
     history: list[dict[str, float]] = []

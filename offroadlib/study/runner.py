@@ -15,6 +15,7 @@ import ast
 import hashlib
 import json
 import math
+import os
 import time
 from importlib import resources
 from pathlib import Path
@@ -309,14 +310,19 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
         state[name] = {"key": keys[name], "status": "running"}
         run.write_state(state)
         run.metrics_file(name).unlink(missing_ok=True)  # never merge a previous run's numbers
+        # papermill rewrites its output after every cell: run into a hidden file and rename it into place
+        # afterwards, so a kill mid-notebook never leaves a half-run notebook where a good one was
+        partial = run.notebook(name).with_name(f".{name}.running.ipynb")
         try:
-            pm.execute_notebook(str(p), str(run.notebook(name)), parameters=params[name], kernel_name="python3",
+            pm.execute_notebook(str(p), str(partial), parameters=params[name], kernel_name="python3",
                                 cwd=str(run.root), progress_bar=False, log_output=False)
             error = None
         except PapermillExecutionError as exc:
             error = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
         except Exception as exc:  # a dead kernel, a missing kernel spec, an unreadable notebook
             error = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
+        if partial.is_file():  # kept on failure too: the executed notebook shows the failing cell
+            os.replace(partial, run.notebook(name))
         elapsed = time.perf_counter() - t0
         if error is None and not run.metrics_file(name).is_file():
             error = f"the notebook wrote no {run.metrics_file(name).relative_to(run.root)}"

@@ -100,11 +100,7 @@ def test_malformed_checkpoint_refused(run, fault, case):
     fault.refuses(lambda: load_checkpoint(ck), ["checkpoint.pt"], watch=[run.parent], name=f"{case} checkpoint")
 
 
-BUG_CK_KEYS = pytest.mark.xfail(strict=True, reason="bug: checkpoint.load_model indexes ck['model'] / ck['config'] "
-                                "without checking (KeyError) (fix: /tmp/fault_fixes/03_checkpoint_keys.diff)")
-
-
-@pytest.mark.parametrize("missing", [pytest.param("model", marks=BUG_CK_KEYS), pytest.param("config", marks=BUG_CK_KEYS)])
+@pytest.mark.parametrize("missing", ["model", "config"])
 def test_checkpoint_missing_key_refused(run, fault, missing):
     ck = run / "checkpoint.pt"
     d = load_checkpoint(ck)
@@ -180,12 +176,7 @@ def test_malformed_model_files_refused(run, fault, case):
     fault.refuses(lambda: load_model(run), names, watch=[run.parent], name=f"model files: {case}")
 
 
-BUG_CFG_WHERE = pytest.mark.xfail(strict=True, reason="bug: load_model lets TrainConfig errors out without the file "
-                                  "(message names the key but not model.json) (fix: /tmp/fault_fixes/03_checkpoint_keys.diff)")
-
-
-@pytest.mark.parametrize("key,value", [pytest.param("dim", "big", marks=BUG_CFG_WHERE),
-                                       pytest.param("tau", 0.0, marks=BUG_CFG_WHERE)])
+@pytest.mark.parametrize("key,value", [("dim", "big"), ("tau", 0.0)])
 def test_model_config_error_names_the_file(run, fault, key, value):
     js = run / "model.json"
     meta = json.loads(js.read_text())

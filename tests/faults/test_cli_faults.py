@@ -92,11 +92,7 @@ def _anchors(dataset, fn):
     write_doc(dataset, doc)
 
 
-BUG_ONE_LABEL = pytest.mark.xfail(strict=True, reason="bug: sampling.AnchorTable's 'no frame has anchors of two or "
-                                  "more labels' names no manifest (fix: /tmp/fault_fixes/05_train_prepare_names.diff)")
-
-
-@pytest.mark.parametrize("case", ["no anchors", pytest.param("one label per frame", marks=BUG_ONE_LABEL), "split absent",
+@pytest.mark.parametrize("case", ["no anchors", "one label per frame", "split absent",
                                   "missing manifest", "variant unknown"])
 def test_train_unusable_data_refused(dataset, tmp_path, fault, case):
     argv = ["train", "--manifest", dataset, "--out", tmp_path / "out", *TINY]
@@ -119,11 +115,6 @@ def test_train_unusable_data_refused(dataset, tmp_path, fault, case):
     fault.cli_refuses(argv, names, watch=[tmp_path], name=f"train: {case}")
 
 
-BUG_OUT_FILE = pytest.mark.xfail(strict=True, reason="bug: train() calls out.mkdir() unguarded: --out naming an existing "
-                                 "file raises FileExistsError (fix: /tmp/fault_fixes/05_train_prepare_names.diff)")
-
-
-@BUG_OUT_FILE
 def test_train_out_is_a_file_refused(dataset, tmp_path, fault):
     out = tmp_path / "out.txt"
     out.write_text("keep me")

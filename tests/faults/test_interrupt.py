@@ -181,9 +181,6 @@ def test_killed_study_resumes_only_the_killed_notebook(tmp_path):
     assert json.loads((run / "metrics.json").read_text()) == {n: {"value": 1} for n in ("01_first", "02_second", "03_third")}
 
 
-@pytest.mark.xfail(strict=True, reason="bug: study.runner lets papermill write the executed notebook in place: a kill "
-                   "while a notebook reruns leaves a half-run notebooks/<nb>.ipynb where the good one was "
-                   "(fix: /tmp/fault_fixes/12_runner_atomic_notebooks.diff)")
 def test_kill_during_a_rerun_keeps_the_previous_executed_notebook(tmp_path):
     nbs = tmp_path / "nbs"
     nbs.mkdir()
