@@ -2,7 +2,7 @@
 # <= 15 minutes on 2 CPU cores. Smaller images, encoder input and fewer steps than the paper; the
 # cross-scene variants train shorter than the main model (the report shows each training's length).
 name: quick
-description: "make study: 320x180 synthetic frames, 32 px encoder input, 8 negatives, short CPU training (200 steps main model, 50 steps per cross-scene variant); the whole study in about 15 min on 2 cores."
+description: "make study: 320x180 synthetic frames, 32 px encoder input, 8 negatives, CPU training of 1500 steps for the main model and 200 steps per cross-scene variant; the whole study in about 15 min on 2 cores."
 data:
   seed: 0
   width: 320
@@ -18,7 +18,7 @@ parameters:
   input_size: 32
   n_negatives: 8
   batch_size: 16
-  steps: 200
+  steps: 1500
   lr: 0.001                 # Adam (the library's optimiser; the paper names none)
   temperature: 0.07
   feature_dim: 64
@@ -30,7 +30,7 @@ parameters:
   map_cell_m: 0.5
   map_size_m: 60.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
-  cross_steps: 50
+  cross_steps: 200
   cross_batch_size: 8
   cross_seg_frames: 2        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data

@@ -181,15 +181,10 @@ def k_sweep(train_features: np.ndarray, sets: dict[str, Any], ks: Sequence[int],
 
 
 def model_embed_fn(model, cfg):
-    """An :data:`~offroadlib.segment.EmbedFn` of a trained encoder (carries ``fg_size`` for the window)."""
-    from ..embed import embed_boxes
+    """An :data:`~offroadlib.segment.EmbedFn` of a trained encoder (``.fg_size``, ``.model``, ``.cfg`` set)."""
+    from ..evaluate import encoder_embed_fn
 
-    def fn(image: np.ndarray, centers: np.ndarray) -> np.ndarray:
-        return embed_boxes(model, image, centers, cfg)
-
-    fn.fg_size = int(round(cfg.fg_size))
-    fn.model, fn.cfg = model, cfg
-    return fn
+    return encoder_embed_fn(model, cfg)
 
 
 def segment_frames(embed_fn, m: Manifest, frames: Sequence, centres: np.ndarray, stride: int,
