@@ -189,16 +189,9 @@ class Pose(_Model):
         """world_from_vehicle ``(4, 4)`` float64."""
         if self.matrix is not None:
             return np.asarray(self.matrix, dtype=np.float64)
-        w, x, y, z = np.asarray(self.quaternion, dtype=np.float64) / np.linalg.norm(self.quaternion)
-        r = np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ])
-        m = np.eye(4)
-        m[:3, :3] = r
-        m[:3, 3] = self.position
-        return m
+        from .geometry import pose_matrix  # geometry imports this module: import at call time
+
+        return pose_matrix(self.position, self.quaternion)
 
 
 class Anchor(_Model):
