@@ -5,7 +5,7 @@ from typing import Any, Sequence
 
 from .errors import OffroadError
 
-__all__ = ["check_shape"]
+__all__ = ["check_shape", "check_config_keys"]
 
 
 def check_shape(x: Any, shape: Sequence[int | str | None], name: str = "input") -> None:
@@ -36,3 +36,25 @@ def check_shape(x: Any, shape: Sequence[int | str | None], name: str = "input") 
     if not ok:
         want = "(" + ", ".join(str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
         raise OffroadError(f"{name}: expected shape {want}, got {got}")
+
+
+def check_config_keys(cls: type, d: Any, what: str) -> None:
+    """Raise :class:`OffroadError` when the mapping ``d`` has keys that are not fields of dataclass ``cls``.
+
+    Examples:
+        >>> from dataclasses import dataclass
+        >>> @dataclass
+        ... class C:
+        ...     a: int = 1
+        >>> check_config_keys(C, {"a": 2}, "demo")
+        >>> check_config_keys(C, {"b": 2}, "demo")
+        Traceback (most recent call last):
+        ...
+        offroadlib.errors.OffroadError: unknown demo config key(s) ['b'] (known: a)
+    """
+    from dataclasses import fields
+
+    names = {f.name for f in fields(cls)}
+    bad = sorted(set(d) - names)
+    if bad:
+        raise OffroadError(f"unknown {what} config key(s) {bad} (known: {', '.join(sorted(names))})")

@@ -21,14 +21,14 @@ Map geometry: cell ``(i, j)`` of the map covers input pixels ``[j s, (j + 1) s)`
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .checks import check_shape
+from .checks import check_config_keys, check_shape
 from .errors import OffroadError
 
 __all__ = ["DenseConfig", "DenseStudent", "sample_map", "MULTIPLE"]
@@ -63,10 +63,7 @@ class DenseConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "DenseConfig":
-        names = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - names)
-        if bad:
-            raise OffroadError(f"unknown dense config key(s) {bad} (known: {', '.join(sorted(names))})")
+        check_config_keys(cls, d, "dense")
         return cls(**d)
 
 

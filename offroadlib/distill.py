@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
@@ -33,6 +33,7 @@ from safetensors.torch import load_file, save_file
 from .dense import exact_embed_fn, region_input
 from .dense_encoder import DenseConfig, DenseStudent, sample_map
 from .device import resolve_device
+from .checks import check_config_keys
 from .errors import OffroadError, fail
 from .io import atomic_path, read_json, write_json
 from .manifest import Manifest
@@ -83,9 +84,7 @@ class DistillConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "DistillConfig":
-        bad = sorted(set(d) - {f.name for f in fields(cls)})
-        if bad:
-            raise OffroadError(f"unknown distill config key(s) {bad}")
+        check_config_keys(cls, d, "distill")
         return cls(**d)
 
 

@@ -17,7 +17,7 @@ import hashlib
 import io
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
@@ -28,6 +28,7 @@ from .augment import AugmentConfig, apply_params, draw_params
 from .checkpoint import load_checkpoint, load_model, rng_state, save_checkpoint, save_model, set_rng_state, git_commit
 from .device import resolve_device
 from .encoder import PatchEncoder
+from .checks import check_config_keys
 from .errors import OffroadError
 from .io import sha256_file, write_json, write_text
 from .losses import MIN_TAU, info_nce
@@ -111,10 +112,7 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
         """Build from a dict; unknown keys raise :class:`OffroadError` naming them."""
-        names = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - names)
-        if bad:
-            raise OffroadError(f"unknown train config key(s) {bad} (known: {', '.join(sorted(names))})")
+        check_config_keys(cls, d, "train")
         defaults = cls().to_dict()
         out = {}
         for k, v in d.items():  # coerce CLI / YAML scalars (3 -> 3.0 for floats; "3" -> 3 for ints)
