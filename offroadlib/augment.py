@@ -11,6 +11,18 @@ The pixel operations are kornia's (``kornia.enhance``: the same functions ``Colo
 torchvision semantics: multiplicative brightness, contrast about the mean grey, saturation against
 the grey image); the colour steps run in a fixed order brightness, contrast, saturation, hue.
 Works on CPU and CUDA tensors alike (parameters are drawn on the CPU and moved to the input's device).
+
+Two implementations of the same draw (``impl``):
+
+- ``"kornia"``: the reference. kornia's step functions, each clamping to [0, 1], about 15 full passes
+  over the tensor (0.5 s for one training step's 576 samples of 6 x 64 x 64 on 2 CPU cores).
+- ``"fused"`` (training's default): brightness, contrast, saturation and greyscale are all linear in
+  RGB (contrast adds a per-image offset, the mean grey), so their composition is one per-image affine
+  colour map ``y = M x + t``, ``M = c b (s I + (1 - s) 1 w^T)`` (``M = c b 1 w^T`` for greyscale),
+  ``t = (1 - c) b mean(w^T x)``, with kornia's grey weights ``w``: one batched matrix product and one
+  clamp (about 10x faster). It equals the reference wherever no intermediate value leaves [0, 1]
+  (tested to 1e-5); where one does (a 1.4x brightness on a bright pixel), the reference clamps before
+  the next step and the fused map only at the end. Hue (non-linear, off by default) runs kornia's.
 """
 from __future__ import annotations
 
@@ -22,7 +34,10 @@ from kornia.color import rgb_to_grayscale
 
 from .errors import OffroadError
 
-__all__ = ["AugmentConfig", "draw_params", "apply_params", "augment"]
+__all__ = ["AugmentConfig", "draw_params", "apply_params", "augment", "IMPLS", "GREY_WEIGHTS"]
+
+IMPLS = ("fused", "kornia")
+GREY_WEIGHTS = (0.299, 0.587, 0.114)  # kornia.color.rgb_to_grayscale's
 
 
 @dataclass
@@ -70,18 +85,24 @@ def draw_params(batch: int, cfg: AugmentConfig, generator: torch.Generator) -> d
     }
 
 
-def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor]) -> torch.Tensor:
+def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor], impl: str = "kornia") -> torch.Tensor:
     """Apply ``params`` to ``x`` ``(B, 3k, S, S)`` in [0, 1] (k = 1 or 2 halves), the same on every half.
 
+    Args:
+        impl: ``"kornia"`` (reference, clamps after every step) or ``"fused"`` (one affine colour map).
     Returns:
         ``(B, 3k, S, S)`` tensor on ``x``'s device.
     """
     if x.ndim != 4 or x.shape[1] % 3:
         raise OffroadError(f"augment input must be (B, 3k, S, S), got {tuple(x.shape)}")
+    if impl not in IMPLS:
+        raise OffroadError(f"augment impl must be one of {IMPLS}, got {impl!r}")
     b, c, h, w = x.shape
     if b == 0:
         return x
     p = {k: v.to(x.device) for k, v in params.items()}
+    if impl == "fused" and not bool((p["hue"] != 0).any()):
+        return _fused(x, p)
     v = x.reshape(b, c // 3, 3, h, w)  # (B, halves, 3, S, S): one 'clip' per sample
     def per(t: torch.Tensor) -> torch.Tensor:  # (B,) -> (B, halves) broadcast over both halves
         return t[:, None].expand(b, c // 3).reshape(-1).to(x.dtype)
@@ -100,7 +121,30 @@ def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor]) -> torch.Tens
     return f.clamp(0.0, 1.0).reshape(b, c, h, w)
 
 
-def augment(x: torch.Tensor, cfg: AugmentConfig, generator: torch.Generator) -> tuple[torch.Tensor, dict]:
+def _fused(x: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Colour jitter + greyscale as one affine map per image, then the flips (they commute)."""
+    b, c, h, w = x.shape
+    k = c // 3
+    def per(t: torch.Tensor) -> torch.Tensor:  # (B,) -> (B * halves,)
+        return t[:, None].expand(b, k).reshape(-1).to(x.dtype)
+    wgt = torch.tensor(GREY_WEIGHTS, dtype=x.dtype, device=x.device)  # (3,)
+    v = x.reshape(b * k, 3, h * w)
+    bc = per(p["brightness"]) * per(p["contrast"])  # (B k,)
+    sat = torch.where(per(p["grey"].float()) > 0.5, torch.zeros_like(bc), per(p["saturation"]))
+    eye = torch.eye(3, dtype=x.dtype, device=x.device)
+    m = bc[:, None, None] * (sat[:, None, None] * eye + (1.0 - sat)[:, None, None] * wgt[None, None, :])  # (B k, 3, 3)
+    mean_grey = v.mean(-1) @ wgt  # (B k,): mean of the grey image
+    t = ((1.0 - per(p["contrast"])) * per(p["brightness"]) * mean_grey)[:, None, None]  # (B k, 1, 1)
+    y = torch.baddbmm(t, m, v).clamp_(0.0, 1.0).reshape(b, k, 3, h, w)
+    for key, dim in (("hflip", -1), ("vflip", -2)):  # flip only the selected samples (both halves)
+        sel = p[key].nonzero(as_tuple=True)[0]
+        if sel.numel():
+            y[sel] = y[sel].flip(dim)
+    return y.reshape(b, c, h, w)
+
+
+def augment(x: torch.Tensor, cfg: AugmentConfig, generator: torch.Generator,
+            impl: str = "kornia") -> tuple[torch.Tensor, dict]:
     """Draw and apply: returns the augmented ``(B, 3k, S, S)`` tensor and the params used."""
     params = draw_params(x.shape[0], cfg, generator)
-    return apply_params(x, params), params
+    return apply_params(x, params, impl), params

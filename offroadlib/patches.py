@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from .checks import check_shape
 from .errors import OffroadError
 
-__all__ = ["box_centers", "patch_grid", "crop_and_resize", "compose", "to_image_tensor"]
+__all__ = ["box_centers", "patch_grid", "crop_and_resize", "compose", "to_image_tensor", "ScaledFrames"]
 
 Images = Union[torch.Tensor, Sequence[torch.Tensor]]
 
@@ -160,3 +160,121 @@ def compose(images: Images, centers: torch.Tensor, batch_idx: torch.Tensor, fg_s
         return fg
     bg = crop_and_resize(images, centers, batch_idx, fg_size * float(bg_scale), out_size)
     return torch.cat([fg, bg], dim=1)
+
+
+class ScaledFrames:
+    """Frames resampled once per window side, so that windows are cut by indexing, not by bilinear sampling.
+
+    Training draws hundreds of windows per step from the same few frames, at two fixed sides (clip and
+    background). Resampling every window with ``grid_sample`` costs a bilinear interpolation per output
+    pixel per step; resampling each frame once and then gathering ``S x S`` blocks costs a copy.
+
+    For a side ``size`` and output ``S`` (scale ``r = S / size``) each frame is mirrored at its border
+    (edge pixel repeated: what ``grid_sample``'s reflection padding does) by ``pad = ceil(size) + 1``
+    pixels and resized with ``F.interpolate(scale_factor=r, mode="bilinear", align_corners=False)``,
+    whose output pixel ``i`` samples the padded frame at ``(i + 0.5) / r - 0.5``. The window centred at
+    ``u0`` then starts at resized pixel ``r * (u0 + pad + 0.5) - S / 2``, rounded to an integer: the
+    window's centre moves by at most half a resized pixel (``size / (2 S)`` source pixels, e.g. 0.25 px
+    for a 32 px clip at ``S`` 64, 1 px for its 128 px background) and its pixels are those that
+    :func:`crop_and_resize` gives at the moved centre (tested). Centres more than ``size / 2`` outside
+    the frame are clamped to that distance. The resized frames are stored ``(F, 3, H', W')``; a strided
+    view of all their ``S x S`` windows (``Tensor.unfold``, no copy) is indexed once per call.
+
+    Args:
+        images: ``(F, 3, H, W)`` float tensor or a list of ``(3, H, W)`` (sizes may differ).
+        sizes: window sides (source pixels) to prepare.
+        out_size: ``S``.
+        max_bytes: refuse (``OffroadError``) when the resized frames would take more memory; callers then
+            use :func:`compose` (see :meth:`fits`).
+
+    Examples:
+        >>> img = torch.rand(2, 3, 40, 50, generator=torch.Generator().manual_seed(0))
+        >>> sf = ScaledFrames(img, [8.0, 32.0], 16)
+        >>> c, b = torch.tensor([[10.5, 20.5], [2.5, 30.5]]), torch.tensor([0, 1])  # on the resized grids
+        >>> torch.allclose(sf.compose(c, b, 8.0, 4.0), compose(img, c, b, 8.0, 4.0, 16), atol=1e-5)
+        True
+    """
+
+    def __init__(self, images: Images, sizes: Sequence[float], out_size: int, max_bytes: int = 2 ** 31) -> None:
+        ims = _as_list(images)
+        if not ims:
+            raise OffroadError("ScaledFrames needs at least one image")
+        self.out_size = int(out_size)
+        if self.out_size < 1 or any(not float(s) > 0 for s in sizes):
+            raise OffroadError(f"window sides must be > 0 and out_size >= 1, got {list(sizes)}, {out_size}")
+        need = self.bytes_needed([tuple(im.shape[1:]) for im in ims], sizes, self.out_size,
+                                 ims[0].element_size())
+        if need > max_bytes:
+            raise OffroadError(f"pre-scaled frames would take {need / 2 ** 30:.1f} GiB (limit "
+                               f"{max_bytes / 2 ** 30:.1f} GiB); use compose()")
+        self.sizes: dict[float, tuple[torch.Tensor, torch.Tensor, int]] = {}
+        for s in {float(x) for x in sizes}:
+            self.sizes[s] = self._prepare(ims, s)
+
+    @staticmethod
+    def bytes_needed(shapes: Sequence[tuple[int, int]], sizes: Sequence[float], out_size: int,
+                     itemsize: int = 4) -> int:
+        """Memory of the resized frames of ``shapes`` ``[(H, W), ...]`` at window ``sizes``."""
+        hmax, wmax = max(h for h, _ in shapes), max(w for _, w in shapes)
+        tot = 0
+        for s in {float(x) for x in sizes}:
+            r, pad = out_size / s, int(np.ceil(s)) + 1
+            tot += len(shapes) * int((hmax + 2 * pad) * r + 1) * int((wmax + 2 * pad) * r + 1) * 3 * itemsize
+        return tot
+
+    @classmethod
+    def fits(cls, images: Images, sizes: Sequence[float], out_size: int, max_bytes: int = 2 ** 31) -> bool:
+        """Whether :class:`ScaledFrames` of these frames stays under ``max_bytes``."""
+        ims = _as_list(images)
+        return bool(ims) and cls.bytes_needed([tuple(im.shape[1:]) for im in ims], sizes, out_size,
+                                              ims[0].element_size()) <= max_bytes
+
+    def _prepare(self, ims: list[torch.Tensor], size: float) -> tuple[torch.Tensor, torch.Tensor, int]:
+        s, r = self.out_size, self.out_size / size
+        pad = int(np.ceil(size)) + 1
+        planes, lims = [], []
+        for im in ims:
+            h, w = im.shape[1:]
+            # symmetric mirror (edge repeated), any pad width: numpy builds the index map
+            iy = torch.from_numpy(np.pad(np.arange(h), pad, mode="symmetric")).to(im.device)
+            ix = torch.from_numpy(np.pad(np.arange(w), pad, mode="symmetric")).to(im.device)
+            padded = im[:, iy][:, :, ix]
+            res = F.interpolate(padded[None], scale_factor=r, mode="bilinear", align_corners=False,
+                                recompute_scale_factor=False)[0]  # (3, H', W')
+            planes.append(res)
+            lims.append((res.shape[1] - s, res.shape[2] - s))
+        hh, ww = max(p.shape[1] for p in planes), max(p.shape[2] for p in planes)
+        bank = torch.zeros((len(planes), 3, hh, ww), dtype=ims[0].dtype, device=ims[0].device)
+        for i, p in enumerate(planes):  # one copy per frame at set-up
+            bank[i, :, :p.shape[1], :p.shape[2]] = p
+        # every S x S window as a strided view (no copy): (F, H'-S+1, W'-S+1, 3, S, S)
+        windows = bank.unfold(2, s, 1).unfold(3, s, 1).permute(0, 2, 3, 1, 4, 5)
+        return windows, torch.tensor(lims, dtype=torch.long, device=ims[0].device), pad
+
+    def crop(self, centers: torch.Tensor, batch_idx: torch.Tensor, size: float) -> torch.Tensor:
+        """Windows of side ``size`` (one of the prepared sides) at ``centers`` ``(N, 2)`` of frames
+        ``batch_idx`` ``(N,)``: ``(N, 3, S, S)``."""
+        key = float(size)
+        if key not in self.sizes:
+            raise OffroadError(f"window side {size} was not prepared (have {sorted(self.sizes)})")
+        windows, lims, pad = self.sizes[key]
+        s, r = self.out_size, self.out_size / key
+        c = torch.as_tensor(centers, dtype=torch.float32).to(windows.device)
+        b = torch.as_tensor(batch_idx, dtype=torch.long).to(windows.device)
+        check_shape(c, ("N", 2), "centers")
+        check_shape(b, (c.shape[0],), "batch_idx")
+        if c.shape[0] and (int(b.min()) < 0 or int(b.max()) >= windows.shape[0]):
+            raise OffroadError(f"batch_idx must lie in [0, {windows.shape[0]})")
+        start = torch.round(r * (c + pad + 0.5) - s / 2.0).long()  # (N, 2) [x0, y0] in resized pixels
+        lim = lims[b]  # (N, 2) [max y0, max x0]
+        x0 = torch.minimum(start[:, 0].clamp(min=0), lim[:, 1])
+        y0 = torch.minimum(start[:, 1].clamp(min=0), lim[:, 0])
+        return windows[b, y0, x0]  # one gather of N blocks: (N, 3, S, S)
+
+    def compose(self, centers: torch.Tensor, batch_idx: torch.Tensor, fg_size: float,
+                bg_scale: Optional[float]) -> torch.Tensor:
+        """:func:`compose` from the prepared sides: ``(N, 6, S, S)`` or ``(N, 3, S, S)``."""
+        fg = self.crop(centers, batch_idx, fg_size)
+        if bg_scale is None:
+            return fg
+        return torch.cat([fg, self.crop(centers, batch_idx, fg_size * float(bg_scale))], dim=1)

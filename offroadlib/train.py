@@ -12,9 +12,11 @@ than a CPU budget allows). Defaults are the quick CPU profile (see :class:`Train
 """
 from __future__ import annotations
 
+import copy
 import csv
 import hashlib
 import io
+import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -24,7 +26,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 import torch
 
-from .augment import AugmentConfig, apply_params, draw_params
+from .augment import IMPLS as AUGMENT_IMPLS, AugmentConfig, apply_params, draw_params
 from .checkpoint import load_checkpoint, load_model, rng_state, save_checkpoint, save_model, set_rng_state, git_commit
 from .device import resolve_device
 from .encoder import PatchEncoder
@@ -33,14 +35,33 @@ from .errors import OffroadError
 from .io import sha256_file, write_json, write_text
 from .losses import MIN_TAU, info_nce
 from .manifest import Manifest
-from .patches import compose, to_image_tensor
+from .patches import ScaledFrames, compose, to_image_tensor
 from .sampling import AnchorTable
 
-__all__ = ["TrainConfig", "TrainData", "TrainResult", "build_model", "prepare", "train", "profile_step",
+__all__ = ["lr_at", "TrainConfig", "TrainData", "TrainResult", "build_model", "prepare", "train", "profile_step",
            "load_model", "RESUMABLE_CHANGES"]
 
 # config keys a resumed run may change (anything else must match the checkpoint)
 RESUMABLE_CHANGES = ("epochs", "device", "num_threads")
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def lr_at(cfg: "TrainConfig", step: int) -> float:
+    """Learning rate of optimiser step ``step`` (0-based): linear warm-up over ``warmup_steps``, then
+    constant or cosine decay to 0 at the run's last step (``epochs * steps_per_epoch``).
+
+    Examples:
+        >>> c = TrainConfig(lr=1.0, lr_schedule="cosine", epochs=1, steps_per_epoch=10)
+        >>> [round(lr_at(c, k), 3) for k in (0, 5, 9)]
+        [1.0, 0.5, 0.024]
+    """
+    total = cfg.epochs * cfg.steps_per_epoch
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    if cfg.lr_schedule == "cosine":
+        span = max(1, total - cfg.warmup_steps)
+        return cfg.lr * 0.5 * (1.0 + math.cos(math.pi * min(step - cfg.warmup_steps, span) / span))
+    return cfg.lr
 
 
 @dataclass
@@ -70,6 +91,9 @@ class TrainConfig:
     steps_per_epoch: int = 50
     epochs: int = 2
     lr: float = 1e-3
+    lr_schedule: str = "constant"
+    warmup_steps: int = 0
+    ema: float = 0.0
     weight_decay: float = 0.0
     tau: float = 0.07
     dim: int = 128
@@ -86,6 +110,8 @@ class TrainConfig:
     device: str = "auto"
     bf16: bool = False
     num_threads: Optional[int] = None
+    fast_crop: bool = True
+    augment_impl: str = "fused"
 
     def __post_init__(self) -> None:
         if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):
@@ -95,6 +121,13 @@ class TrainConfig:
                 raise OffroadError(f"train config {k} must be >= 1, got {getattr(self, k)}")
         if not self.lr > 0 or self.jitter < 0 or not self.width > 0 or self.weight_decay < 0:
             raise OffroadError("train config needs lr > 0, jitter >= 0, width > 0, weight_decay >= 0")
+        if self.augment_impl not in AUGMENT_IMPLS:
+            raise OffroadError(f"train config augment_impl must be one of {AUGMENT_IMPLS}, got {self.augment_impl!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise OffroadError(f"train config lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if int(self.warmup_steps) < 0 or not 0.0 <= self.ema < 1.0:
+            raise OffroadError(f"train config needs warmup_steps >= 0 and 0 <= ema < 1, got "
+                               f"{self.warmup_steps}, {self.ema}")
         if not self.tau > MIN_TAU:
             raise OffroadError(f"temperature tau must be > {MIN_TAU}, got {self.tau}")
         self.augment_config()  # validates probabilities and strengths
@@ -142,6 +175,18 @@ class TrainData:
     frames: list[tuple[int, str]]  # (manifest index, frame id) per image
     manifest_hashes: list[str]
     notes: list[str] = field(default_factory=list)
+    scaled: Optional[ScaledFrames] = None  # the frames pre-resized for the clip and background sides
+
+    def use_scaled_frames(self, cfg: "TrainConfig", max_bytes: int = 2 ** 31) -> bool:
+        """Pre-resize the frames once for ``cfg``'s window sides (:class:`~offroadlib.patches.ScaledFrames`)
+        when ``cfg.fast_crop`` and they fit in ``max_bytes``; else windows are bilinear-sampled per step."""
+        sides = [cfg.fg_size] + ([cfg.fg_size * cfg.bg_scale] if cfg.bg_scale is not None else [])
+        self.scaled = None
+        if cfg.fast_crop and ScaledFrames.fits(self.images, sides, cfg.input_size, max_bytes):
+            self.scaled = ScaledFrames(self.images, sides, cfg.input_size, max_bytes)
+        elif cfg.fast_crop:
+            self.notes.append("pre-scaled frames would not fit in memory; cropping by bilinear sampling")
+        return self.scaled is not None
 
 
 @dataclass
@@ -201,16 +246,36 @@ def _step_inputs(data: TrainData, cfg: TrainConfig, rng: np.random.Generator, ge
     t0 = time.perf_counter()
     d = data.table.draw(cfg.batch_size, cfg.n_neg, cfg.jitter, rng)
     centers = torch.from_numpy(d.centers.reshape(-1, 2)).to(device)
-    x = compose(data.images, centers, torch.from_numpy(d.frame.reshape(-1)).to(device), cfg.fg_size,
-                cfg.bg_scale, cfg.input_size)
+    idx = torch.from_numpy(d.frame.reshape(-1)).to(device)
+    if data.scaled is not None:
+        x = data.scaled.compose(centers, idx, cfg.fg_size, cfg.bg_scale)
+    else:
+        x = compose(data.images, centers, idx, cfg.fg_size, cfg.bg_scale, cfg.input_size)
     t1 = _sync(device)
     if cfg.augment:
-        x = apply_params(x, draw_params(x.shape[0], cfg.augment_config(), gen))
+        x = apply_params(x, draw_params(x.shape[0], cfg.augment_config(), gen), cfg.augment_impl)
     t2 = _sync(device)
     if timing is not None:
         timing["sample_s"] += t1 - t0
         timing["augment_s"] += t2 - t1
     return x
+
+
+def _ema_copy(model: PatchEncoder) -> PatchEncoder:
+    ema = copy.deepcopy(model)
+    for p in ema.parameters():
+        p.requires_grad_(False)
+    return ema
+
+
+@torch.no_grad()
+def _ema_update(ema: PatchEncoder, model: PatchEncoder, momentum: float) -> None:
+    """``ema <- momentum * ema + (1 - momentum) * model`` for the weights; BatchNorm statistics copied."""
+    e, m = list(ema.parameters()), list(model.parameters())
+    torch._foreach_mul_(e, momentum)
+    torch._foreach_add_(e, m, alpha=1.0 - momentum)
+    for be, bm in zip(ema.buffers(), model.buffers()):
+        be.copy_(bm)
 
 
 def _sync(device: torch.device) -> float:
@@ -257,6 +322,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
         raise OffroadError(f"{out}: field '--out': exists and is not a folder")
     device, model, opt, rng, gen = _setup(cfg)
     data = prepare(manifests, split, device)
+    data.use_scaled_frames(cfg)
+    ema = _ema_copy(model) if cfg.ema > 0 else None
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -278,6 +345,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
             raise OffroadError(f"{ck_path}: cannot resume, the manifests' data hashes differ from the checkpoint's")
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
+        if ema is not None:
+            ema.load_state_dict(ck["ema"])
         set_rng_state(ck["rng"], rng, gen)
         start_epoch, step, history, epoch_s = ck["epoch"], ck["step"], list(ck["history"]), list(ck["epoch_s"])
     t_run = time.perf_counter()
@@ -287,11 +356,15 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
         bar = tqdm(range(cfg.steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress,
                    leave=False, file=sys.stderr)
         for _ in bar:
+            for g in opt.param_groups:
+                g["lr"] = lr_at(cfg, step)
             x = _step_inputs(data, cfg, rng, gen, device)
             loss = _loss(model, x, cfg, device)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if ema is not None:
+                _ema_update(ema, model, cfg.ema)
             step += 1
             history.append({"step": step, "epoch": epoch + 1, "loss": float(loss.detach()),
                             "lr": float(opt.param_groups[0]["lr"])})
@@ -299,9 +372,12 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
         epoch_s.append(time.perf_counter() - t_ep)
         save_checkpoint(ck_path, {
             "model": model.state_dict(), "optimizer": opt.state_dict(), "rng": rng_state(rng, gen),
+            **({"ema": ema.state_dict()} if ema is not None else {}),
             "epoch": epoch + 1, "step": step, "history": history, "epoch_s": epoch_s, "config": cfg.to_dict(),
             "manifest_hashes": data.manifest_hashes, "git_commit": git_commit()})
     total = time.perf_counter() - t_run
+    if ema is not None:  # the averaged weights are the run's model
+        model = ema
     model.eval()
     paths = {"checkpoint": ck_path, "loss_csv": out / "loss.csv", "log": out / "train_log.json"}
     paths["model"], paths["model_json"] = save_model(out, model, cfg.to_dict(), {
@@ -357,6 +433,7 @@ def profile_step(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, ste
     counts composed patches (``B * (2 + n)``) per second of a whole step."""
     device, model, opt, rng, gen = _setup(cfg)
     data = prepare(manifests, split, device, hashes=False)
+    data.use_scaled_frames(cfg)
     model.train()
     t = {"sample_s": 0.0, "augment_s": 0.0, "forward_backward_s": 0.0}
     for i in range(warmup + steps):

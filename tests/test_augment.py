@@ -70,3 +70,39 @@ def test_shapes_and_errors():
         AugmentConfig(grey=2)
     with pytest.raises(OffroadError, match="hue"):
         AugmentConfig(hue=0.7)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_fused_equals_kornia_reference_without_clamping(device):
+    """The fused affine colour map equals kornia's step functions wherever no step leaves [0, 1]."""
+    g = torch.Generator().manual_seed(5)
+    x = (torch.rand(64, 6, 12, 12, generator=g) * 0.1 + 0.45).to(device)  # mid-grey: no step clamps
+    cfg = AugmentConfig(grey=0.5)
+    p = draw_params(64, cfg, g)
+    ref, fused = apply_params(x, p, "kornia"), apply_params(x, p, "fused")
+    assert bool(p["grey"].any()) and bool(p["hflip"].any())
+    torch.testing.assert_close(fused, ref, atol=1e-5, rtol=0)
+    # full-range inputs: both stay in [0, 1]; they differ only where the reference clamped in between
+    x = torch.rand(64, 6, 12, 12, generator=g).to(device)
+    ref, fused = apply_params(x, p, "kornia"), apply_params(x, p, "fused")
+    assert 0 <= float(fused.min()) and float(fused.max()) <= 1
+    assert float((ref - fused).abs().mean()) < 0.02
+    # equal halves stay equal
+    same = torch.cat([x[:, :3], x[:, :3]], 1)
+    z = apply_params(same, p, "fused")
+    torch.testing.assert_close(z[:, :3], z[:, 3:], atol=0, rtol=0)
+
+
+def test_fused_each_operation_and_hue_fallback():
+    x = _x(2)
+    n = draw_params(2, NEUTRAL, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(apply_params(x, n, "fused"), x, atol=1e-6, rtol=0)
+    y = apply_params(x, {**n, "hflip": torch.tensor([True, False]), "vflip": torch.tensor([True, False])}, "fused")
+    torch.testing.assert_close(y[0], x[0].flip(-1).flip(-2), atol=1e-6, rtol=0)
+    torch.testing.assert_close(y[1], x[1], atol=1e-6, rtol=0)
+    y = apply_params(x, {**n, "grey": torch.tensor([True, False])}, "fused")
+    assert torch.allclose(y[0, 0], y[0, 2]) and not torch.allclose(y[1, 0], y[1, 1])
+    hue = {**n, "hue": torch.tensor([0.1, 0.0])}  # non-linear: the fused path hands over to kornia
+    torch.testing.assert_close(apply_params(x, hue, "fused"), apply_params(x, hue, "kornia"), atol=0, rtol=0)
+    with pytest.raises(OffroadError, match="impl"):
+        apply_params(x, n, "numpy")

@@ -84,3 +84,60 @@ def test_to_image_tensor():
     assert t.shape == (3, 2, 3) and t.dtype == torch.float32
     assert float(t[2, 1, 0]) == pytest.approx(a[1, 0, 2] / 255)
     torch.testing.assert_close(to_image_tensor(torch.from_numpy(a).permute(2, 0, 1)), t)
+
+
+def _grid_centres(n, size, out_size, pad_w, pad_h, w, h, gen):
+    """Random centres on the resized grid of window side ``size`` (where ScaledFrames is exact)."""
+    import math
+
+    r = out_size / size
+    pad = math.ceil(size) + 1
+    lo_x, hi_x = -size / 2 + 1, w - 1 + size / 2 - 1
+    lo_y, hi_y = -size / 2 + 1, h - 1 + size / 2 - 1
+    u = torch.rand(n, 2, generator=gen) * torch.tensor([hi_x - lo_x, hi_y - lo_y]) + torch.tensor([lo_x, lo_y])
+    k = torch.round(r * (u + pad + 0.5) - out_size / 2)
+    return (k + out_size / 2) / r - pad - 0.5
+
+
+@pytest.mark.parametrize("size,out", [(8.0, 16), (32.0, 16), (12.0, 12), (6.0, 21)])
+def test_scaled_frames_equal_compose_on_their_grid(size, out):
+    from offroadlib.patches import ScaledFrames
+
+    g = torch.Generator().manual_seed(0)
+    ims = [torch.rand(3, 30, 40, generator=g), torch.rand(3, 25, 33, generator=g)]  # sizes differ
+    sf = ScaledFrames(ims, [size], out)
+    c = _grid_centres(50, size, out, 0, 0, 33, 25, g)  # inside both frames, or up to size/2 outside
+    b = torch.randint(0, 2, (50,), generator=g)
+    torch.testing.assert_close(sf.crop(c, b, size), crop_and_resize(ims, c, b, size, out), atol=2e-5, rtol=0)
+
+
+def test_scaled_frames_move_centres_by_at_most_half_a_resized_pixel():
+    from offroadlib.patches import ScaledFrames
+
+    g = torch.Generator().manual_seed(1)
+    img = torch.rand(1, 3, 40, 50, generator=g)
+    sf = ScaledFrames(img, [8.0, 32.0], 16)
+    c = torch.rand(200, 2, generator=g) * torch.tensor([49.0, 39.0])
+    b = torch.zeros(200, dtype=torch.long)
+    for size in (8.0, 32.0):
+        got = sf.crop(c, b, size)
+        r, pad = 16 / size, int(np.ceil(size)) + 1
+        moved = (torch.round(r * (c + pad + 0.5) - 8) + 8) / r - pad - 0.5
+        assert float((moved - c).abs().max()) <= size / 32 + 1e-5
+        torch.testing.assert_close(got, crop_and_resize(img, moved, b, size, 16), atol=2e-5, rtol=0)
+    x = sf.compose(c, b, 8.0, 4.0)
+    assert x.shape == (200, 6, 16, 16) and x.is_contiguous()
+
+
+def test_scaled_frames_errors():
+    from offroadlib.patches import ScaledFrames
+
+    img = torch.rand(1, 3, 20, 20)
+    sf = ScaledFrames(img, [8.0], 16)
+    with pytest.raises(OffroadError, match="not prepared"):
+        sf.crop(torch.zeros(1, 2), torch.zeros(1, dtype=torch.long), 9.0)
+    with pytest.raises(OffroadError, match="batch_idx"):
+        sf.crop(torch.zeros(1, 2), torch.ones(1, dtype=torch.long), 8.0)
+    with pytest.raises(OffroadError, match="GiB"):
+        ScaledFrames(img, [8.0], 16, max_bytes=1000)
+    assert not ScaledFrames.fits(img, [8.0], 16, max_bytes=1000) and ScaledFrames.fits(img, [8.0], 16)

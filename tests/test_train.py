@@ -16,7 +16,7 @@ import torch
 from offroadlib.errors import OffroadError
 from offroadlib.manifest import Manifest, load_manifest
 from offroadlib.io import write_png, write_yaml
-from offroadlib.train import TrainConfig, profile_step, train
+from offroadlib.train import TrainConfig, lr_at, profile_step, train
 
 TINY = dict(fg_size=12.0, bg_scale=2.0, input_size=32, n_neg=4, jitter=3.0, batch_size=4, steps_per_epoch=3,
             epochs=2, dim=8, width=0.125, num_threads=1)
@@ -81,10 +81,13 @@ def test_outputs_and_history(manifest, tmp_path):
     assert res.log["samples_per_s"] > 0 and not res.model.training
 
 
-def test_resume_is_bit_exact(manifest, tmp_path):
-    full = train(manifest, TrainConfig(**TINY), tmp_path / "full", progress=False)
-    train(manifest, TrainConfig(**{**TINY, "epochs": 1}), tmp_path / "part", progress=False)
-    res = train(manifest, TrainConfig(**TINY), tmp_path / "part", resume=True, progress=False)
+@pytest.mark.parametrize("extra", [{}, {"lr_schedule": "cosine", "warmup_steps": 2, "ema": 0.9},
+                                   {"fast_crop": False, "augment_impl": "kornia"}])
+def test_resume_is_bit_exact(manifest, tmp_path, extra):
+    cfg = {**TINY, **extra}
+    full = train(manifest, TrainConfig(**cfg), tmp_path / "full", progress=False)
+    train(manifest, TrainConfig(**{**cfg, "epochs": 1}), tmp_path / "part", progress=False)
+    res = train(manifest, TrainConfig(**cfg), tmp_path / "part", resume=True, progress=False)
     a, b = full.model.state_dict(), res.model.state_dict()
     assert a.keys() == b.keys()
     for k in a:
@@ -126,6 +129,64 @@ def test_config_validation_and_roundtrip():
         TrainConfig(grey=1.5)
     with pytest.raises(OffroadError, match="batch_size"):
         TrainConfig(batch_size=0)
+    with pytest.raises(OffroadError, match="lr_schedule"):
+        TrainConfig(lr_schedule="step")
+    with pytest.raises(OffroadError, match="ema"):
+        TrainConfig(ema=1.0)
+    with pytest.raises(OffroadError, match="augment_impl"):
+        TrainConfig(augment_impl="numpy")
+    # checkpoints written before these keys existed still load (the new keys take their defaults)
+    old = {k: v for k, v in TrainConfig().to_dict().items() if k not in ("lr_schedule", "warmup_steps", "ema",
+                                                                         "fast_crop", "augment_impl")}
+    assert TrainConfig.from_dict(old) == TrainConfig()
+
+
+def test_lr_schedule():
+    c = TrainConfig(lr=0.1, lr_schedule="cosine", warmup_steps=4, epochs=2, steps_per_epoch=10)
+    lrs = [lr_at(c, k) for k in range(20)]
+    assert lrs[:4] == pytest.approx([0.025, 0.05, 0.075, 0.1])  # linear warm-up
+    assert all(a >= b for a, b in zip(lrs[3:], lrs[4:])) and lrs[-1] < 0.002  # cosine decay towards 0
+    assert lrs[4 + 8] == pytest.approx(0.05)  # half-way through the decay
+    const = TrainConfig(lr=0.1, epochs=2, steps_per_epoch=10)
+    assert {lr_at(const, k) for k in range(20)} == {0.1}
+
+
+def test_ema_model_is_the_average(manifest, tmp_path):
+    """With ``ema`` the saved model is the running average, not the last iterate; with momentum m the
+    average after one step is m * w0 + (1 - m) * w1."""
+    cfg = {**TINY, "epochs": 1, "steps_per_epoch": 1}
+    torch.manual_seed(TINY.get("seed", 0))
+    from offroadlib.train import build_model
+
+    w0 = build_model(TrainConfig(**cfg)).state_dict()
+    raw = train(manifest, TrainConfig(**cfg), tmp_path / "raw", progress=False).model.state_dict()
+    avg = train(manifest, TrainConfig(**cfg, ema=0.75), tmp_path / "ema", progress=False).model.state_dict()
+    name = next(k for k in w0 if k.endswith("weight") and w0[k].ndim == 4)
+    assert not torch.equal(raw[name], w0[name])
+    torch.testing.assert_close(avg[name], 0.75 * w0[name] + 0.25 * raw[name], atol=1e-6, rtol=1e-5)
+    bn = next(k for k in w0 if k.endswith("running_mean"))
+    assert torch.equal(avg[bn], raw[bn])  # BatchNorm statistics are the trained model's
+
+
+def test_fast_crop_matches_bilinear_training(manifest):
+    """Pre-scaled frames (the default) give nearly the batches per-step bilinear sampling gives: the
+    same draws, windows moved by at most half a resized pixel."""
+    import numpy as np
+
+    from offroadlib.train import _step_inputs, prepare
+
+    cfg = TrainConfig(**{**TINY, "augment": False})
+    data = prepare(manifest, "train")
+    xs = []
+    for fast in (True, False):
+        data.scaled = None
+        if fast:
+            assert data.use_scaled_frames(cfg)
+        xs.append(_step_inputs(data, cfg, np.random.default_rng(0), torch.Generator().manual_seed(0),
+                               torch.device("cpu")))
+    assert xs[0].shape == xs[1].shape == (TINY["batch_size"] * (2 + TINY["n_neg"]), 6, 32, 32)
+    assert float((xs[0] - xs[1]).abs().mean()) < 0.03
+    assert not data.use_scaled_frames(cfg, max_bytes=10) and "would not fit" in data.notes[-1]
 
 
 def test_split_fallback_and_no_frames(tmp_path):
