@@ -204,6 +204,10 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     assert m["02_training"]["steps"] == runner.load_profile("tiny")["parameters"]["steps"]
     assert 0.0 <= m["03_clustering"]["anchor_accuracy_test"] <= 1.0
     assert 0.0 <= m["04_segmentation"]["miou"] <= 1.0 and 0.0 <= m["06_mapping"]["map_accuracy_lidar"] <= 1.0
+    seg = m["04_segmentation"]  # the fast path is a distilled student, compared with the exact path
+    assert seg["path"] == "student" and seg["distill_steps"] == runner.load_profile("tiny")["parameters"]["distill_steps"]
+    assert 0.0 <= seg["fast_exact_agreement"] <= 1.0 and 0.0 <= seg["exact"]["miou"] <= 1.0
+    assert (run.root / "student" / "student.safetensors").is_file()
     c = m["06_mapping"]["counts"]["lidar"]
     assert c["n_in"] == c["invalid"] + c["behind"] + c["outside"] + c["unsegmented"] + c["labelled"]
     for f in ("bev_flat_labels.png", "bev_lidar_counts.npz", "bev_lidar_points.ply"):

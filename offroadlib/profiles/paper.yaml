@@ -27,6 +27,7 @@ parameters:
   k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
   stride: 3
   segmentation_path: fast
+  distill_steps: 1000
   n_seg_frames: 20
   map_cell_m: 0.25
   map_size_m: 80.0

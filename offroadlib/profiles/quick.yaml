@@ -26,6 +26,7 @@ parameters:
   k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
   stride: 6
   segmentation_path: fast
+  distill_steps: 300         # dense student for the fast path (notebook 04); 0: batched exact encoder
   n_seg_frames: 6
   map_cell_m: 0.5
   map_size_m: 60.0

@@ -25,6 +25,7 @@ parameters:                 # plain values handed to the notebooks (each takes t
   k_sweep: [2, 3, 4]
   stride: 8                 # segmentation window stride (paper 3)
   segmentation_path: fast   # fast (dense) | exact (one window per stride block, the paper's)
+  distill_steps: 4           # dense student steps (notebook 04)
   n_seg_frames: 2
   map_cell_m: 0.5
   map_size_m: 40.0

@@ -221,6 +221,44 @@ def segment_frames(embed_fn, m: Manifest, frames: Sequence, centres: np.ndarray,
     return out
 
 
+def distil_student(model, cfg, m: Manifest, centres: np.ndarray, steps: int, seed: int, out_dir: str | Path,
+                   device: str = "auto"):
+    """Distil the encoder into a dense student for the fast path (issue 7): ``(student, seconds)``, or
+    ``(None, 0.0)`` when ``steps`` is 0 (the fast path is then the batched exact encoder).
+
+    The student learns the encoder's embeddings at random windows of every frame of ``m`` except the
+    test frames (no labels used; see :mod:`offroadlib.distill`) and is saved in ``out_dir``.
+    """
+    import time
+
+    from ..distill import DistillConfig, train_student
+
+    if int(steps) <= 0:
+        return None, 0.0
+    t0 = time.perf_counter()
+    res = train_student(model, m, DistillConfig(steps=int(steps), seed=int(seed), device=device), out_dir,
+                        teacher_cfg=cfg, centres=centres, progress=False)
+    return res.student, time.perf_counter() - t0
+
+
+def run_student(run_dir: str | Path):
+    """The student that notebook 04 distilled into ``run_dir/student``, or None."""
+    from ..distill import load_student
+
+    p = Path(run_dir) / "student"
+    return load_student(p) if (p / "student.safetensors").is_file() else None
+
+
+def label_agreement(a: Sequence, b: Sequence) -> float:
+    """Share of pixels where two segmentations of the same frames give the same label (valid in both)."""
+    num = den = 0
+    for x, y in zip(a, b):
+        both = x.valid & y.valid
+        num += int((x.labels[both] == y.labels[both]).sum())
+        den += int(both.sum())
+    return num / den if den else float("nan")
+
+
 def pixel_scores(segs: Sequence, masks: Sequence[np.ndarray], ignore_ids: Sequence[int] = (),
                  n_pred: Optional[int] = None, max_pixels: int = 200_000, seed: int = 0) -> dict[str, float]:
     """Hungarian mIoU and pixel accuracy (one matching over all frames), ARI and NMI of segmented pixels.
