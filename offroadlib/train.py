@@ -38,7 +38,7 @@ from .manifest import Manifest
 from .patches import ScaledFrames, compose, to_image_tensor
 from .sampling import AnchorTable
 
-__all__ = ["lr_at", "TrainConfig", "TrainData", "TrainResult", "build_model", "prepare", "train", "profile_step",
+__all__ = ["lr_at", "ema_momentum", "TrainConfig", "TrainData", "TrainResult", "build_model", "prepare", "train", "profile_step",
            "load_model", "RESUMABLE_CHANGES"]
 
 # config keys a resumed run may change (anything else must match the checkpoint)
@@ -268,6 +268,18 @@ def _ema_copy(model: PatchEncoder) -> PatchEncoder:
     return ema
 
 
+def ema_momentum(ema: float, step: int) -> float:
+    """Momentum of the weight average after optimiser step ``step`` (0-based): ``min(ema, (1 + t) / (10 + t))``
+    (the warm-up of TensorFlow's ``ExponentialMovingAverage``), so that a short run is not averaged
+    towards its random initial weights.
+
+    Examples:
+        >>> [round(ema_momentum(0.995, t), 3) for t in (0, 90, 5000)]
+        [0.1, 0.91, 0.995]
+    """
+    return min(float(ema), (1.0 + step) / (10.0 + step))
+
+
 @torch.no_grad()
 def _ema_update(ema: PatchEncoder, model: PatchEncoder, momentum: float) -> None:
     """``ema <- momentum * ema + (1 - momentum) * model`` for the weights; BatchNorm statistics copied."""
@@ -364,7 +376,7 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
             loss.backward()
             opt.step()
             if ema is not None:
-                _ema_update(ema, model, cfg.ema)
+                _ema_update(ema, model, ema_momentum(cfg.ema, step))
             step += 1
             history.append({"step": step, "epoch": epoch + 1, "loss": float(loss.detach()),
                             "lr": float(opt.param_groups[0]["lr"])})

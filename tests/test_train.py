@@ -152,8 +152,8 @@ def test_lr_schedule():
 
 
 def test_ema_model_is_the_average(manifest, tmp_path):
-    """With ``ema`` the saved model is the running average, not the last iterate; with momentum m the
-    average after one step is m * w0 + (1 - m) * w1."""
+    """With ``ema`` the saved model is the running average, not the last iterate; after one step the
+    momentum is min(ema, 1/10) (warm-up), so the average is 0.1 * w0 + 0.9 * w1."""
     cfg = {**TINY, "epochs": 1, "steps_per_epoch": 1}
     torch.manual_seed(TINY.get("seed", 0))
     from offroadlib.train import build_model
@@ -163,7 +163,7 @@ def test_ema_model_is_the_average(manifest, tmp_path):
     avg = train(manifest, TrainConfig(**cfg, ema=0.75), tmp_path / "ema", progress=False).model.state_dict()
     name = next(k for k in w0 if k.endswith("weight") and w0[k].ndim == 4)
     assert not torch.equal(raw[name], w0[name])
-    torch.testing.assert_close(avg[name], 0.75 * w0[name] + 0.25 * raw[name], atol=1e-6, rtol=1e-5)
+    torch.testing.assert_close(avg[name], 0.1 * w0[name] + 0.9 * raw[name], atol=1e-6, rtol=1e-5)
     bn = next(k for k in w0 if k.endswith("running_mean"))
     assert torch.equal(avg[bn], raw[bn])  # BatchNorm statistics are the trained model's
 
