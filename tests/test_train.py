@@ -81,18 +81,27 @@ def test_outputs_and_history(manifest, tmp_path):
     assert res.log["samples_per_s"] > 0 and not res.model.training
 
 
-@pytest.mark.parametrize("extra", [{}, {"lr_schedule": "cosine", "warmup_steps": 2, "ema": 0.9},
+@pytest.mark.parametrize("extra", [{}, {"lr_schedule": "constant", "warmup_steps": 2, "ema": 0.0},
                                    {"fast_crop": False, "augment_impl": "kornia"}])
 def test_resume_is_bit_exact(manifest, tmp_path, extra):
     cfg = {**TINY, **extra}
     full = train(manifest, TrainConfig(**cfg), tmp_path / "full", progress=False)
-    train(manifest, TrainConfig(**{**cfg, "epochs": 1}), tmp_path / "part", progress=False)
+    train(manifest, TrainConfig(**cfg), tmp_path / "part", progress=False, stop_after_epoch=1)
     res = train(manifest, TrainConfig(**cfg), tmp_path / "part", resume=True, progress=False)
     a, b = full.model.state_dict(), res.model.state_dict()
     assert a.keys() == b.keys()
     for k in a:
         assert torch.equal(a[k], b[k]), k
     assert [h["loss"] for h in res.history] == [h["loss"] for h in full.history]
+    assert res.log["resumed_from_epoch"] == 1
+
+
+def test_resume_with_more_epochs_continues(manifest, tmp_path):
+    """Extending a finished run (more epochs) continues from its checkpoint and step count."""
+    cfg = {**TINY, "epochs": 1}
+    train(manifest, TrainConfig(**cfg), tmp_path, progress=False)
+    res = train(manifest, TrainConfig(**{**cfg, "epochs": 2}), tmp_path, resume=True, progress=False)
+    assert [h["step"] for h in res.history] == list(range(1, 2 * TINY["steps_per_epoch"] + 1))
     assert res.log["resumed_from_epoch"] == 1
 
 
@@ -147,7 +156,7 @@ def test_lr_schedule():
     assert lrs[:4] == pytest.approx([0.025, 0.05, 0.075, 0.1])  # linear warm-up
     assert all(a >= b for a, b in zip(lrs[3:], lrs[4:])) and lrs[-1] < 0.002  # cosine decay towards 0
     assert lrs[4 + 8] == pytest.approx(0.05)  # half-way through the decay
-    const = TrainConfig(lr=0.1, epochs=2, steps_per_epoch=10)
+    const = TrainConfig(lr=0.1, lr_schedule="constant", epochs=2, steps_per_epoch=10)
     assert {lr_at(const, k) for k in range(20)} == {0.1}
 
 
@@ -159,7 +168,7 @@ def test_ema_model_is_the_average(manifest, tmp_path):
     from offroadlib.train import build_model
 
     w0 = build_model(TrainConfig(**cfg)).state_dict()
-    raw = train(manifest, TrainConfig(**cfg), tmp_path / "raw", progress=False).model.state_dict()
+    raw = train(manifest, TrainConfig(**cfg, ema=0.0), tmp_path / "raw", progress=False).model.state_dict()
     avg = train(manifest, TrainConfig(**cfg, ema=0.75), tmp_path / "ema", progress=False).model.state_dict()
     name = next(k for k in w0 if k.endswith("weight") and w0[k].ndim == 4)
     assert not torch.equal(raw[name], w0[name])
