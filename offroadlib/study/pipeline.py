@@ -81,7 +81,8 @@ def eval_frames(m: Manifest, n: Optional[int] = None) -> list:
 
 
 def sample_composition(m: Manifest, cfg, seed: int = 0, n_neg: int = 4) -> dict[str, Any]:
-    """One contrastive draw on the first training frame, composed and augmented (paper Fig. 3).
+    """One contrastive draw on the first training frame, composed and augmented (paper Fig. 3) exactly as
+    training augments (``cfg.augment_impl``).
 
     Returns:
         dict: ``image (H, W, 3)``, ``centers (2 + n, 2)``, ``roles``, ``samples (2 + n, C, S, S)`` and
@@ -102,7 +103,7 @@ def sample_composition(m: Manifest, cfg, seed: int = 0, n_neg: int = 4) -> dict[
                 cfg.bg_scale if cfg.bg_scale else 4.0, cfg.input_size)
     params = draw_params(len(c), cfg.augment_config(), torch.Generator().manual_seed(seed))
     return {"image": img, "centers": d.centers[0], "roles": ["query", "positive"] + ["negative"] * n_neg,
-            "samples": x.numpy(), "augmented": apply_params(x, params).numpy(),
+            "samples": x.numpy(), "augmented": apply_params(x, params, getattr(cfg, "augment_impl", "kornia")).numpy(),
             "params": {k: v.tolist() for k, v in params.items()}, "fg_size": cfg.fg_size,
             "bg_size": cfg.fg_size * (cfg.bg_scale or 4.0), "frame": f.id}
 
