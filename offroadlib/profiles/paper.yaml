@@ -33,6 +33,7 @@ parameters:
   map_size_m: 80.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
   cross_steps: 20000
+  cross_n_negatives: 16
   cross_batch_size: 16
   cross_seg_frames: 10        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data

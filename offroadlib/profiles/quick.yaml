@@ -32,6 +32,7 @@ parameters:
   map_size_m: 60.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
   cross_steps: 200
+  cross_n_negatives: 8       # negatives per query for the cross-scene variants
   cross_batch_size: 8
   cross_seg_frames: 2        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data

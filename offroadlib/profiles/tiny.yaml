@@ -31,6 +31,7 @@ parameters:                 # plain values handed to the notebooks (each takes t
   map_size_m: 40.0
   cross_variants: [base, BG256]
   cross_steps: 4
+  cross_n_negatives: 4
   cross_batch_size: 4
   cross_seg_frames: 1        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data
