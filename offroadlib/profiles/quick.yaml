@@ -2,7 +2,7 @@
 # <= 15 minutes on 2 CPU cores. Smaller images, encoder input and fewer steps than the paper; the
 # cross-scene variants train shorter than the main model (the report shows each training's length).
 name: quick
-description: "make study: 320x180 synthetic frames, 32 px encoder input, 8 negatives, 32 queries a step, CPU training of 1500 steps (cosine lr, weight average) for the main model and 200 steps per cross-scene variant, a distilled dense student for the fast path; the whole study in about 15 min on 2 cores."
+description: "make study: 320x180 synthetic frames, 32 px encoder input, 16 negatives (8 for the cross-scene variants), 32 queries a step, CPU training of 1500 steps (cosine lr, weight average) for the main model and 200 steps per cross-scene variant, a distilled dense student for the fast path; the whole study in about 15 min on 2 cores."
 data:
   seed: 0
   width: 320
@@ -16,8 +16,8 @@ parameters:
   variant: BG256
   fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 32
-  n_negatives: 8
-  batch_size: 32            # queries per step; held-out R on A, seed 0: 16 -> 0.948, 32 -> 0.981 (seeds 1, 2: 0.972, 0.946)
+  n_negatives: 16           # paper 16; held-out R on A, seeds 0/1/2: 8 -> 0.981/0.972/0.946, 16 -> 0.987/0.954/0.974
+  batch_size: 32            # queries per step; held-out R on A, seed 0, 8 negatives: 16 -> 0.948, 32 -> 0.981
   steps: 1500
   lr: 0.001                 # Adam (the library's optimiser; the paper names none)
   temperature: 0.07
