@@ -80,12 +80,13 @@ class TrainConfig:
     :mod:`offroadlib.augment`).
 
     Why the schedule and the average (measured with the quick profile's sizes: synthetic subset A at
-    320x180, 16 px clips, 32 px input, 8 negatives, 1500 steps; sklearn KMeans(6) on the 8 training
+    320x180, 16 px clips, 32 px input, 8 negatives, 16 queries, 1500 steps; KMeans(6) on the 8 training
     frames' anchors; mean per-frame Rand index on A's 6 held-out frames): at a constant lr the score
     of the last iterate wandered between 0.78 and 0.91 from one 300-step checkpoint to the next
     (0.834 at 1500 steps); with the cosine decay 0.939 / 0.932 / 0.946 for seeds 0 / 1 / 2, with the
-    weight average on top 0.948, and with 32 queries a step 0.972 (see the study's metrics for the
-    run behind the README's figures). The within-frame objective still ties classes across frames
+    weight average on top 0.948, with 32 queries a step 0.981 / 0.972 / 0.946, and with 16 negatives
+    as well 0.987 / 0.954 / 0.974 (the quick profile's settings; see the study's metrics for the run
+    behind the README's figures). The within-frame objective still ties classes across frames
     only through what their textures share; these runs were scored on A's held-out frames.
     """
 

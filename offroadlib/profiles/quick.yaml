@@ -26,7 +26,7 @@ parameters:
   k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
   stride: 6
   segmentation_path: fast
-  distill_steps: 300         # dense student for the fast path (notebook 04); 0: batched exact encoder
+  distill_steps: 600         # dense student for the fast path (notebook 04); 0: batched exact encoder
   n_seg_frames: 6
   map_cell_m: 0.5
   map_size_m: 60.0
@@ -36,6 +36,6 @@ parameters:
   cross_batch_size: 8
   cross_seg_frames: 2        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data
-  real_steps: 60
+  real_steps: 300
   real_test_sequences: [trail-6, trail-9, village, park-2]   # RUGD sequences held out (the rest train)
   real_stride_1920: 24       # segmentation stride on real frames, at 1920 px width
