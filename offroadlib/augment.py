@@ -85,6 +85,21 @@ def draw_params(batch: int, cfg: AugmentConfig, generator: torch.Generator) -> d
     }
 
 
+def _per_half(t: torch.Tensor, halves: int, dtype: torch.dtype) -> torch.Tensor:
+    """A per-sample parameter ``(B,)`` broadcast over the sample's halves: ``(B * halves,)``."""
+    return t[:, None].expand(t.shape[0], halves).reshape(-1).to(dtype)
+
+
+def _flip_selected(v: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Flip, in place, the samples of ``v`` ``(B, halves, 3, S, S)`` selected by ``p["hflip"]`` /
+    ``p["vflip"]`` (both halves alike); returns ``v``."""
+    for key, dim in (("hflip", -1), ("vflip", -2)):
+        sel = p[key].nonzero(as_tuple=True)[0]
+        if sel.numel():
+            v[sel] = v[sel].flip(dim)
+    return v
+
+
 def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor], impl: str = "kornia") -> torch.Tensor:
     """Apply ``params`` to ``x`` ``(B, 3k, S, S)`` in [0, 1] (k = 1 or 2 halves), the same on every half.
 
@@ -103,14 +118,9 @@ def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor], impl: str = "
     p = {k: v.to(x.device) for k, v in params.items()}
     if impl == "fused" and not bool((p["hue"] != 0).any()):
         return _fused(x, p)
-    v = x.reshape(b, c // 3, 3, h, w)  # (B, halves, 3, S, S): one 'clip' per sample
-    def per(t: torch.Tensor) -> torch.Tensor:  # (B,) -> (B, halves) broadcast over both halves
-        return t[:, None].expand(b, c // 3).reshape(-1).to(x.dtype)
-    v = v.clone()
-    for key, dim in (("hflip", -1), ("vflip", -2)):  # flip only the selected samples (both halves)
-        sel = p[key].nonzero(as_tuple=True)[0]
-        if sel.numel():
-            v[sel] = v[sel].flip(dim)
+    def per(t: torch.Tensor) -> torch.Tensor:
+        return _per_half(t, c // 3, x.dtype)
+    v = _flip_selected(x.reshape(b, c // 3, 3, h, w).clone(), p)  # (B, halves, 3, S, S): one 'clip' per sample
     f = v.reshape(-1, 3, h, w)  # (B * halves, 3, S, S)
     f = enhance.adjust_brightness_accumulative(f, per(p["brightness"]))
     f = enhance.adjust_contrast_with_mean_subtraction(f, per(p["contrast"]))
@@ -125,8 +135,8 @@ def _fused(x: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:
     """Colour jitter + greyscale as one affine map per image, then the flips (they commute)."""
     b, c, h, w = x.shape
     k = c // 3
-    def per(t: torch.Tensor) -> torch.Tensor:  # (B,) -> (B * halves,)
-        return t[:, None].expand(b, k).reshape(-1).to(x.dtype)
+    def per(t: torch.Tensor) -> torch.Tensor:
+        return _per_half(t, k, x.dtype)
     wgt = torch.tensor(GREY_WEIGHTS, dtype=x.dtype, device=x.device)  # (3,)
     v = x.reshape(b * k, 3, h * w)
     bc = per(p["brightness"]) * per(p["contrast"])  # (B k,)
@@ -136,11 +146,7 @@ def _fused(x: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:
     mean_grey = v.mean(-1) @ wgt  # (B k,): mean of the grey image
     t = ((1.0 - per(p["contrast"])) * per(p["brightness"]) * mean_grey)[:, None, None]  # (B k, 1, 1)
     y = torch.baddbmm(t, m, v).clamp_(0.0, 1.0).reshape(b, k, 3, h, w)
-    for key, dim in (("hflip", -1), ("vflip", -2)):  # flip only the selected samples (both halves)
-        sel = p[key].nonzero(as_tuple=True)[0]
-        if sel.numel():
-            y[sel] = y[sel].flip(dim)
-    return y.reshape(b, c, h, w)
+    return _flip_selected(y, p).reshape(b, c, h, w)
 
 
 def augment(x: torch.Tensor, cfg: AugmentConfig, generator: torch.Generator,

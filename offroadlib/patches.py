@@ -212,13 +212,18 @@ class ScaledFrames:
             self.sizes[s] = self._prepare(ims, s)
 
     @staticmethod
+    def pad(size: float) -> int:
+        """Mirrored border (source pixels) added around each frame for windows of side ``size``."""
+        return int(np.ceil(size)) + 1
+
+    @staticmethod
     def bytes_needed(shapes: Sequence[tuple[int, int]], sizes: Sequence[float], out_size: int,
                      itemsize: int = 4) -> int:
         """Memory of the resized frames of ``shapes`` ``[(H, W), ...]`` at window ``sizes``."""
         hmax, wmax = max(h for h, _ in shapes), max(w for _, w in shapes)
         tot = 0
         for s in {float(x) for x in sizes}:
-            r, pad = out_size / s, int(np.ceil(s)) + 1
+            r, pad = out_size / s, ScaledFrames.pad(s)
             tot += len(shapes) * int((hmax + 2 * pad) * r + 1) * int((wmax + 2 * pad) * r + 1) * 3 * itemsize
         return tot
 
@@ -231,7 +236,7 @@ class ScaledFrames:
 
     def _prepare(self, ims: list[torch.Tensor], size: float) -> tuple[torch.Tensor, torch.Tensor, int]:
         s, r = self.out_size, self.out_size / size
-        pad = int(np.ceil(size)) + 1
+        pad = self.pad(size)
         planes, lims = [], []
         for im in ims:
             h, w = im.shape[1:]

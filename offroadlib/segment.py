@@ -21,7 +21,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Callable, Union
+from typing import Callable, Sequence, Union
 
 import numpy as np
 
@@ -30,7 +30,7 @@ from .cluster import assign
 from .errors import fail
 
 __all__ = ["EmbedFn", "BlockGrid", "Segmentation", "resolve_roi", "window_centers", "segment_exact",
-           "cluster_palette", "colorize"]
+           "label_agreement", "cluster_palette", "colorize"]
 
 EmbedFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``embed_fn(image (H, W, 3) uint8, centers (N, 2) float [x, y]) -> (N, D) float32``."""
@@ -207,6 +207,23 @@ def segment_exact(embed_fn: EmbedFn, image: np.ndarray, centres: np.ndarray, roi
     return Segmentation(labels=grid.fill(lab, -1), similarity=grid.fill(sim, 0.0), margin=grid.fill(mar, 0.0),
                         valid=valid, roi=grid.roi, stride=grid.stride, n_windows=m,
                         seconds=time.perf_counter() - t0)
+
+
+def label_agreement(a: Sequence[Segmentation], b: Sequence[Segmentation]) -> float:
+    """Share of pixels, pooled over frames, where two segmentations of the same frames give the same
+    label (pixels valid in both); NaN when no pixel is.
+
+    Examples:
+        >>> one = lambda lab: Segmentation(np.array(lab), np.zeros(2), np.zeros(2), np.ones(2, bool), (0, 0, 2, 1), 1, 2, 0.0)
+        >>> label_agreement([one([0, 1]), one([2, 2])], [one([0, 0]), one([2, 2])])
+        0.75
+    """
+    num = den = 0
+    for x, y in zip(a, b):
+        both = x.valid & y.valid
+        num += int((x.labels[both] == y.labels[both]).sum())
+        den += int(both.sum())
+    return num / den if den else float("nan")
 
 
 def cluster_palette(k: int) -> np.ndarray:

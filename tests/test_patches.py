@@ -86,7 +86,7 @@ def test_to_image_tensor():
     torch.testing.assert_close(to_image_tensor(torch.from_numpy(a).permute(2, 0, 1)), t)
 
 
-def _grid_centres(n, size, out_size, pad_w, pad_h, w, h, gen):
+def _grid_centres(n, size, out_size, w, h, gen):
     """Random centres on the resized grid of window side ``size`` (where ScaledFrames is exact)."""
     import math
 
@@ -106,7 +106,7 @@ def test_scaled_frames_equal_compose_on_their_grid(size, out):
     g = torch.Generator().manual_seed(0)
     ims = [torch.rand(3, 30, 40, generator=g), torch.rand(3, 25, 33, generator=g)]  # sizes differ
     sf = ScaledFrames(ims, [size], out)
-    c = _grid_centres(50, size, out, 0, 0, 33, 25, g)  # inside both frames, or up to size/2 outside
+    c = _grid_centres(50, size, out, 33, 25, g)  # inside both frames, or up to size/2 outside
     b = torch.randint(0, 2, (50,), generator=g)
     torch.testing.assert_close(sf.crop(c, b, size), crop_and_resize(ims, c, b, size, out), atol=2e-5, rtol=0)
 

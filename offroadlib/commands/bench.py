@@ -118,12 +118,12 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
     from ..dense import dense_embed_fn, exact_embed_fn, segment_fast
     from ..evaluate import evaluate_anchors
     from ..metrics import hungarian_scores
-    from ..segment import segment_exact
+    from ..segment import label_agreement, segment_exact
 
     evalf = [f for f in m.frames if f.split == "test"] or [f for f in m.frames if f.split is None] or m.frames
     evalf = evalf[:max(1, int(frames))]
     exact_fn = exact_embed_fn(teacher, tcfg, batch=exact_batch, bf16=bf16)
-    rows, preds_e, preds_f, masks = [], [], [], []
+    rows, segs_e, segs_f, masks = [], [], [], []
     img0 = m.load_image(evalf[0])
     for _ in range(3):  # warm-up: trace, freeze and let oneDNN fuse (the first calls profile the graph)
         segment_fast(student, img0, centres, roi=roi, stride=stride, bf16=bf16)
@@ -138,13 +138,12 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
         both = se.valid & sf.valid
         rows.append({"frame": f.id, "exact_s": se.seconds, "fast_s": sf.seconds, "ratio": se.seconds / sf.seconds,
                      "exact_cpu_s": c1 - c0, "fast_cpu_s": c2 - c1, "cpu_ratio": (c1 - c0) / max(c2 - c1, 1e-9),
-                     "agreement": float((se.labels[both] == sf.labels[both]).mean()) if both.any() else float("nan"),
+                     "agreement": label_agreement([se], [sf]),
                      "n_windows": se.n_windows, "n_pixels": int(both.sum())})
-        preds_e.append(se.labels)
-        preds_f.append(sf.labels)
+        segs_e.append(se)
+        segs_f.append(sf)
         if f.mask:
             masks.append(m.load_mask(f))
-    n_pix = sum(r["n_pixels"] for r in rows)
     out: dict[str, Any] = {
         "per_frame": rows, "frames": len(rows), "stride": stride, "roi": roi, "bf16": bf16,
         "image_size": list(img0.shape[1::-1]), "n_windows": rows[0]["n_windows"],
@@ -154,15 +153,15 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
         "exact_cpu_s": float(np.median([r["exact_cpu_s"] for r in rows])),
         "fast_cpu_s": float(np.median([r["fast_cpu_s"] for r in rows])),
         "cpu_ratio": float(np.median([r["cpu_ratio"] for r in rows])),
-        "agreement": float(sum(r["agreement"] * r["n_pixels"] for r in rows) / max(n_pix, 1)),
+        "agreement": label_agreement(segs_e, segs_f),
     }
     n_gt = max([c.id for c in m.classes or []] + [0]) + 1
-    for name, fn, preds in (("exact", exact_fn, preds_e), ("fast", dense_embed_fn(student, roi, bf16), preds_f)):
+    for name, fn, segs in (("exact", exact_fn, segs_e), ("fast", dense_embed_fn(student, roi, bf16), segs_f)):
         sc: dict[str, Any] = {"anchor_accuracy": None, "miou": None, "pixel_accuracy": None}
         if m.frames_with_anchors("test"):
             sc["anchor_accuracy"] = float(evaluate_anchors(fn, centres, manifest=m, split="test")["accuracy"])
-        if len(masks) == len(preds):
-            h = hungarian_scores(preds, masks, ignore_ids=m.ignore_ids, n_pred=len(centres), n_gt=n_gt)
+        if len(masks) == len(segs):
+            h = hungarian_scores([x.labels for x in segs], masks, ignore_ids=m.ignore_ids, n_pred=len(centres), n_gt=n_gt)
             sc["miou"], sc["pixel_accuracy"] = float(h["miou"]), float(h["accuracy"])
         out[name] = sc
     out["targets"] = {"ratio>=50": out["ratio"] >= 50, "fast_s<0.25": out["fast_s"] < 0.25,

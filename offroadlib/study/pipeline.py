@@ -103,7 +103,7 @@ def sample_composition(m: Manifest, cfg, seed: int = 0, n_neg: int = 4) -> dict[
                 cfg.bg_scale if cfg.bg_scale else 4.0, cfg.input_size)
     params = draw_params(len(c), cfg.augment_config(), torch.Generator().manual_seed(seed))
     return {"image": img, "centers": d.centers[0], "roles": ["query", "positive"] + ["negative"] * n_neg,
-            "samples": x.numpy(), "augmented": apply_params(x, params, getattr(cfg, "augment_impl", "kornia")).numpy(),
+            "samples": x.numpy(), "augmented": apply_params(x, params, cfg.augment_impl).numpy(),
             "params": {k: v.tolist() for k, v in params.items()}, "fg_size": cfg.fg_size,
             "bg_size": cfg.fg_size * (cfg.bg_scale or 4.0), "frame": f.id}
 
@@ -248,16 +248,6 @@ def run_student(run_dir: str | Path):
 
     p = Path(run_dir) / "student"
     return load_student(p) if (p / "student.safetensors").is_file() else None
-
-
-def label_agreement(a: Sequence, b: Sequence) -> float:
-    """Share of pixels where two segmentations of the same frames give the same label (valid in both)."""
-    num = den = 0
-    for x, y in zip(a, b):
-        both = x.valid & y.valid
-        num += int((x.labels[both] == y.labels[both]).sum())
-        den += int(both.sum())
-    return num / den if den else float("nan")
 
 
 def pixel_scores(segs: Sequence, masks: Sequence[np.ndarray], ignore_ids: Sequence[int] = (),
