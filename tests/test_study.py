@@ -102,7 +102,7 @@ def test_run_resume_and_change(dummy):
     prov = json.loads(run.provenance.read_text())
     assert {"torch", "numpy", "papermill"} <= set(prov["packages"]) and "commit" in prov["git"]
     html = run.report.read_text()
-    assert "01_first" in html and "03_third" in html and "Key numbers" in html and "import json" not in html
+    assert "01_first" in html and "03_third" in html and "Headline results" in html and "import json" not in html
 
     mtimes = {n: run.notebook(n).stat().st_mtime_ns for n in merged}
     rc, log = _run(nbs, profile, out, resume=True)

@@ -6,6 +6,7 @@ Examples::
     python -m offroadlib study --profile tiny --out runs/tiny --set steps=5 --only 02 03 --resume
     python -m offroadlib study --profile quick --only-data --data data
     python -m offroadlib study --profile quick --manifest my/manifest.yaml --out runs/mine
+    python -m offroadlib study --report-only --out runs/quick     # the report again, nothing run
 
 With ``--manifest`` the first manifest trains (it needs anchors on ``train`` frames); scores that need
 what a manifest lacks (masks, LiDAR, poses, a ground-truth map) are NaN and the notebooks say so.
@@ -35,6 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only-data", action="store_true", help="only generate the synthetic data, then exit")
     parser.add_argument("--notebooks", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--no-report", action="store_true", help="do not write report.html")
+    parser.add_argument("--report-only", action="store_true",
+                        help="run nothing: build report.html and README.md again from the run folder --out")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,6 +48,12 @@ def run(args: argparse.Namespace) -> int:
         runner.prepare_data(profile["data"], args.data)
         return 0
     out = Path(args.out) if args.out else Path("runs") / str(profile["name"])
+    if args.report_only:
+        from .report import rebuild_report
+
+        path = rebuild_report(out)
+        print(f"report: {path} ({path.stat().st_size / 1e6:.2f} MB)")
+        return 0
     return runner.run_study(profile, out, data_dir=args.data, manifests=args.manifest, resume=args.resume,
                             only=args.only, notebooks_dir=args.notebooks or runner.DEFAULT_NOTEBOOKS,
                             report=not args.no_report, log=lambda s: print(s, flush=True))

@@ -1,105 +1,160 @@
-"""``report.html``: a front page of key numbers and figures, then every executed notebook in order.
+"""``report.html``: the front page (:mod:`.frontpage`), then every executed notebook, as one light page.
 
-Notebooks are rendered with nbconvert's ``HTMLExporter`` (code cells hidden, outputs and markdown
-kept); the first notebook's ``<head>`` (styles) serves the whole page.
+One stylesheet (``report.css``, inlined), a table of contents, notebooks rendered with nbconvert's
+``basic`` template (outputs and markdown, no code, no stderr), and every image re-encoded as a
+palette PNG of at most :data:`MAX_WIDTH` px (thumbnails :data:`THUMB_WIDTH` px). The page is one
+self-contained file; its size is printed by the runner and written in the footer.
+
+:func:`rebuild_report` makes the page again from an existing run folder (``study --report-only``).
 """
 from __future__ import annotations
 
 import base64
 import html
-import math
+import io
+import re
+from importlib import resources
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Mapping, Optional, Sequence
 
-from ..io import read_json, write_text
-from .rundir import RunDir
+from ..io import read_json, read_yaml, write_text
+from .rundir import RunDir, write_run_readme
 
-__all__ = ["flatten_scalars", "front_page", "build_report"]
+__all__ = ["compress_png", "png_uri", "render_notebook", "build_report", "rebuild_report", "MAX_WIDTH", "THUMB_WIDTH"]
+
+MAX_WIDTH, THUMB_WIDTH = 1100, 420
 
 
-def flatten_scalars(metrics: dict[str, Any], prefix: str = "") -> dict[str, float]:
-    """Numbers of a nested metrics dict, keyed by dotted path (lists and strings left out).
+def compress_png(data: bytes, max_width: int = MAX_WIDTH, colours: int = 256) -> bytes:
+    """Re-encode PNG bytes: flattened on white, at most ``max_width`` px wide, ``colours``-colour palette.
 
     Examples:
-        >>> flatten_scalars({"a": 1, "b": {"c": 0.5, "d": "x"}, "e": [1]})
-        {'a': 1, 'b.c': 0.5}
+        >>> import numpy as np; from PIL import Image
+        >>> buf = io.BytesIO(); Image.fromarray(np.zeros((10, 3000, 4), np.uint8)).save(buf, "PNG")
+        >>> Image.open(io.BytesIO(compress_png(buf.getvalue()))).size
+        (1100, 4)
     """
-    out: dict[str, float] = {}
-    for k, v in metrics.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(flatten_scalars(v, key + "."))
-        elif isinstance(v, (int, float)) and not isinstance(v, bool):
-            out[key] = v
-    return out
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(data))
+    if img.mode in ("RGBA", "LA", "P"):
+        img = img.convert("RGBA")
+        flat = Image.new("RGB", img.size, (255, 255, 255))
+        flat.paste(img, mask=img.getchannel("A"))
+        img = flat
+    img = img.convert("RGB")
+    if img.width > max_width:
+        img = img.resize((max_width, max(1, round(img.height * max_width / img.width))), Image.Resampling.LANCZOS)
+    out = io.BytesIO()
+    img.quantize(colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(out, "PNG", optimize=True)
+    return out.getvalue() if out.tell() < len(data) else data
 
 
-def _fmt(v: float) -> str:
-    if isinstance(v, int):
-        return str(v)
-    if not math.isfinite(v):
-        return str(v)
-    return f"{v:.4f}" if abs(v) < 1000 else f"{v:.1f}"
+def png_uri(data: bytes, max_width: int = MAX_WIDTH) -> str:
+    """A ``data:`` URI of the compressed PNG."""
+    return "data:image/png;base64," + base64.b64encode(compress_png(data, max_width)).decode()
 
 
-def front_page(run: RunDir, names: list[str], profile: dict[str, Any], timings: dict[str, float]) -> str:
-    """HTML of the front page: run facts, per-notebook status and time, key numbers, key figures."""
-    state = run.read_state()
-    prov = read_json(run.provenance) if run.provenance.is_file() else {}
-    metrics = read_json(run.metrics) if run.metrics.is_file() else {}
-    git = prov.get("git", {})
-    rows = []
-    for n in names:
-        s = state.get(n, {})
-        err = html.escape(s.get("error", ""))
-        rows.append(f"<tr><td>{n}</td><td>{s.get('status', 'not run')}</td>"
-                    f"<td>{s.get('seconds', float('nan')):.1f}</td><td>{err}</td></tr>")
-    parts = [
-        f"<h1>offroadlib study: profile <code>{html.escape(str(profile.get('name')))}</code></h1>",
-        f"<p>{html.escape(str(profile.get('description', '')))}</p>",
-        "<p>git commit <code>{}</code>{}; data generation {:.0f} s; whole run {:.0f} s.</p>".format(
-            git.get("commit"), " (work tree dirty)" if git.get("dirty") else "",
-            timings.get("data_seconds", float("nan")), timings.get("total_seconds", float("nan"))),
-        "<h2>Notebooks</h2><table><tr><th>notebook</th><th>status</th><th>seconds</th><th>error</th></tr>",
-        *rows, "</table>", "<h2>Key numbers</h2>",
-    ]
-    for n in names:  # top-level numbers only (nested tables stay in metrics.json and the notebook)
-        flat = {k: v for k, v in flatten_scalars(metrics.get(n, {})).items() if "." not in k}
-        if not flat:
-            continue
-        cells = "".join(f"<tr><td>{html.escape(k)}</td><td>{_fmt(v)}</td></tr>" for k, v in flat.items())
-        parts.append(f"<h3>{n}</h3><table>{cells}</table>")
-    figs = sorted(run.figures.glob("*.png")) if run.figures.is_dir() else []
-    if figs:
-        parts.append("<h2>Key figures</h2>")
-        for f in figs:
-            data = base64.b64encode(f.read_bytes()).decode()
-            parts.append(f"<figure><img style='max-width:100%' src='data:image/png;base64,{data}'/>"
-                         f"<figcaption>{html.escape(f.stem)}</figcaption></figure>")
-    return "<div class='front-page' style='padding:1em 2em'>" + "\n".join(parts) + "</div>"
+def _title(nb: Any, name: str) -> str:
+    for c in nb.cells:
+        if c.cell_type == "markdown":
+            m = re.search(r"^#\s+(.+)$", c.source, re.M)
+            if m:
+                return m.group(1).strip()
+    return name
 
 
-def build_report(run: RunDir, names: list[str], profile: dict[str, Any],
-                 timings: Optional[dict[str, float]] = None) -> Path:
-    """Write ``<run>/report.html`` from the executed notebooks present in the run folder."""
+def render_notebook(path: Path, name: str) -> tuple[str, str]:
+    """``(title, HTML section)`` of one executed notebook: markdown and outputs, images compressed."""
     import nbformat
     from nbconvert import HTMLExporter
 
-    exporter = HTMLExporter(exclude_input=True, exclude_input_prompt=True, exclude_output_prompt=True)
-    head, bodies = "<head><meta charset='utf-8'><title>offroadlib study</title></head>", []
-    for n in names:
-        path = run.notebook(n)
-        if not path.is_file():
+    nb = nbformat.read(path, as_version=4)
+    for c in nb.cells:
+        if c.cell_type != "code":
             continue
-        body, _ = exporter.from_notebook_node(nbformat.read(path, as_version=4))
-        if not bodies:
-            start, end = body.find("<head>"), body.find("</head>")
-            if start >= 0 and end > start:
-                head = body[start:end + len("</head>")].replace("<title>Notebook</title>",
-                                                                "<title>offroadlib study</title>")
-        b0, b1 = body.find("<body"), body.rfind("</body>")
-        inner = body[body.find(">", b0) + 1:b1] if b0 >= 0 and b1 > b0 else body
-        bodies.append(f"<section id='{n}'><hr/><h1 style='padding:0 1em'>{n}</h1>{inner}</section>")
-    front = front_page(run, names, profile, timings or {})
-    page = f"<!DOCTYPE html>\n<html>{head}<body class='jp-Notebook'>{front}{''.join(bodies)}</body></html>\n"
-    return write_text(run.report, page)
+        outs = []
+        for o in c.get("outputs", []):
+            if o.get("output_type") == "stream" and o.get("name") == "stderr":
+                continue  # warnings stay in the executed notebook; the reader's page leaves them out
+            data = o.get("data", {})
+            if "image/png" in data:
+                data["image/png"] = png_uri(base64.b64decode(data["image/png"])).split(",", 1)[1]
+            outs.append(o)
+        c.outputs = outs
+    exporter = HTMLExporter(template_name="basic", exclude_input=True, exclude_input_prompt=True,
+                            exclude_output_prompt=True)
+    body, _ = exporter.from_notebook_node(nb)
+    body = re.sub(r"<a class=\"anchor-link\"[^>]*>.*?</a>", "", body)
+    title = _title(nb, name)
+    return title, f"<section class='notebook' id='nb-{html.escape(name[:2])}'>{body}</section>"
+
+
+def _thumbs(run: RunDir) -> dict[str, str]:
+    if not run.figures.is_dir():
+        return {}
+    return {p.stem: png_uri(p.read_bytes(), THUMB_WIDTH) for p in sorted(run.figures.glob("*.png"))}
+
+
+def _css() -> str:
+    return (resources.files("offroadlib.study") / "report.css").read_text(encoding="utf-8")
+
+
+def build_report(run: RunDir, names: Sequence[str], profile: Mapping[str, Any],
+                 timings: Optional[Mapping[str, float]] = None) -> Path:
+    """Write ``<run>/report.html`` (and the run folder's ``README.md``) from what the run folder holds."""
+    from .frontpage import front_page
+
+    if timings:
+        run.write_timings(dict(timings))
+    timings = run.read_timings()
+    metrics = read_json(run.metrics) if run.metrics.is_file() else {}
+    prov = read_json(run.provenance) if run.provenance.is_file() else {}
+    config = read_yaml(run.config) if run.config.is_file() else {}
+    state = run.read_state()
+    sections, toc = [], []
+    for n in names:
+        if run.notebook(n).is_file():
+            title, sec = render_notebook(run.notebook(n), n)
+            sections.append(sec)
+            toc.append(f"<a href='#nb-{html.escape(n[:2])}'>{html.escape(title.split(':')[0])}</a>")
+    front = front_page(profile, config, metrics, prov, state, timings, names, _thumbs(run))
+    nav = ("<nav class='toc'><b>Results</b><a href='#headline'>headline</a><a href='#real'>real frames</a>"
+           "<a href='#findings'>what it shows</a><a href='#table2'>Table II</a><a href='#figures'>figures</a>"
+           "<a href='#status'>notebooks</a><br/><b>Notebooks</b>" + "".join(toc) + "</nav>")
+    name = html.escape(str(profile.get("name", config.get("profile", "?"))))
+    head = (f"<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'/><meta name='viewport' "
+            f"content='width=device-width, initial-scale=1'/><title>offroadlib study: {name}</title>"
+            f"<style>{_css()}</style></head><body><main><header class='top'><h1>offroadlib: results of "
+            f"one study run (profile {name})</h1><p>Fine-grained off-road semantic segmentation and mapping via "
+            f"contrastive learning (Gao et al., IROS 2021), reproduced. Every number below is read from this "
+            f"run's <code>metrics.json</code>.</p></header>{nav}")
+    body = head + front + "".join(sections)
+    size = len(body.encode()) + 200
+    page = body + (f"<footer>Page size {size / 1e6:.2f} MB, one file, one stylesheet; figures as palette PNG "
+                   f"&le; {MAX_WIDTH} px wide. Run folder contents: <code>README.md</code>.</footer></main></body></html>\n")
+    path = write_text(run.report, page)
+    write_run_readme(run)
+    return path
+
+
+def rebuild_report(out: str | Path) -> Path:
+    """Build ``report.html`` again from an existing run folder (its config, state, metrics and notebooks).
+
+    Raises:
+        OffroadError: ``out`` is not a run folder (no ``config.yaml``).
+    """
+    from ..errors import fail
+    from .runner import PROFILES, load_profile
+
+    run = RunDir(Path(out).resolve())
+    if not run.config.is_file():
+        raise fail("not a run folder (no config.yaml): run the study into it first", run.root)
+    config = read_yaml(run.config) or {}
+    name = str(config.get("profile") or run.root.name)
+    profile = load_profile(name) if name in PROFILES else {"name": name}
+    names = [str(n) for n in config.get("notebooks") or []] or sorted(p.stem for p in (run.root / "notebooks").glob("[0-9]*.ipynb"))
+    if not run.metrics.is_file():  # a run stopped before its end: merge what finished
+        state = run.read_state()
+        run.merge_metrics([n for n in names if state.get(n, {}).get("status") == "ok"])
+    return build_report(run, names, profile)

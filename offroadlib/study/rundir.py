@@ -10,18 +10,19 @@ Layout of ``<run>/`` (one study run)::
     notebooks/<nb>.ipynb  the executed notebooks
     figures/<nb>_<name>.png  key figures (the report's front page shows them)
     model/, clusters/, map/, cross_scene/, ...  artefacts that later notebooks read
-    report.html        every executed notebook rendered in order, with a front page
+    report.html        the front page of results, then every executed notebook rendered in order
+    README.md          what every file of the run folder is (:data:`RUN_FILES`, written with the report)
 """
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 from ..io import read_json, write_json
 
-__all__ = ["RunDir", "write_metrics"]
+__all__ = ["RunDir", "write_metrics", "RUN_FILES", "describe", "write_run_readme"]
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,17 @@ class RunDir:
             return {}
 
     def write_state(self, notebooks: dict[str, Any]) -> None:
-        write_json(self.state_file, {"notebooks": notebooks})
+        write_json(self.state_file, {"notebooks": notebooks, "timings": self.read_timings()})
+
+    def read_timings(self) -> dict[str, Any]:
+        """``{"data_seconds", "total_seconds"}`` of the last run (empty when not recorded)."""
+        try:
+            return dict(json.loads(self.state_file.read_text(encoding="utf-8")).get("timings") or {})
+        except (OSError, ValueError, AttributeError):
+            return {}
+
+    def write_timings(self, timings: dict[str, Any]) -> None:
+        write_json(self.state_file, {"notebooks": self.read_state(), "timings": timings})
 
     def merge_metrics(self, names: list[str]) -> dict[str, Any]:
         """Merge ``metrics/<nb>.json`` of ``names`` (those present) into ``metrics.json``; return it."""
@@ -100,3 +111,67 @@ def write_metrics(run_dir: str | Path, name: str, metrics: dict[str, Any]) -> Pa
         The path written.
     """
     return write_json(RunDir(run_dir).metrics_file(name), metrics)
+
+
+# what each entry of a run folder is (fnmatch patterns; the first match wins; "dir/*" covers the whole folder)
+RUN_FILES: tuple[tuple[str, str], ...] = (
+    ("README.md", "this file: what every file of the run folder is"),
+    ("report.html", "the report: front page of results (tables, findings, key figures), then every notebook; "
+                    "one self-contained file, open it in a browser"),
+    ("metrics.json", "every notebook's numbers, keyed by notebook; schema: docs/metrics.md"),
+    ("metrics/*.json", "the numbers of one notebook (merged into metrics.json)"),
+    ("config.yaml", "the final parameters of the run (profile + --set overrides), seeds, notebook order"),
+    ("provenance.json", "git commit and dirty flag, package versions, Python, platform, hardware, data hashes"),
+    ("state.json", "per notebook: resume key, status (ok / failed / stale), seconds; run timings"),
+    ("notebooks/.*.running.ipynb", "a notebook being executed (or killed while it ran)"),
+    ("notebooks/*.ipynb", "the executed notebook (outputs included); open in JupyterLab"),
+    ("figures/*.png", "a key figure, as saved by its notebook (the report shows them)"),
+    ("model/*", "the main encoder (notebook 02): weights, config, loss log, checkpoints; "
+                "offroadlib.checkpoint.load_model reads the folder"),
+    ("clusters/centres.npz", "the K-means centres fitted on the training anchors (notebook 03; cluster.load_centres)"),
+    ("clusters/*", "clustering artefacts (notebook 03)"),
+    ("student/*", "the distilled dense student of the fast segmentation path (notebook 04)"),
+    ("segmentation/*", "label maps of the segmented held-out frames (notebook 04, read by 05)"),
+    ("map/*", "BEV maps of the drive: labels, confidence, vote counts, LiDAR-map point cloud (notebook 06)"),
+    ("cross_scene/*", "per variant and training subset: the cross-scene encoders' configs and loss logs (notebook 07)"),
+    ("real/*", "real frames (notebook 08): imported and grouped manifests with simulated anchors, the RUGD-trained model"),
+)
+
+
+def describe(rel: str) -> Optional[str]:
+    """What the run-folder entry ``rel`` (a POSIX path relative to the run folder) is; None if unknown.
+
+    Examples:
+        >>> describe("figures/04_segmentations.png").startswith("a key figure")
+        True
+        >>> describe("map/bev_lidar_points.ply").startswith("BEV maps"), describe("mystery.bin")
+        (True, None)
+    """
+    from fnmatch import fnmatchcase
+
+    for pattern, what in RUN_FILES:
+        head = pattern.split("/")[0]
+        if fnmatchcase(rel, pattern) or (pattern.endswith("/*") and rel.split("/")[0] == head and "/" in rel):
+            return what
+    return None
+
+
+def write_run_readme(run: RunDir) -> Path:
+    """Write ``<run>/README.md``: every file of the run folder (folders of many files as one line) and what it is."""
+    from ..io import write_text
+
+    entries: dict[str, list[str]] = {}
+    for p in sorted(run.root.rglob("*")):
+        if p.is_file():
+            rel = p.relative_to(run.root).as_posix()
+            what = describe(rel) or "not described (written by a notebook; see its section of the report)"
+            entries.setdefault(what, []).append(rel)
+    if not (run.root / "README.md").is_file():  # the first write lists itself too
+        entries.setdefault(str(describe("README.md")), []).insert(0, "README.md")
+    lines = [f"# Run folder `{run.root.name}`", "",
+             "Written by `python -m offroadlib study`; `report.html` is the place to start.", "",
+             "| file | what it is |", "|---|---|"]
+    for what, files in entries.items():
+        shown = ", ".join(f"`{f}`" for f in files[:4]) + (f" and {len(files) - 4} more" if len(files) > 4 else "")
+        lines.append(f"| {shown} | {what} |")
+    return write_text(run.root / "README.md", "\n".join(lines) + "\n")

@@ -349,6 +349,6 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
         from .report import build_report
 
         build_report(run, names, profile, timings={"data_seconds": data_seconds, "total_seconds": total})
-        log(f"report: {run.report}")
+        log(f"report: {run.report} ({run.report.stat().st_size / 1e6:.2f} MB)")
     log(f"{'done' if rc == 0 else 'stopped'} in {total:.1f} s (data {data_seconds:.1f} s)")
     return rc

@@ -1,0 +1,207 @@
+"""The report's front page, written from ``metrics.json`` like the results section of a paper.
+
+The run's setting in one paragraph, the headline table (ours vs random-init vs hand-made, mean and
+spread over seeds), the real-data table, Table II beside the paper's values, what the numbers do and
+do not show (:mod:`.findings`), thumbnails of the key figures linking to their notebook, and the
+notebooks' status. Every number names its unit and what it was measured on; a number the run did not
+produce is "not measured", never a raw key dump.
+"""
+from __future__ import annotations
+
+import html
+from typing import Any, Mapping, Optional, Sequence
+
+from .findings import findings
+from .readout import METHODS, Val, headline_rows, lookup, value
+
+__all__ = ["cell", "setting", "headline_table", "real_table", "table2", "front_page", "REAL_MODELS", "KEY_FIGURES"]
+
+REAL_MODELS = (("rugd_trained", "trained on RUGD"), ("synthetic_trained", "trained on synthetic A"),
+               ("random_init", "random-init encoder"), ("handcrafted", "hand-made Lab + LBP"))
+# (figure file stem, notebook it comes from, what it shows)
+KEY_FIGURES = (("04_segmentations", "held-out frames segmented by each method, beside the truth"),
+               ("07_table_accuracy", "Table II on our data: anchor R per train/test subset"),
+               ("06_maps", "BEV maps of the drive and their confidence"),
+               ("05_heights", "LiDAR height per cluster and per true class (Fig. 9)"),
+               ("02_similarity", "similarity of one query anchor to the others (Fig. 6)"),
+               ("08_real_segmentations", "real held-out RUGD frames segmented"))
+esc = html.escape
+
+
+def cell(v: Optional[Val], digits: int = 3) -> str:
+    """A table cell's content: the mean, and under it the spread and the number of seeds (nothing for one
+    seed: the table's caption says so once)."""
+    if v is None:
+        return "<span class='na'>not measured</span>"
+    if v.lo is None:
+        sub = "" if v.n <= 1 else f"{v.n} seeds"
+    elif v.kind == "ci":
+        sub = f"95% CI {v.lo:.{digits}f}-{v.hi:.{digits}f}"
+    elif v.kind == "sd":
+        sub = f"&plusmn; {(v.hi - v.lo) / 2:.{digits}f} sd, {v.n} seeds"
+    else:
+        sub = f"range {v.lo:.{digits}f}-{v.hi:.{digits}f}, {v.n} seeds"
+    return f"<span class='v'>{v.mean:.{digits}f}</span>" + (f"<span class='s'>{sub}</span>" if sub else "")
+
+
+def _spread_note(vals: Sequence[Optional[Val]]) -> str:
+    """The caption's word on spread: one seed (no spread) unless some value carries one."""
+    vals = [v for v in vals if v is not None]
+    if not vals or all(v.lo is None and v.n <= 1 for v in vals):
+        return "One seed: no spread over seeds is measured, so small differences may be noise."
+    kinds = {v.kind for v in vals if v.lo is not None}
+    return ("Under each value: " + " / ".join(sorted({"sd": "mean &plusmn; sd over seeds", "ci": "95% bootstrap interval",
+                                                       "range": "min-max over seeds"}[k] for k in kinds)) + ".")
+
+
+def _hardware(prov: Mapping[str, Any]) -> str:
+    hw = prov.get("hardware") or {}
+    parts = [hw.get("cpu") or prov.get("platform", "unknown machine")]
+    if hw.get("cores"):
+        parts.append(f"{hw['cores']} cores")
+    if hw.get("torch_threads"):
+        parts.append(f"{hw['torch_threads']} torch threads")
+    parts.append(f"GPU {hw['gpu']}" if hw.get("gpu") else "no GPU")
+    return ", ".join(str(p) for p in parts)
+
+
+def setting(profile: Mapping[str, Any], config: Mapping[str, Any], prov: Mapping[str, Any],
+            state: Mapping[str, Any], timings: Mapping[str, Any], seeds: Sequence[Any]) -> str:
+    """The run in one paragraph: profile, data and sizes, seeds, hardware, time, commit."""
+    data, p = config.get("data") or {}, config.get("parameters") or {}
+    subsets = data.get("subsets") or {}
+    if subsets:
+        tr, te = data.get("train_frames") or {}, data.get("test_frames") or {}
+        ds = (f"synthetic drives {', '.join(f'{k} ({v} frames)' for k, v in subsets.items())} at "
+              f"{data.get('width')} &times; {data.get('height')} px; training anchors on "
+              f"{' / '.join(str(tr.get(k, '?')) for k in subsets)} frames, held-out anchors on "
+              f"{' / '.join(str(te.get(k, '?')) for k in subsets)} frames (training drive: {next(iter(subsets))})")
+    else:
+        ds = "the manifests " + ", ".join(f"<code>{esc(str(m).rsplit('/', 2)[-2] if '/' in str(m) else str(m))}</code>"
+                                          for m in p.get("manifests", [])) + " (the first one trains)"
+    model = (f"main model {esc(str(p.get('variant', '?')))}: {p.get('input_size', '?')} px encoder input, "
+             f"{p.get('n_negatives', '?')} negatives, {p.get('batch_size', '?')} queries a step, "
+             f"{p.get('steps', '?')} steps; K = {p.get('K', '?')}")
+    secs = sum(float(s.get("seconds", 0) or 0) for s in state.values())
+    total = timings.get("total_seconds")
+    t = (f"{total / 60:.1f} min wall in all" if total else f"{secs / 60:.1f} min of notebook time")
+    git = prov.get("git") or {}
+    commit = (git.get("commit") or "unknown")[:10] + (" with uncommitted changes" if git.get("dirty") else "")
+    nseed = (f"seed {seeds[0]} (one seed: no spread over seeds is measured)" if len(seeds) == 1
+             else f"seeds {', '.join(str(s) for s in seeds)} (tables give mean and spread over them)")
+    return (f"<p class='setting'><b>Setting.</b> Profile <b>{esc(str(profile.get('name', config.get('profile', '?'))))}</b>. "
+            f"Data: {ds}. The {model}. {nseed.capitalize()}. "
+            f"Hardware: {esc(_hardware(prov))}. Time: {t}. Code: commit <code>{esc(commit)}</code>.</p>")
+
+
+def headline_table(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> str:
+    """Ours vs the two baselines on every headline metric, with unit and what it is measured on."""
+    rows = headline_rows(metrics, config)
+    if not rows:
+        return "<p class='na'>No headline numbers in this run (notebooks 03-06 did not finish).</p>"
+    head = "".join(f"<th>{esc(label)}</th>" for _, label in METHODS)
+    body = "".join(f"<tr><th class='m'>{esc(r.metric)}<span class='s'>{esc(r.on)}; {esc(r.unit)}</span></th>"
+                   + "".join(f"<td>{cell(r.values[m])}</td>" for m, _ in METHODS) + "</tr>" for r in rows)
+    note = _spread_note([v for r in rows for v in r.values.values()])
+    return (f"<table class='results'><thead><tr><th></th>{head}</tr></thead><tbody>{body}</tbody></table>"
+            f"<p class='caption'>Ours: the trained encoder with K-means centres from the training anchors; the "
+            f"baselines go through the same clustering and scoring. {note}</p>")
+
+
+def real_table(metrics: Mapping[str, Any]) -> str:
+    """Real frames: each model on held-out RUGD sequences and on RELLIS-3D (R, ARI, mIoU)."""
+    m = metrics.get("08_real_data")
+    if not m:
+        return "<p class='na'>Notebook 08 (real frames) did not run.</p>"
+    if not m.get("available", 1):
+        return "<p class='na'>No real frames in this run: the sample folder (<code>real_data_dir</code>) was absent.</p>"
+    sets = [(s, label) for s, label in (("rugd_test", "RUGD, held-out sequences"), ("rellis", "RELLIS-3D"))
+            if any(value(lookup(m, f"{mo}.{s}.accuracy")) for mo, _ in REAL_MODELS)]
+    keys = (("accuracy", "R"), ("ari", "ARI"), ("miou", "mIoU"))
+    head1 = "".join(f"<th colspan='{len(keys)}'>{esc(label)}</th>" for _, label in sets)
+    head2 = "".join(f"<th>{k}</th>" for _ in sets for _, k in keys)
+    body, allv = [], []
+    for mo, label in REAL_MODELS:
+        vals = [value(lookup(m, f"{mo}.{s}.{k}")) for s, _ in sets for k, _ in keys]
+        allv += vals
+        if any(vals):
+            body.append(f"<tr><th class='m'>{esc(label)}</th>" + "".join(f"<td>{cell(v, 2)}</td>" for v in vals) + "</tr>")
+    n = {s: lookup(m, f"rugd_trained.{s}.n_frames") for s, _ in sets}
+    note = "; ".join(f"{label}: {int(n[s])} frame{'s' if n[s] != 1 else ''}" for s, label in sets
+                     if isinstance(n[s], (int, float)))
+    return (f"<table class='results'><thead><tr><th rowspan='2'></th>{head1}</tr><tr>{head2}</tr></thead>"
+            f"<tbody>{''.join(body)}</tbody></table><p class='caption'>Anchor R (Rand index of simulated anchor "
+            f"pairs) and ARI on held-out anchors; pixel mIoU after Hungarian matching of clusters to class "
+            f"groups. {esc(note)}. {_spread_note(allv)}</p>")
+
+
+def table2(metrics: Mapping[str, Any]) -> str:
+    """Table II (anchor R, train on X, test on Y) of this run, each cell with the paper's value under it."""
+    from .cross_scene import PAPER_TABLE, columns
+
+    res = lookup(metrics, "07_cross_scene.result") or {}
+    scores, subsets = res.get("scores") or {}, res.get("subsets") or []
+    if not scores:
+        return "<p class='na'>Notebook 07 (cross-scene) did not run.</p>"
+    cols = columns(subsets)
+    paper_cols = columns(["A", "B", "C"]) if subsets == ["A", "B", "C"] else []
+    head1 = "".join(f"<th colspan='{len(subsets)}'>trained on {esc(t)}</th>" for t in subsets)
+    head2 = "".join(f"<th>{esc(e)}</th>" for _, e in cols)
+    body, allv = [], []
+    for row, sc in scores.items():
+        cells = []
+        for t, e in cols:
+            v = value(lookup(sc, f"{t}->{e}.accuracy"))
+            allv.append(v)
+            ref = PAPER_TABLE.get(row, {}).get(t) if paper_cols else None
+            pv = ref[([t] + [s for s in subsets if s != t]).index(e)] if ref else None
+            cells.append(f"<td>{cell(v, 3) if v else cell(None)}"
+                         + (f"<span class='p'>paper {pv:.3f}</span>" if pv is not None else "") + "</td>")
+        off = [value(lookup(sc, f"{t}->{e}.accuracy")) for t, e in cols if t != e]
+        off = [v.mean for v in off if v]
+        mean = lookup(metrics, f"07_cross_scene.mean_other_{row}")
+        mean = value(mean) or (Val(sum(off) / len(off)) if off else None)
+        pm = PAPER_TABLE.get(row, {}).get("mean") if paper_cols else None
+        cells.append(f"<td class='mean'>{cell(mean, 3)}" + (f"<span class='p'>paper {pm:.3f}</span>" if pm else "") + "</td>")
+        body.append(f"<tr><th class='m'>{esc(row)}</th>{''.join(cells)}</tr>")
+    steps = lookup(metrics, "07_cross_scene.steps_per_variant")
+    return (f"<table class='results t2'><thead><tr><th rowspan='2'>variant</th>{head1}<th rowspan='2'>mean on "
+            f"other subsets</th></tr><tr>{head2}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+            f"<p class='caption'>Anchor accuracy R (Rand index of anchor pairs) on held-out frames of the test "
+            f"subset; under each cell the paper's Table II value (their data, 224 px input, full training). "
+            f"Here each variant trained {steps if steps is not None else '?'} steps; compare the pattern, "
+            f"not the digits. {_spread_note(allv)}</p>")
+
+
+def _figures(thumbs: Mapping[str, str]) -> str:
+    items = [f"<a class='thumb' href='#nb-{esc(stem[:2])}'><img loading='lazy' alt='{esc(what)}' src='{thumbs[stem]}'/>"
+             f"<span>{esc(what)} <i>(notebook {esc(stem[:2])})</i></span></a>"
+             for stem, what in KEY_FIGURES if stem in thumbs]
+    return "<div class='thumbs'>" + "".join(items) + "</div>" if items else "<p class='na'>No figures.</p>"
+
+
+def _status(names: Sequence[str], state: Mapping[str, Any]) -> str:
+    rows = "".join(f"<tr><td><a href='#nb-{esc(n[:2])}'>{esc(n)}</a></td><td class='st-{esc(str(s.get('status', 'not run')))}'>"
+                   f"{esc(str(s.get('status', 'not run')))}</td><td>{float(s.get('seconds', 0) or 0):.0f} s</td>"
+                   f"<td>{esc(str(s.get('error', '')))}</td></tr>" for n in names for s in [state.get(n, {})])
+    return f"<table class='status'><tr><th>notebook</th><th>status</th><th>time</th><th>error</th></tr>{rows}</table>"
+
+
+def front_page(profile: Mapping[str, Any], config: Mapping[str, Any], metrics: Mapping[str, Any],
+               prov: Mapping[str, Any], state: Mapping[str, Any], timings: Mapping[str, Any],
+               names: Sequence[str], thumbs: Mapping[str, str]) -> str:
+    """HTML of the front page (``thumbs``: figure stem -> image URL, for the key figures present)."""
+    from .readout import context
+
+    seeds = context(metrics, config)["seeds"]
+    shows, not_shows = findings(metrics, config)
+    li = lambda xs: "".join(f"<li>{x}</li>" for x in xs)  # noqa: E731 - findings are already escaped HTML
+    return (f"<section id='results' class='front'>"
+            f"{setting(profile, config, prov, state, timings, seeds)}"
+            f"<div class='grid'><div><h2 id='headline'>Headline results</h2>{headline_table(metrics, config)}</div>"
+            f"<div><h2 id='real'>Real frames</h2>{real_table(metrics)}</div></div>"
+            f"<h2 id='findings'>What this run shows, and what it does not</h2><div class='grid'>"
+            f"<div><h3>Shows</h3><ul>{li(shows)}</ul></div><div><h3>Does not show</h3><ul>{li(not_shows)}</ul></div></div>"
+            f"<h2 id='table2'>Cross-scene validation (paper Table II)</h2>{table2(metrics)}"
+            f"<h2 id='figures'>Key figures</h2>{_figures(thumbs)}"
+            f"<h2 id='status'>Notebooks</h2>{_status(names, state)}</section>")

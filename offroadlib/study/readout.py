@@ -1,0 +1,186 @@
+"""Reading ``metrics.json`` for the report: values with their spread, and the headline rows.
+
+Tolerant by design: every number is looked up along a list of candidate paths (the layout of
+``metrics.json`` changes as notebooks grow), a missing one is ``None`` and shown as "not measured",
+and a value may be a plain number (one seed) or a summary over seeds
+``{"mean", "std" | "min"/"max" | "ci_low"/"ci_high" | "values", "n"}``.
+
+Examples:
+    >>> m = {"03_clustering": {"anchor_accuracy_test": 0.9, "scores": {"A": {"ari": 0.7}}},
+    ...      "08_real_data": {"rugd_trained.rugd_test.miou": 0.2}}
+    >>> lookup(m, "03_clustering.scores.A.ari"), lookup(m, "08_real_data.rugd_trained.rugd_test.miou")
+    (0.7, 0.2)
+    >>> v = value({"mean": 0.9, "values": [0.88, 0.9, 0.92]})
+    >>> round(v.mean, 3), v.n, v.kind, round(v.lo, 3), round(v.hi, 3)
+    (0.9, 3, 'sd', 0.88, 0.92)
+    >>> value(0.5).n, value("x"), value(float("nan"))
+    (1, None, None)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Optional, Sequence
+
+__all__ = ["Val", "lookup", "first", "value", "separated", "Row", "headline_rows", "context", "METHODS"]
+
+METHODS = (("ours", "ours"), ("random_init", "random-init encoder"), ("handcrafted", "hand-made Lab + LBP"))
+
+
+def lookup(d: Any, path: str) -> Any:
+    """``d`` along a dotted ``path``; keys that themselves contain dots are matched too. None if absent."""
+    if path == "":
+        return d
+    if not isinstance(d, Mapping):
+        return None
+    parts = path.split(".")
+    for i in range(len(parts), 0, -1):
+        key = ".".join(parts[:i])
+        if key in d:
+            got = lookup(d[key], ".".join(parts[i:]))
+            if got is not None:
+                return got
+    return None
+
+
+def first(d: Any, paths: Sequence[str]) -> Any:
+    """The first of ``paths`` present in ``d`` (None when none is)."""
+    for p in paths:
+        v = lookup(d, p)
+        if v is not None:
+            return v
+    return None
+
+
+@dataclass(frozen=True)
+class Val:
+    """A measured value: ``mean``, an interval ``[lo, hi]`` (None for one seed), ``n`` seeds or draws, and
+    ``kind`` of the interval: ``"sd"`` (mean +- standard deviation), ``"range"`` (min..max), ``"ci"``."""
+
+    mean: float
+    lo: Optional[float] = None
+    hi: Optional[float] = None
+    n: int = 1
+    kind: str = ""
+
+
+def _num(x: Any) -> Optional[float]:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return None
+    return float(x) if math.isfinite(x) else None
+
+
+def value(v: Any) -> Optional[Val]:
+    """A number or a summary dict as a :class:`Val`; None for anything else (NaN included)."""
+    if _num(v) is not None:
+        return Val(float(v))
+    if not isinstance(v, Mapping):
+        return None
+    seq = next((v[k] for k in ("values", "per_seed", "seeds_values") if isinstance(v.get(k), (list, tuple))), None)
+    xs = [x for x in (_num(s) for s in (seq or [])) if x is not None]
+    mean = _num(v.get("mean", v.get("value")))
+    if mean is None and xs:
+        mean = sum(xs) / len(xs)
+    if mean is None:
+        return None
+    n = int(v.get("n", v.get("n_seeds", len(xs) or 1)))
+    ci = v.get("ci", v.get("ci95"))
+    lo, hi = (ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (v.get("ci_low"), v.get("ci_high")))
+    if _num(lo) is not None and _num(hi) is not None:
+        return Val(mean, float(lo), float(hi), n, "ci")
+    sd = _num(v.get("std", v.get("sd")))
+    if sd is None and len(xs) > 1:
+        sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (len(xs) - 1))
+    if sd is not None and n > 1:
+        return Val(mean, mean - sd, mean + sd, n, "sd")
+    if _num(v.get("min")) is not None and _num(v.get("max")) is not None:
+        return Val(mean, float(v["min"]), float(v["max"]), n, "range")
+    return Val(mean, None, None, n)
+
+
+def separated(a: Val, b: Val) -> Optional[bool]:
+    """True when ``a`` and ``b``'s intervals do not overlap, False when they do, None when one has none."""
+    if a.lo is None or b.lo is None:
+        return None
+    return a.hi < b.lo or b.hi < a.lo
+
+
+@dataclass
+class Row:
+    """One headline row: what (``metric``), on what (``on``), its unit, and a :class:`Val` per method."""
+
+    metric: str
+    on: str
+    unit: str
+    values: dict[str, Optional[Val]]
+
+
+def context(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> dict[str, Any]:
+    """Names the rows' texts use: training subset, other subsets, frame counts, seeds."""
+    data = config.get("data") or {}
+    subsets = list((data.get("subsets") or {}) or (lookup(metrics, "01_annotations.subsets") or {}))
+    train = subsets[0] if subsets else "the training drive"
+    tests = data.get("test_frames") or {}
+    params = config.get("parameters") or {}
+    seeds = params.get("seeds") or lookup(metrics, "03_clustering.seeds") or [params.get("seed", 0)]
+    return {"train": train, "others": ", ".join(subsets[1:]) or "none", "n_test": tests.get(train, "?"),
+            "n_test_other": sum(int(v) for k, v in tests.items() if k != train) if tests else "?",
+            "n_seg": lookup(metrics, "04_segmentation.n_frames") or params.get("n_seg_frames", "?"),
+            "seeds": seeds if isinstance(seeds, list) else [seeds]}
+
+
+def _mean_other(metric: str) -> Callable[[Mapping[str, Any], dict], Any]:
+    def get(m: Mapping[str, Any], ctx: dict) -> Any:
+        scores = lookup(m, "03_clustering.scores") or {}
+        xs = [_num(lookup(s, metric)) for k, s in scores.items() if k not in ("train", ctx["train"])]
+        xs = [x for x in xs if x is not None]
+        return sum(xs) / len(xs) if xs else None
+    return get
+
+
+R_UNIT, ARI_UNIT = "Rand index of anchor pairs, 0-1", "adjusted Rand index, 0 = chance, 1 = perfect"
+# (metric, measured on, unit, {method: candidate paths or a function}); "{train}" etc. from context()
+HEADLINE: tuple[tuple[str, str, str, dict[str, Any]], ...] = (
+    ("anchor accuracy R", "{n_test} held-out frames of the training drive {train} (same drive)", R_UNIT,
+     {m: [f"03_clustering.same_drive.{m}.accuracy", f"03_clustering.same_drive.{m}.R"] for m, _ in METHODS}
+     | {"ours": ["03_clustering.same_drive.ours.accuracy", "03_clustering.same_drive.accuracy",
+                 "03_clustering.anchor_accuracy_test"]}),
+    ("anchor accuracy R", "{n_test_other} held-out frames of the other drives {others} (new drive)", R_UNIT,
+     {m: [f"03_clustering.new_drive.{m}.accuracy", f"03_clustering.new_drive.{m}.R"] for m, _ in METHODS}
+     | {"ours": ["03_clustering.new_drive.ours.accuracy", "03_clustering.new_drive.accuracy",
+                 "03_clustering.anchor_accuracy_other"]}),
+    ("anchor ARI", "same drive {train}", ARI_UNIT,
+     {m: [f"03_clustering.same_drive.{m}.ari"] for m, _ in METHODS}
+     | {"ours": ["03_clustering.same_drive.ours.ari", "03_clustering.same_drive.ari", "03_clustering.scores.{train}.ari"]}),
+    ("anchor ARI", "new drives {others}", ARI_UNIT,
+     {m: [f"03_clustering.new_drive.{m}.ari"] for m, _ in METHODS}
+     | {"ours": ["03_clustering.new_drive.ours.ari", "03_clustering.new_drive.ari", _mean_other("ari")]}),
+    ("pixel mIoU", "{n_seg} held-out frames of {train}, clusters matched to classes (Hungarian)",
+     "mean intersection over union, 0-1",
+     {m: [f"04_segmentation.same_drive.{m}.miou", f"04_segmentation.methods.{m}.miou", f"04_segmentation.miou_{m}"]
+      for m, _ in METHODS} | {"ours": ["04_segmentation.same_drive.ours.miou", "04_segmentation.methods.ours.miou",
+                                       "04_segmentation.miou"]}),
+    ("pixel mIoU", "held-out frames of the new drives {others}", "mean intersection over union, 0-1",
+     {m: [f"04_segmentation.new_drive.{m}.miou"] for m, _ in METHODS}),
+    ("BEV map accuracy", "voted 0.5 m cells of the drive {train} vs the true class map, LiDAR projection",
+     "fraction of cells", {"ours": ["06_mapping.map_accuracy_lidar"]}),
+    ("BEV map accuracy", "same, flat-ground projection", "fraction of cells", {"ours": ["06_mapping.map_accuracy_flat"]}),
+)
+
+
+def headline_rows(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> list[Row]:
+    """The headline table's rows that have at least one measured value."""
+    ctx = context(metrics, config)
+    rows = []
+    for metric, on, unit, cands in HEADLINE:
+        vals = {}
+        for method, _ in METHODS:
+            got = None
+            for c in cands.get(method, []):
+                got = c(metrics, ctx) if callable(c) else lookup(metrics, c.format(**ctx))
+                if value(got) is not None:
+                    break
+            vals[method] = value(got)
+        if any(v is not None for v in vals.values()):
+            rows.append(Row(metric, on.format(**ctx), unit, vals))
+    return rows
