@@ -35,6 +35,8 @@ Schema (version 1)::
         depth: {path: depth/000000.png, scale: 256.0}   # optional per-pixel range, metres = value/scale
         anchors:                  # optional; label ids mean something only within this frame
           - {box: [x, y, w, h], label: 0}
+        source: images/a.png      # optional: the file the frame was imported from (below the imported
+                                  # folder), so annotations made on the original folder match it
 
 Frame conventions (see :mod:`offroadlib.geometry`): vehicle and LiDAR frames x forward, y left,
 z up; camera frame x right, y down, z forward (OpenCV); ``a_from_b`` maps points from frame b to a.
@@ -225,6 +227,7 @@ class Frame(_Model):
     mask: Optional[str] = None
     depth: Optional[Depth] = None
     anchors: list[Anchor] = Field(default_factory=list)
+    source: Optional[str] = None  # original file (path below the imported folder) or bag record; matched by annotations
 
     @field_validator("id", mode="before")
     @classmethod

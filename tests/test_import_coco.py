@@ -53,7 +53,6 @@ def _mut(fn):
     (_mut(lambda d: d["annotations"][1].update(image_id=99)), "annotations[1] (id 2)", "image_id", "99 is not in 'images'"),
     (_mut(lambda d: d["annotations"][0].update(category_id=9)), "annotations[0] (id 1)", "category_id", "not in 'categories'"),
     (_mut(lambda d: d["annotations"][2].update(bbox=[1, 2, 3])), "annotations[2] (id 3)", "bbox", "4 numbers"),
-    (_mut(lambda d: d["annotations"][3].update(bbox=[50, 4, 24, 24])), "annotations[3] (id 4)", "bbox", "leaves the 64x48 image"),
     (_mut(lambda d: d["annotations"][3].update(bbox=[5, 4, -2, 24])), "annotations[3] (id 4)", "bbox", "positive size"),
     (_mut(lambda d: d["images"][1].update(file_name="nope.png")), "annotations[2] (id 3)", "file_name", "'nope.png' is not a frame"),
     (_mut(lambda d: d["images"].append({"id": 10, "file_name": "c.png"})), "images[2]", "id", "duplicate image id"),

@@ -57,9 +57,9 @@ LAUGHS = """<?xml version="1.0"?>
     ("<root/>", None, "expected <annotations>"),
     ("<annotations><image name='a.png'><box label='x' xtl='1' ytl='1' xbr='5'/></image></annotations>", "ybr", "missing attribute 'ybr'"),
     ("<annotations><image name='a.png'><box label='x' xtl='1' ytl='q' xbr='5' ybr='5'/></image></annotations>", "ytl", "not a number"),
-    ("<annotations><image name='a.png'><box label='x' xtl='1' ytl='1' xbr='70' ybr='5'/></image></annotations>",
-     "xtl/ytl/xbr/ybr", "leaves the 64x48 image"),
-    ("<annotations><image name='a.png'><polygon label='x' points='1,1;2,2;3,1'/></image></annotations>", "polygon", "not supported"),
+    ("<annotations><image name='a.png'><box label='x' xtl='70' ytl='1' xbr='90' ybr='5'/></image></annotations>",
+     "--input", "no boxes inside the image"),
+    ("<annotations><image name='a.png'><polygon label='x' points='1,1;2,2'/></image></annotations>", "points", ">= 3 points"),
     ("<annotations><image name='zz.png'><box label='x' xtl='1' ytl='1' xbr='5' ybr='5'/></image></annotations>",
      "name", "'zz.png' is not a frame"),
     ("<annotations><image name='a.png' width='640' height='480'><box label='x' xtl='1' ytl='1' xbr='5' ybr='5'/>"

@@ -43,7 +43,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     i.add_argument("--manifest", required=True)
     i.add_argument("--input", required=True, help="annotation file (LabelMe: file or folder of .json)")
     i.add_argument("--out", required=True, help="output manifest in the same folder as --manifest")
-    i.add_argument("--box-size", type=int, help="side of boxes around point clicks (default 32 per 640 px)")
+    i.add_argument("--box-size", type=int, help="side of boxes around clicks and inside polygons (default 32 per 640 px)")
+    i.add_argument("--per-polygon", type=int, default=4, help="boxes placed inside each polygon (default 4)")
+    i.add_argument("--purity", type=float, default=0.9, help="share of a box inside its polygon (default 0.9)")
+    i.add_argument("--seed", type=int, default=0, help="seed of the box placement inside polygons")
 
 
 def frame_seed(seed: int, frame_id: str) -> int:
@@ -119,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
               f"({'groups' if table else 'classes'}; {st.get('empty', 0)} frames got none, "
               f"{st.get('single_label', 0)} a single label)")
         return 0
-    from ._anchors import attach_anchors
+    from ._anchors import import_records
 
     if args.format == "labelme":
         from .labelme import read_labelme_input
@@ -133,8 +136,14 @@ def run(args: argparse.Namespace) -> int:
         from .cvat import read_cvat
 
         recs = read_cvat(args.input, args.box_size)
-    new = attach_anchors(m, recs, args.out)
+    if args.per_polygon < 1 or not 0 < args.purity <= 1:
+        raise fail(f"need --per-polygon >= 1 and 0 < --purity <= 1, got {args.per_polygon}, {args.purity}",
+                   None, None, "--per-polygon/--purity")
+    new, summ = import_records(m, recs, args.out, box_size=args.box_size, per_polygon=args.per_polygon,
+                               purity=args.purity, seed=args.seed)
     load_manifest(args.out)
     n = sum(len(f.anchors) for f in new.frames if f.anchors)
-    print(f"wrote {args.out}: {len(recs)} boxes imported, {n} anchors on {len(new.frames_with_anchors())} frames")
+    print(f"wrote {args.out}: {summ.boxes} boxes imported, {n} anchors on {len(new.frames_with_anchors())} frames")
+    for line in summ.lines():
+        print(line)
     return 0

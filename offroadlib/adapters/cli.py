@@ -32,7 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-no-return", action="store_true", help="rellis3d: keep all-zero (no return) LiDAR points")
     p.add_argument("--distortion", default="rellis",
                    help="rellis3d: 'rellis' (the dataset's published plumb-bob k1 k2 p1 p2 k3), 'none', or 5 comma-separated values")
-    p.add_argument("--masks", help="folder: folder of masks matched by file stem (id PNGs)")
+    p.add_argument("--masks", help="folder: folder of masks matched by file stem (id PNGs, or colour PNGs with --colors)")
+    p.add_argument("--colors", help="folder: class colour table for colour masks ('id name R G B' lines, or a CSV id,name,r,g,b)")
     p.add_argument("--dataset", default="folder", help="folder: dataset name written to the manifest")
     p.add_argument("--pattern", default="**/*", help="folder: glob below --root selecting the images")
 
@@ -70,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         from .folder import import_folder
 
-        m = import_folder(args.root, args.out, masks=args.masks, dataset=args.dataset, pattern=args.pattern, **common)
+        m = import_folder(args.root, args.out, masks=args.masks, dataset=args.dataset, pattern=args.pattern,
+                          colors=args.colors, **common)
     splits = Counter(f.split or "-" for f in m.frames)
     seqs = sorted({f.sequence for f in m.frames if f.sequence})
     print(f"wrote {m.path}: {len(m.frames)} frames ({', '.join(f'{k} {v}' for k, v in sorted(splits.items()))}), "

@@ -1,6 +1,9 @@
 """COCO JSON -> anchors: ``images`` (id, file_name, width, height), ``categories`` (id, name),
-``annotations`` (image_id, category_id, ``bbox`` = ``[x, y, w, h]`` pixels). Label text = the
-category name.
+``annotations`` (image_id, category_id, ``bbox`` = ``[x, y, w, h]`` pixels, optional
+``segmentation``). Label text = the category name. An annotation with a polygon ``segmentation``
+(a list of ``[x0, y0, x1, y1, ...]`` rings) marks a terrain region: each ring becomes a polygon and
+boxes are placed inside it (:mod:`offroadlib.adapters._regions`) instead of using the ``bbox``;
+run-length (``{"counts", "size"}``) masks are skipped and reported.
 
 Examples:
     >>> import json, tempfile, pathlib
@@ -15,6 +18,8 @@ Examples:
 from __future__ import annotations
 
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import fail
 from ..io import read_json
@@ -69,6 +74,26 @@ def read_coco(path: str | Path) -> list[BoxRecord]:
             raise fail(f"image_id {a.get('image_id')!r} is not in 'images'", path, rec, "image_id")
         if a.get("category_id") not in cats:
             raise fail(f"category_id {a.get('category_id')!r} is not in 'categories'", path, rec, "category_id")
+        name, size = images[a["image_id"]]
+        seg = a.get("segmentation")
+        if isinstance(seg, list) and seg:
+            for k, ring in enumerate(seg):
+                try:
+                    v = np.asarray(ring, np.float64).reshape(-1, 2)
+                    if len(ring) % 2 or len(v) < 3:
+                        raise ValueError
+                except (TypeError, ValueError):
+                    raise fail(f"segmentation[{k}] must be [x0, y0, x1, y1, ...] with >= 3 points, got {str(ring)[:80]}",
+                               path, rec, f"segmentation[{k}]") from None
+                lo, hi = v.min(0), v.max(0)
+                out.append(BoxRecord(name, cats[a["category_id"]], (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path,
+                                     f"{rec}, image '{name}'", f"segmentation[{k}]", size, "file_name",
+                                     kind="polygon", points=v))
+            continue
+        if isinstance(seg, dict):
+            out.append(BoxRecord(name, cats[a["category_id"]], (0.0, 0.0, 1.0, 1.0), path, f"{rec}, image '{name}'",
+                                 "segmentation", size, "file_name", kind="unsupported:RLE mask"))
+            continue
         bb = a.get("bbox")
         try:
             if not isinstance(bb, (list, tuple)) or len(bb) != 4:
@@ -76,6 +101,5 @@ def read_coco(path: str | Path) -> list[BoxRecord]:
             box = tuple(float(v) for v in bb)
         except (TypeError, ValueError):
             raise fail(f"'bbox' must be 4 numbers [x, y, w, h], got {bb!r}", path, rec, "bbox") from None
-        name, size = images[a["image_id"]]
         out.append(BoxRecord(name, cats[a["category_id"]], box, path, f"{rec}, image '{name}'", "bbox", size, "file_name"))
     return out

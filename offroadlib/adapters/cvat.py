@@ -1,6 +1,8 @@
 """CVAT "for images" XML -> anchors: ``<image name width height>`` elements holding
-``<box label xtl ytl xbr ybr>`` (and single-click ``<points points="x,y">``, boxed like LabelMe
-points). Other shapes (polygon, polyline, mask, ...) are refused; image-level ``<tag>`` s ignored.
+``<box label xtl ytl xbr ybr>``, single-click ``<points points="x,y">`` (boxed like LabelMe
+points) and ``<polygon points="x,y;x,y;...">`` regions (boxes placed inside, as for LabelMe
+polygons). Shapes that mark no region (polyline, mask, cuboid, ...) are skipped and reported;
+image-level ``<tag>`` s ignored.
 
 XML is parsed with ``defusedxml`` when installed (it is, as an nbconvert dependency), which
 refuses entity declarations (billion laughs, external entities); without it, any document with a
@@ -21,12 +23,14 @@ import re
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
+
 from ..errors import fail
 from ._anchors import BoxRecord, default_box_size, point_box
 
 __all__ = ["read_cvat", "parse_xml"]
 
-SHAPES_REFUSED = ("polygon", "polyline", "mask", "cuboid", "ellipse", "skeleton")
+SHAPES_SKIPPED = ("polyline", "mask", "cuboid", "ellipse", "skeleton")
 
 
 def parse_xml(path: Path):
@@ -69,7 +73,7 @@ def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRec
 
     Raises:
         OffroadError: malformed XML, entity declarations, a root that is not ``<annotations>``,
-            images without ``name``, boxes with missing/non-numeric corners, refused shapes.
+            images without ``name``, boxes with missing/non-numeric corners, polygons of < 3 points.
     """
     path = Path(path)
     root = parse_xml(path)
@@ -88,12 +92,27 @@ def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRec
             if el.tag in ("tag",):
                 continue
             label = el.attrib.get("label", "").strip()
-            if el.tag in SHAPES_REFUSED:
-                raise fail(f"<{el.tag}> is not supported (box, points)", path, rec, el.tag)
-            if el.tag not in ("box", "points"):
+            if el.tag in SHAPES_SKIPPED:
+                out.append(BoxRecord(name, label or "?", (0.0, 0.0, 1.0, 1.0), path, rec, el.tag, size, "name",
+                                     kind=f"unsupported:{el.tag}"))
+                continue
+            if el.tag not in ("box", "points", "polygon"):
                 continue  # unknown child elements (attributes, metadata) carry no box
             if not label:
                 raise fail("missing or empty 'label'", path, rec, "label")
+            if el.tag == "polygon":
+                try:
+                    v = np.asarray([[float(t) for t in p.split(",")] for p in el.attrib["points"].split(";") if p],
+                                   np.float64)
+                    if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
+                        raise ValueError
+                except (KeyError, ValueError):
+                    raise fail(f"'points' must be 'x,y;x,y;x,y[;...]' (>= 3 points), got {el.attrib.get('points')!r}",
+                               path, rec, "points") from None
+                lo, hi = v.min(0), v.max(0)
+                out.append(BoxRecord(name, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "points",
+                                     size, "name", kind="polygon", points=v))
+                continue
             if el.tag == "box":
                 x0, y0, x1, y1 = (_float(el, k, path, rec) for k in ("xtl", "ytl", "xbr", "ybr"))
                 out.append(BoxRecord(name, label, (x0, y0, x1 - x0, y1 - y0), path, rec, "xtl/ytl/xbr/ybr", size, "name"))
@@ -107,6 +126,6 @@ def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRec
                 if size is None:
                     raise fail("points need the image's width/height to fit their boxes", path, rec, "width")
                 side = box_size or default_box_size(size[0])
-                out += [BoxRecord(name, label, point_box(p[0], p[1], side, *size), path, f"{rec}, point {k}", "points", size, "name")
-                        for k, p in enumerate(pts)]
+                out += [BoxRecord(name, label, point_box(p[0], p[1], side, *size), path, f"{rec}, point {k}", "points", size,
+                                  "name", kind="point", points=np.asarray(p, np.float64)) for k, p in enumerate(pts)]
     return out

@@ -1,9 +1,12 @@
-"""LabelMe JSON -> anchors (rectangles; clicks as ``point`` shapes become boxes around them).
+"""LabelMe JSON -> anchors: rectangles, clicks (``point``) and regions (``polygon``, ``circle``).
 
 A LabelMe file describes one image: ``imagePath``, ``imageWidth``, ``imageHeight`` and ``shapes``,
 each ``{label, points, shape_type}``. ``rectangle``: two opposite corners -> ``[x, y, w, h]``.
 ``point``: one click -> a ``box_size`` square centred on it (shifted inward at the border), the
-way the authors annotate. Other shape types are refused with an error naming the shape.
+way the authors annotate. ``polygon`` (LabelMe's default shape) and ``circle`` (centre and a point
+on the rim, as a 32-gon) mark one terrain region: the import places boxes inside it
+(:mod:`offroadlib.adapters._regions`). Lines, line strips and masks mark no region: they are
+skipped and reported, the rest of the file is imported.
 
 Examples:
     >>> import json, tempfile, pathlib
@@ -18,6 +21,8 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import Optional
+
+import numpy as np
 
 from ..errors import fail
 from ..io import read_json
@@ -44,7 +49,7 @@ def read_labelme(path: str | Path, box_size: Optional[float] = None) -> list[Box
         box_size: side of the box around a ``point`` shape (default: 32 px per 640 px of width).
     Raises:
         OffroadError: malformed JSON, missing ``imagePath``/``shapes``, bad points, unsupported
-            shape types; each naming the file, the shape and the field.
+            polygons of fewer than 3 points; each naming the file, the shape and the field.
     """
     from ._anchors import default_box_size
 
@@ -73,7 +78,25 @@ def read_labelme(path: str | Path, box_size: Optional[float] = None) -> list[Box
         if not isinstance(label, str) or not label.strip():
             raise fail("missing or empty 'label'", path, rec, "label")
         kind = s.get("shape_type") or "polygon"
+        if not isinstance(kind, str):
+            raise fail(f"'shape_type' must be a string, got {kind!r}", path, rec, "shape_type")
         pts = _num_pairs(s.get("points"), path, rec)
+        if kind in ("polygon", "circle"):
+            if kind == "circle":
+                if len(pts) != 2:
+                    raise fail(f"a circle has 2 points (centre, rim), got {len(pts)}", path, rec, "points")
+                (cx, cy), (px, py) = pts
+                t = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+                rad = float(np.hypot(px - cx, py - cy))
+                poly = np.c_[cx + rad * np.cos(t), cy + rad * np.sin(t)]
+            else:
+                if len(pts) < 3:
+                    raise fail(f"a polygon needs at least 3 points, got {len(pts)}", path, rec, "points")
+                poly = np.asarray(pts, np.float64)
+            lo, hi = poly.min(0), poly.max(0)
+            out.append(BoxRecord(img, label.strip(), (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "points",
+                                 size, "imagePath", kind="polygon", points=poly))
+            continue
         if kind == "rectangle":
             if len(pts) != 2:
                 raise fail(f"a rectangle has 2 corner points, got {len(pts)}", path, rec, "points")
@@ -87,8 +110,12 @@ def read_labelme(path: str | Path, box_size: Optional[float] = None) -> list[Box
             side = box_size or default_box_size(size[0])
             box = point_box(pts[0][0], pts[0][1], side, *size)
         else:
-            raise fail(f"shape_type '{kind}' is not supported (rectangle, point)", path, rec, "shape_type")
-        out.append(BoxRecord(img, label.strip(), box, path, rec, "points", size, "imagePath"))
+            out.append(BoxRecord(img, label.strip(), (0.0, 0.0, 1.0, 1.0), path, rec, "shape_type", size, "imagePath",
+                                 kind=f"unsupported:{kind}"))
+            continue
+        out.append(BoxRecord(img, label.strip(), box, path, rec, "points", size, "imagePath",
+                             kind="point" if kind == "point" else "rectangle",
+                             points=np.asarray(pts, np.float64) if kind == "point" else None))
     return out
 
 
