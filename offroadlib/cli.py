@@ -23,6 +23,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "anchors": ("offroadlib.adapters.anchors_cli", "simulate or import anchors (LabelMe, COCO, CVAT)"),
     "study": ("offroadlib.study.cli", "run the numbered notebooks as a parameterised report"),
     "bench": ("offroadlib.commands.bench", "benchmarks: dense segmentation, training step, BEV accumulation"),
+    "segment": ("offroadlib.commands.segment", "segment every frame of a drive with a trained run folder"),
+    "map": ("offroadlib.commands.map", "build the BEV map of a segmented drive (grid_map layers, PNG, PLY)"),
+    "evaluate": ("offroadlib.commands.evaluate", "score a trained run folder on a manifest's own anchors and masks"),
 }
 
 
