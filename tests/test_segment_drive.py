@@ -1,0 +1,74 @@
+"""``segment``: streamed, resumable segmentation of a drive into label PNGs, scores, overlays, a preview."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from offroadlib.cli import main
+from offroadlib.manifest import load_manifest
+from offroadlib.segment_drive import read_label_png, read_scores, select_frames
+
+from drive_fixtures import tiny_drive  # noqa: F401  (fixture)
+
+
+def test_fast_path_distils_once_writes_every_frame_and_resumes(tiny_drive, tmp_path, capsys):
+    man, run = tiny_drive
+    out = tmp_path / "seg"
+    argv = ["segment", "--model", str(run), "--manifest", str(man), "--out", str(out), "--no-progress",
+            "--distill-steps", "5"]
+    assert main(argv) == 0
+    assert (run / "student" / "student.safetensors").is_file()  # distilled next to the model
+    m = load_manifest(man)
+    for f in m.frames:
+        lab = read_label_png(out / "labels" / f"{f.id}.png")
+        assert lab.shape == (96, 160) and (lab[:48] == -1).all() and (lab[48:] >= 0).all() and lab.max() < 4
+        sc = read_scores(out / "scores" / f"{f.id}.npz")
+        assert sc["confidence"].shape == (96, 160) and (sc["confidence"][48:] != 0).all()
+        assert (sc["margin"][48:] >= 0).all() and (sc["confidence"][:48] == 0).all()
+        assert (out / "overlay" / f"{f.id}.png").is_file()
+    import imageio.v3 as iio
+
+    assert iio.imread(out / "preview.gif", index=None).shape[0] == len(m.frames)
+    rec = json.loads((out / "segmentation.json").read_text())
+    assert rec["status"] == "complete" and rec["settings"]["path"] == "fast" and rec["settings"]["window"] == 8
+    capsys.readouterr()
+    first = (out / "labels" / f"{m.frames[0].id}.png").stat().st_mtime_ns
+    (out / "labels" / f"{m.frames[2].id}.png").unlink()   # an interrupted run: one frame missing
+    assert main(argv) == 0
+    assert "segmented 1 frame(s) of 6 (5 already done)" in capsys.readouterr().out
+    assert (out / "labels" / f"{m.frames[0].id}.png").stat().st_mtime_ns == first  # done frames untouched
+    # other settings refuse to mix into the same folder
+    assert main(argv + ["--stride", "5"]) == 1
+    assert "settings.stride" in capsys.readouterr().err
+
+
+def test_exact_path_and_frame_selection(tiny_drive, tmp_path):
+    man, run = tiny_drive
+    out = tmp_path / "seg"
+    assert main(["segment", "--model", str(run), "--manifest", str(man), "--out", str(out), "--no-progress",
+                 "--exact", "--frames", "::2", "--no-preview", "--stride", "2"]) == 0
+    m = load_manifest(man)
+    assert sorted(p.stem for p in (out / "labels").glob("*.png")) == [f.id for f in m.frames[::2]]
+    assert not (out / "preview.gif").exists()
+    # the exact labels equal a direct segment_exact call
+    from offroadlib.dense import exact_embed_fn
+    from offroadlib.run_model import load_run
+    from offroadlib.segment import segment_exact
+
+    r = load_run(run)
+    f = m.frames[0]
+    s = segment_exact(exact_embed_fn(r.model, r.cfg), m.load_image(f), r.centres, stride=2, window=8)
+    np.testing.assert_array_equal(read_label_png(out / "labels" / f"{f.id}.png"), s.labels)
+
+
+def test_select_frames_specs(tiny_drive):
+    m = load_manifest(tiny_drive[0])
+    assert len(select_frames(m, None)) == 6 and len(select_frames(m, "-2:")) == 2
+    assert all(f.split == "test" for f in select_frames(m, "test"))
+    from offroadlib.errors import OffroadError
+
+    for bad in ("nope", "::0", "10:20"):
+        with pytest.raises(OffroadError, match="--frames"):
+            select_frames(m, bad)
