@@ -5,6 +5,9 @@ the images (hard-linked or copied) and converted files. Otherwise ``--out`` is a
 ``manifest.yaml``. ``--groups [TABLE]`` also writes ``<stem>_groups.yaml``: masks as traversability
 groups (shipped table, or TABLE), for scoring K = 6 clusters.
 ``import grouped --manifest M --out G [--groups TABLE]`` groups any existing manifest (synthetic too).
+``import rosbag --bag PATH --image-topic T [--cloud-topic T] [--odom-topic T | --tf FRAME]
+[--camera-info-topic T] [--rate HZ] --out DIR`` reads a ROS 1 or ROS 2 bag
+(:mod:`offroadlib.adapters.rosbag`).
 """
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ from pathlib import Path
 
 __all__ = ["add_arguments", "run"]
 
-KINDS = ("rugd", "rellis3d", "orfd", "folder", "grouped")
+KINDS = ("rugd", "rellis3d", "orfd", "folder", "grouped", "rosbag")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,6 +39,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--colors", help="folder: class colour table for colour masks ('id name R G B' lines, or a CSV id,name,r,g,b)")
     p.add_argument("--dataset", default="folder", help="folder: dataset name written to the manifest")
     p.add_argument("--pattern", default="**/*", help="folder: glob below --root selecting the images")
+    r = p.add_argument_group("rosbag")
+    r.add_argument("--bag", help="rosbag: a ROS 1 .bag file or a ROS 2 bag folder (.db3 or .mcap)")
+    r.add_argument("--image-topic", help="rosbag: sensor_msgs/Image or CompressedImage topic")
+    r.add_argument("--cloud-topic", help="rosbag: sensor_msgs/PointCloud2 topic (nearest scan per frame)")
+    r.add_argument("--odom-topic", help="rosbag: nav_msgs/Odometry (or PoseStamped) topic for the vehicle poses")
+    r.add_argument("--tf", dest="tf_frame", metavar="FRAME", help="rosbag: vehicle poses = pose of FRAME in tf")
+    r.add_argument("--camera-info-topic", help="rosbag: sensor_msgs/CameraInfo topic (K, distortion)")
+    r.add_argument("--rate", type=float, help="rosbag: at most this many frames per second (default: every image)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,6 +61,22 @@ def run(args: argparse.Namespace) -> int:
             raise fail("'import grouped' needs --manifest M", None, None, "--manifest")
         g = grouped_manifest(load_manifest(args.manifest), load_groups(args.groups or None), args.out)
         print(f"wrote {g.path}: {len(g.frames)} frames, classes = {len(g.classes)} groups, ignore id {g.ignore_ids[0]}")
+        return 0
+    if args.kind == "rosbag":
+        from .rosbag import import_rosbag
+
+        for flag, v in (("--bag", args.bag), ("--image-topic", args.image_topic)):
+            if not v:
+                raise fail(f"'import rosbag' needs {flag}", None, None, flag)
+        m, notes = import_rosbag(args.bag, args.out, args.image_topic, args.cloud_topic, args.odom_topic, args.tf_frame,
+                                 args.camera_info_topic, args.rate)
+        c = m.calibration
+        print(f"wrote {m.path}: {len(m.frames)} frames {c.width}x{c.height}, {sum(f.lidar is not None for f in m.frames)} "
+              f"with a scan, {sum(f.pose is not None for f in m.frames)} with a pose; calibration: "
+              + (", ".join(k for k in ("K", "distortion", "camera_from_vehicle", "lidar_from_vehicle")
+                           if getattr(c, k) is not None) or "image size only"))
+        for n in notes:
+            print(f"note: {n}")
         return 0
     if not args.root:
         raise fail(f"'import {args.kind}' needs --root DIR", None, None, "--root")

@@ -1,0 +1,141 @@
+"""Decoding of deserialised ROS messages (``rosbags`` objects) into arrays: images, point clouds,
+poses, camera calibration and tf transforms. Pure functions, no ROS install; ROS 1 and ROS 2 field
+spellings both accepted (``K`` / ``k``). Errors are ``ValueError`` s the bag importer turns into one
+line naming the bag, the topic and the message.
+
+Examples:
+    >>> from types import SimpleNamespace as NS
+    >>> import numpy as np
+    >>> img = NS(encoding="bgr8", height=1, width=2, step=6, data=np.array([1, 2, 3, 4, 5, 6], np.uint8))
+    >>> decode_image(img).tolist()
+    [[[3, 2, 1], [6, 5, 4]]]
+"""
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import numpy as np
+
+__all__ = ["stamp_ns", "decode_image", "decode_cloud", "pose_of", "transform_of", "camera_info",
+           "IMAGE_TYPES", "CLOUD_TYPES", "ODOM_TYPES", "INFO_TYPES", "TF_TYPES"]
+
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+CLOUD_TYPES = ("sensor_msgs/msg/PointCloud2",)
+ODOM_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped")
+INFO_TYPES = ("sensor_msgs/msg/CameraInfo",)
+TF_TYPES = ("tf2_msgs/msg/TFMessage",)
+
+_CH = {"rgb8": (3, None), "bgr8": (3, [2, 1, 0]), "rgba8": (4, None), "bgra8": (4, [2, 1, 0]), "mono8": (1, None),
+       "8UC1": (1, None), "8UC3": (3, None)}
+_PF = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}  # sensor_msgs/PointField datatypes
+
+
+def stamp_ns(msg: Any) -> int:
+    """``header.stamp`` in nanoseconds (0 when the message has no header)."""
+    h = getattr(msg, "header", None)
+    st = getattr(h, "stamp", None)
+    if st is None:
+        return 0
+    return int(getattr(st, "sec", 0)) * 1_000_000_000 + int(getattr(st, "nanosec", getattr(st, "nsec", 0)))
+
+
+def decode_image(msg: Any) -> np.ndarray:
+    """``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8, mono16/16UC1 scaled to 8 bit) or
+    ``CompressedImage`` (any format Pillow reads) -> ``(H, W, 3)`` uint8 RGB."""
+    if hasattr(msg, "format") and not hasattr(msg, "encoding"):  # CompressedImage
+        from PIL import Image
+
+        try:
+            with Image.open(io.BytesIO(bytes(np.asarray(msg.data, np.uint8)))) as im:
+                return np.asarray(im.convert("RGB"))
+        except Exception as exc:  # PIL raises many types on a broken payload
+            raise ValueError(f"cannot decode the compressed '{msg.format}' image ({type(exc).__name__})") from None
+    enc, h, w, step = str(msg.encoding), int(msg.height), int(msg.width), int(msg.step)
+    data = np.asarray(msg.data, np.uint8)
+    if h < 1 or w < 1 or data.size < h * step:
+        raise ValueError(f"image of {w}x{h}, step {step} needs {h * step} bytes, has {data.size}")
+    rows = data[: h * step].reshape(h, step)
+    if enc in ("mono16", "16UC1"):
+        big = bool(getattr(msg, "is_bigendian", 0))
+        v = rows[:, : 2 * w].copy().view(">u2" if big else "<u2").reshape(h, w)
+        return np.repeat((v >> 8).astype(np.uint8)[..., None], 3, axis=2)
+    if enc not in _CH:
+        raise ValueError(f"image encoding '{enc}' is not supported ({', '.join(_CH)}, mono16, or a CompressedImage)")
+    ch, order = _CH[enc]
+    px = rows[:, : w * ch].reshape(h, w, ch)
+    if ch == 1:
+        return np.repeat(px, 3, axis=2)
+    px = px[..., order] if order else px[..., :3]
+    return np.ascontiguousarray(px[..., :3])
+
+
+def decode_cloud(msg: Any) -> np.ndarray:
+    """``sensor_msgs/PointCloud2`` -> ``(N, 4)`` float32 ``x y z intensity`` (0 without intensity),
+    non-finite points dropped. Fields are read at their offsets (any point_step, any endianness)."""
+    fields = {f.name: f for f in msg.fields}
+    for k in ("x", "y", "z"):
+        if k not in fields:
+            raise ValueError(f"point cloud has no '{k}' field (fields: {sorted(fields)})")
+    n, step = int(msg.height) * int(msg.width), int(msg.point_step)
+    data = np.asarray(msg.data, np.uint8)
+    if step < 1 or data.size < n * step:
+        raise ValueError(f"point cloud of {n} points x {step} bytes needs {n * step} bytes, has {data.size}")
+    end = ">" if bool(msg.is_bigendian) else "<"
+    names = [k for k in ("x", "y", "z", "intensity") if k in fields]
+    for k in names:
+        if int(fields[k].datatype) not in _PF:
+            raise ValueError(f"point field '{k}' has unknown datatype {fields[k].datatype}")
+    dt = np.dtype({"names": names, "formats": [end + _PF[int(fields[k].datatype)] for k in names],
+                   "offsets": [int(fields[k].offset) for k in names], "itemsize": step})
+    rec = np.frombuffer(data[: n * step].tobytes(), dtype=dt, count=n)
+    out = np.zeros((n, 4), np.float32)
+    for i, k in enumerate(names):
+        out[:, i] = rec[k]
+    return out[np.isfinite(out[:, :3]).all(1)]
+
+
+def _quat(o: Any) -> np.ndarray:
+    q = np.array([o.w, o.x, o.y, o.z], np.float64)
+    nq = np.linalg.norm(q)
+    if not np.isfinite(q).all() or nq < 1e-9:
+        raise ValueError(f"orientation quaternion {q.tolist()} is not a rotation")
+    return q / nq
+
+
+def pose_of(msg: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Position ``(3,)`` and unit quaternion ``[w, x, y, z]`` of an Odometry / PoseStamped /
+    PoseWithCovarianceStamped message."""
+    p = msg.pose
+    p = getattr(p, "pose", p)  # Odometry.pose and PoseWithCovariance wrap a Pose
+    pos = np.array([p.position.x, p.position.y, p.position.z], np.float64)
+    if not np.isfinite(pos).all():
+        raise ValueError(f"position {pos.tolist()} is not finite")
+    return pos, _quat(p.orientation)
+
+
+def transform_of(t: Any) -> tuple[str, str, np.ndarray, np.ndarray]:
+    """``(parent, child, translation (3,), quaternion [w, x, y, z])`` of a TransformStamped."""
+    tr = t.transform
+    v = np.array([tr.translation.x, tr.translation.y, tr.translation.z], np.float64)
+    if not np.isfinite(v).all():
+        raise ValueError(f"translation {v.tolist()} is not finite")
+    return str(t.header.frame_id).lstrip("/"), str(t.child_frame_id).lstrip("/"), v, _quat(tr.rotation)
+
+
+def camera_info(msg: Any) -> dict[str, Any]:
+    """``{"size": (W, H), "K": 3x3 list, "distortion": 5 list or None}`` of a CameraInfo message."""
+    k = np.array(getattr(msg, "k", getattr(msg, "K", None)), np.float64).reshape(-1)
+    if k.size != 9 or not np.isfinite(k).all() or k[0] <= 0 or k[4] <= 0:
+        raise ValueError(f"camera matrix K must hold 9 finite values with fx, fy > 0, got {k.tolist()}")
+    d = np.asarray(getattr(msg, "d", getattr(msg, "D", [])), np.float64).reshape(-1)
+    model = str(getattr(msg, "distortion_model", "") or "")
+    dist = None
+    if d.size and np.any(d):
+        if model not in ("plumb_bob", "rational_polynomial", "") or d.size < 4:
+            raise ValueError(f"distortion model '{model}' with {d.size} coefficients is not plumb-bob")
+        dist = (list(d[:5]) + [0.0] * 5)[:5]
+    kk = k.reshape(3, 3)
+    kk[1, 0] = kk[2, 0] = kk[2, 1] = 0.0
+    kk[2, 2] = 1.0
+    return {"size": (int(msg.width), int(msg.height)), "K": kk.tolist(), "distortion": dist}
