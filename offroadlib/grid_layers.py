@@ -19,7 +19,7 @@ Examples:
     >>> a = np.arange(6.0).reshape(2, 3)          # BevGrid (H=2 rows along y, W=3 columns along x)
     >>> g = to_grid_map_layout(a); g.shape       # (size_x, size_y)
     (3, 2)
-    >>> float(g[0, 0]) == a[-1, -1], bool(np.array_equal(from_grid_map_layout(g), a))   # (0, 0): +x/+y corner
+    >>> bool(g[0, 0] == a[-1, -1]), bool(np.array_equal(from_grid_map_layout(g), a))   # (0, 0): +x/+y corner
     (True, True)
 """
 from __future__ import annotations
