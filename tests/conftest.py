@@ -20,3 +20,6 @@ def shared_data(name: str) -> Path:
 @pytest.fixture
 def shared():
     return shared_data
+
+
+from drive_fixtures import tiny_drive  # noqa: E402,F401  (session fixture: a tiny synthetic drive and run folder)

@@ -8,7 +8,6 @@ from offroadlib.cli import main
 from offroadlib.manifest import load_manifest
 
 from bag_fixtures import write_bag
-from drive_fixtures import tiny_drive  # noqa: F401  (fixture)
 
 
 def _angle(a, b):

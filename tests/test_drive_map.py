@@ -11,7 +11,6 @@ from offroadlib.cli import main
 from offroadlib.grid_layers import LayeredMap, grid_map_message, load_layers, save_layers
 from offroadlib.mapping import BevGrid
 
-from drive_fixtures import tiny_drive  # noqa: F401  (fixture)
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,6 @@ import numpy as np
 
 from offroadlib.cli import main
 
-from drive_fixtures import tiny_drive  # noqa: F401  (fixture)
 
 
 def test_evaluate_matches_the_library(tiny_drive, tmp_path, capsys):

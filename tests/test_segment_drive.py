@@ -10,7 +10,6 @@ from offroadlib.cli import main
 from offroadlib.manifest import load_manifest
 from offroadlib.segment_drive import read_label_png, read_scores, select_frames
 
-from drive_fixtures import tiny_drive  # noqa: F401  (fixture)
 
 
 def test_fast_path_distils_once_writes_every_frame_and_resumes(tiny_drive, tmp_path, capsys):

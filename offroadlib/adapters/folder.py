@@ -80,9 +80,9 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
         orphans = sorted(set(mask_of) - set(stems))
         if orphans:
             raise fail(f"masks without an image: {orphans[:10]}", masks)
-    classes = read_color_table(colors) if colors else None
-    if classes is not None and mroot is None:
+    if colors and mroot is None:
         raise fail("--colors needs --masks (the colour masks to convert)", colors, None, "--colors")
+    classes = read_color_table(colors) if colors else None
     lay = output_layout(out)
     frames = []
     from skimage import io as skio
