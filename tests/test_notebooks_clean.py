@@ -63,5 +63,12 @@ def test_notebook_is_clean_and_matches_its_twin(path: Path):
     assert "run_dir" in params
     twin = authoring.parse_percent((authoring.SOURCES / f"{path.stem}.nbpy").read_text())
     assert nbformat.writes(twin) == nbformat.writes(nb), "rebuild: python -m offroadlib.study.authoring"
-    last = nb.cells[-1].source
-    assert "write_metrics" in last and f'"{path.stem}"' in last, "the last cell must write the notebook's metrics"
+    last = [c for c in nb.cells if c.cell_type == "code"][-1].source
+    assert "write_metrics" in last and f'"{path.stem}"' in last, "the last code cell must write the notebook's metrics"
+    end = nb.cells[-1]
+    assert end.cell_type == "markdown" and end.source.startswith("## Try this") and "--set" in end.source, \
+        "the notebook must end with a '## Try this' cell of overrides"
+    keys = re.findall(r"^- `(\w+)=", end.source, re.M)
+    assert len(keys) >= 2, "'Try this' lists at least two overrides"
+    known = set(runner.load_profile("quick")["parameters"])
+    assert set(keys) <= known, f"'Try this' overrides keys the profile lacks: {set(keys) - known}"

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import nbformat
@@ -218,6 +219,62 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     assert cfg["profile"] == "tiny" and cfg["parameters"]["K"] == runner.load_profile("tiny")["parameters"]["K"]
     prov = json.loads(run.provenance.read_text())
     assert len(prov["manifests"]) == 3 and all(len(h) == 64 for h in prov["manifests"].values())
+
+
+REPRS = re.compile(r"PosixPath\(|WindowsPath\(|<Figure size|\b[A-Z]\w*(Config|Result)\(\w+=|^\{'\w+': ", re.M)
+
+
+def shown_text(output) -> str:
+    """The text a reader sees of one notebook output (text/plain only when nothing richer is there)."""
+    if output.get("output_type") == "stream":
+        return output.get("text", "")
+    data = output.get("data", {})
+    rich = [k for k in data if k != "text/plain"]
+    return "".join(str(data[k]) for k in rich if k.startswith("text/")) if rich else str(data.get("text/plain", ""))
+
+
+def test_tiny_notebooks_show_no_reprs_and_end_with_try_this(tiny_run):
+    rc, base, _ = tiny_run
+    assert rc == 0
+    run = RunDir(base / "run")
+    for n in [p.stem for p in runner.discover_notebooks(runner.DEFAULT_NOTEBOOKS)]:
+        nb = nbformat.read(run.notebook(n), as_version=4)
+        for i, c in enumerate(nb.cells):
+            for o in c.get("outputs", []):
+                hit = REPRS.search(shown_text(o))
+                assert hit is None, f"{n} cell {i} shows a repr: {shown_text(o)[max(0, hit.start() - 40):hit.end() + 60]!r}"
+        assert nb.cells[-1].cell_type == "markdown" and "Try this" in nb.cells[-1].source
+
+
+def test_tiny_report_is_built_and_every_table_and_figure_is_there(tiny_run):
+    from test_report import check_page
+
+    rc, base, _ = tiny_run
+    assert rc == 0
+    run = RunDir(base / "run")
+    text = run.report.read_text()
+    page = check_page(text, run.root)
+    names = [p.stem for p in runner.discover_notebooks(runner.DEFAULT_NOTEBOOKS)]
+    assert {f"nb-{n[:2]}" for n in names} <= page.ids and page.tags.count("table") >= 4
+    assert text.count("<table class='results") >= 2 and "Headline results" in text and "random-init" in text
+    thumbs = [s for s in page.imgs if s.startswith("data:")]
+    figs = sorted(run.figures.glob("*.png"))
+    assert len(figs) >= 8 and len(thumbs) >= len(names)  # thumbnails plus the notebooks' figures
+    assert run.report.stat().st_size < 3e6, f"report of the tiny run is {run.report.stat().st_size / 1e6:.1f} MB"
+    readme = (run.root / "README.md").read_text()
+    assert "not described" not in readme, readme
+    for p in run.root.iterdir():
+        assert p.name in readme, f"README.md does not list {p.name}"
+
+
+def test_tiny_metrics_follow_the_documented_schema(tiny_run):
+    from offroadlib.study import schema
+
+    rc, base, _ = tiny_run
+    assert rc == 0
+    merged = json.loads(RunDir(base / "run").metrics.read_text())
+    names = [p.stem for p in runner.discover_notebooks(runner.DEFAULT_NOTEBOOKS)]
+    assert schema.check(merged, names) == []
 
 
 def test_tiny_rerun_is_deterministic_and_a_failing_notebook_is_named(tiny_run):

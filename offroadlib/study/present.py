@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional, Sequence
 
-__all__ = ["fmt", "markdown_table", "table", "note", "figure", "counts"]
+__all__ = ["fmt", "markdown_table", "table", "settings", "note", "figure", "counts"]
 
 
 def fmt(v: Any, digits: int = 3, unit: str = "") -> str:
@@ -72,6 +72,16 @@ def table(rows: Any, columns: Optional[Sequence[str]] = None, caption: str = "",
     """Show ``rows`` as a table (see :func:`markdown_table`), with an optional caption line above it."""
     text = markdown_table(rows, columns, digits, index)
     _display_markdown((f"**{caption}**\n\n" if caption else "") + text)
+
+
+def settings(obj: Any, caption: str = "", keys: Optional[Sequence[str]] = None) -> None:
+    """Show a config (a dataclass or a mapping) as a two-column ``setting | value`` table of its plain
+    fields (nested configs and arrays left out), instead of its repr."""
+    import dataclasses
+
+    d = dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else dict(obj)
+    items = [(k, d[k]) for k in (keys or d) if k in d and isinstance(d[k], (int, float, str, bool, type(None)))]
+    table([{"setting": k, "value": v} for k, v in items], ["setting", "value"], caption)
 
 
 def note(text: str) -> None:

@@ -1,0 +1,39 @@
+"""metrics.json's schema: the committed docs match it, it agrees with the runner's required keys, and
+it catches what it should (the tiny run is checked against it in tests/test_study.py)."""
+from __future__ import annotations
+
+import json
+import math
+
+from offroadlib.study import runner, schema
+
+
+def test_committed_docs_match_the_schema():
+    docs = runner.REPO_ROOT / "docs"
+    assert (docs / "metrics.md").read_text() == schema.markdown(), "regenerate: python -m offroadlib.study.schema"
+    assert json.loads((docs / "metrics.schema.json").read_text()) == schema.json_schema()
+
+
+def test_every_required_key_is_documented_and_every_notebook_has_a_section():
+    for nb, keys in runner.EXPECTED_METRICS.items():
+        assert nb in schema.FIELDS, nb
+        for k in keys:
+            assert schema._documented(nb, k), f"{nb}.{k} is required by the runner but not in the schema"
+    assert set(schema.FIELDS) == set(runner.NOTEBOOKS)
+
+
+def test_check_reports_types_missing_notebooks_and_undocumented_keys():
+    good = {"02_training": {"first_loss": 2.0, "final_loss": 1.0, "steps": 5, "train_seconds": 1.0,
+                            "query_pos_sim": 0.9, "query_neg_sim": 0.1, "variant": "BG256"},
+            "07_cross_scene": {"mean_other_base": 0.7, "mean_other_BG256": math.nan, "mean_other_handcrafted": 0.6},
+            "08_real_data": {"available": 1, "rugd_trained.rellis.miou": 0.2}}
+    assert schema.check(good, ["02_training"]) == []
+    bad = json.loads(json.dumps(good))
+    bad["02_training"]["steps"] = 5.5
+    bad["07_cross_scene"]["mean_other_BG999"] = 0.1
+    bad["08_real_data"]["rugd_trained.mars.miou"] = 0.2
+    got = schema.check(bad, ["02_training", "04_segmentation"])
+    assert "04_segmentation: missing" in got
+    assert "02_training.steps: 5.5 is not of type 'integer'" in got
+    assert any(g.startswith("07_cross_scene.mean_other_BG999: not in the schema") for g in got)
+    assert any(g.startswith("08_real_data.rugd_trained.mars.miou: not in the schema") for g in got)
