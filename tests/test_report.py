@@ -90,13 +90,37 @@ def test_headline_rows_name_what_and_where_and_skip_what_is_absent():
     r = {(x.metric, x.on.split(" (")[-1]): x for x in rows}
     same = r[("anchor accuracy R", "same drive)")]
     assert same.values["ours"].mean == 0.96 and same.values["random_init"] is None
-    assert "6 held-out frames of the training drive A" in same.on and "Rand index" in same.unit
-    ari_new = next(x for x in rows if x.metric == "anchor ARI" and "new" in x.on)
-    assert ari_new.values["ours"].mean == pytest.approx(0.7)  # mean over B and C, not train or A
+    assert "held-out frames of the training drive A" in same.on and "Rand index" in same.unit
+    ari_other = next(x for x in rows if x.metric == "anchor ARI" and "cross-scene" in x.on)
+    assert ari_other.values["ours"].mean == pytest.approx(0.7)  # mean over B and C, not train or A
     miou = next(x for x in rows if x.metric == "pixel mIoU")
-    assert miou.values["handcrafted"].mean == 0.23 and "6 held-out frames of A" in miou.on
-    assert not any("new drives" in x.on and x.metric == "pixel mIoU" for x in rows)  # not measured: no row
+    assert miou.values["handcrafted"].mean == 0.23 and "6 test frames of A" in miou.on
+    assert not any("new drive" in x.on for x in rows)  # not measured in this layout: no row
     assert readout.headline_rows({}, CONFIG) == []
+
+
+SEEDS = {  # the layout of per-seed summaries (issue 13): {subset: {drive: {metric: summary}}}
+    "03_clustering": {"seeds": [0, 1, 2], "subsets": {
+        s: {d: {"accuracy": {"mean": m, "std": 0.01, "min": m - 0.01, "max": m + 0.01, "n": 3,
+                             "values": [m - 0.01, m, m + 0.01]}} for d, m in (("same_drive", 0.97), ("new_drive", 0.9))}
+        for s in "ABC"}},
+    "04_segmentation": {"frames_drive": "new_drive", "methods": {"ours": {"miou": 0.5}, "handcrafted": {"miou": 0.3}},
+                        "subsets": {"A": {"new_drive": {"miou": {"mean": 0.45, "std": 0.05, "n": 3}}}}},
+}
+
+
+def test_headline_reads_the_per_seed_layout_same_drive_new_drive_cross_scene():
+    rows = readout.headline_rows(SEEDS, CONFIG)
+    got = {(x.metric, x.on.split("(")[-1]): x.values["ours"] for x in rows}
+    assert got[("anchor accuracy R", "same drive)")].mean == 0.97 and got[("anchor accuracy R", "new drive)")].n == 3
+    cross = got[("anchor accuracy R", "cross-scene)")]  # B and C averaged per seed: the spread survives
+    assert cross.mean == pytest.approx(0.9) and cross.kind == "sd" and cross.hi - cross.lo == pytest.approx(0.02)
+    assert got[("pixel mIoU", "new drive)")].kind == "sd"
+    seg = next(x for x in rows if x.metric == "pixel mIoU" and "every method" in x.on)
+    assert "new drive" in seg.on and seg.values["handcrafted"].mean == 0.3
+    shows, not_shows = findings.findings(SEEDS, CONFIG)
+    assert any("same drive 0.970 vs a new drive 0.900 (+0.070; the intervals over 3 seeds separate)" in s for s in shows)
+    assert not any("one seed" in s for s in not_shows)
 
 
 def test_findings_flag_differences_inside_the_seed_spread():

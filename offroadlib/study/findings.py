@@ -85,10 +85,12 @@ def findings(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> tuple[lis
         if ours is not None and best is not None:
             shows.append(f"{r.metric[0].upper()}{r.metric[1:]}, {r.on}: " + compare("ours", ours, best[0], best[1]) + ".")
     by = {(r.metric, r.on.split("(")[-1]): r for r in rows}
-    same, new = by.get(("anchor accuracy R", "same drive)")), by.get(("anchor accuracy R", "new drive)"))
-    if same and new and same.values.get("ours") and new.values.get("ours"):
-        shows.append("From the same drive to new drives, ours: " +
-                     compare("same", same.values["ours"], "new", new.values["ours"]) + ".")
+    same = by.get(("anchor accuracy R", "same drive)"))
+    for key, label in (("new drive)", "a new drive"), ("cross-scene)", "the other subsets")):
+        other = by.get(("anchor accuracy R", key))
+        if same and other and same.values.get("ours") and other.values.get("ours"):
+            shows.append(f"Anchor R of ours from the same drive to {label}: " +
+                         compare("same drive", same.values["ours"], label, other.values["ours"]) + ".")
     flat, lidar = value(lookup(metrics, "06_mapping.map_accuracy_flat")), value(lookup(metrics, "06_mapping.map_accuracy_lidar"))
     if flat and lidar:
         shows.append("BEV map, cell accuracy: " + compare("LiDAR projection", lidar, "flat ground", flat) + ".")

@@ -3,7 +3,7 @@
 Tolerant by design: every number is looked up along a list of candidate paths (the layout of
 ``metrics.json`` changes as notebooks grow), a missing one is ``None`` and shown as "not measured",
 and a value may be a plain number (one seed) or a summary over seeds
-``{"mean", "std" | "min"/"max" | "ci_low"/"ci_high" | "values", "n"}``.
+``{"mean", "std" | "min"/"max" | "lo"/"hi" (a bootstrap interval) | "values", "n"}``.
 
 Examples:
     >>> m = {"03_clustering": {"anchor_accuracy_test": 0.9, "scores": {"A": {"ari": 0.7}}},
@@ -85,7 +85,8 @@ def value(v: Any) -> Optional[Val]:
         return None
     n = int(v.get("n", v.get("n_seeds", len(xs) or 1)))
     ci = v.get("ci", v.get("ci95"))
-    lo, hi = (ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (v.get("ci_low"), v.get("ci_high")))
+    lo, hi = (ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else
+              (v.get("ci_low", v.get("lo")), v.get("ci_high", v.get("hi"))))
     if _num(lo) is not None and _num(hi) is not None:
         return Val(mean, float(lo), float(hi), n, "ci")
     sd = _num(v.get("std", v.get("sd")))
@@ -93,7 +94,7 @@ def value(v: Any) -> Optional[Val]:
         sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (len(xs) - 1))
     if sd is not None and n > 1:
         return Val(mean, mean - sd, mean + sd, n, "sd")
-    if _num(v.get("min")) is not None and _num(v.get("max")) is not None:
+    if n > 1 and _num(v.get("min")) is not None and _num(v.get("max")) is not None:
         return Val(mean, float(v["min"]), float(v["max"]), n, "range")
     return Val(mean, None, None, n)
 
@@ -126,46 +127,66 @@ def context(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> dict[str, 
     return {"train": train, "others": ", ".join(subsets[1:]) or "none", "n_test": tests.get(train, "?"),
             "n_test_other": sum(int(v) for k, v in tests.items() if k != train) if tests else "?",
             "n_seg": lookup(metrics, "04_segmentation.n_frames") or params.get("n_seg_frames", "?"),
+            "seg_drive": str(lookup(metrics, "04_segmentation.frames_drive") or "held out").replace("_", " "),
             "seeds": seeds if isinstance(seeds, list) else [seeds]}
 
 
-def _mean_other(metric: str) -> Callable[[Mapping[str, Any], dict], Any]:
+def _other(nb: str, drive: str, metric: str, old: str = "") -> Callable[[Mapping[str, Any], dict], Any]:
+    """Mean over the other subsets of ``nb.subsets.<subset>.<drive>.<metric>``, per seed when the values
+    are there (so the spread survives); else the old layout's ``old`` key."""
     def get(m: Mapping[str, Any], ctx: dict) -> Any:
-        scores = lookup(m, "03_clustering.scores") or {}
-        xs = [_num(lookup(s, metric)) for k, s in scores.items() if k not in ("train", ctx["train"])]
-        xs = [x for x in xs if x is not None]
-        return sum(xs) / len(xs) if xs else None
+        subs = lookup(m, f"{nb}.subsets") or {}
+        got = [lookup(d, f"{drive}.{metric}") for k, d in subs.items() if k not in ("train", ctx["train"])]
+        got = [g for g in got if value(g) is not None]
+        if not got:
+            return lookup(m, old) if old else None
+        per_seed = [g.get("values") if isinstance(g, Mapping) else None for g in got]
+        if all(isinstance(p, list) and len(p) == len(per_seed[0]) for p in per_seed) and len(per_seed[0]) > 1:
+            return {"values": [sum(x) / len(x) for x in zip(*per_seed)]}
+        return sum(value(g).mean for g in got) / len(got)
     return get
 
 
 R_UNIT, ARI_UNIT = "Rand index of anchor pairs, 0-1", "adjusted Rand index, 0 = chance, 1 = perfect"
-# (metric, measured on, unit, {method: candidate paths or a function}); "{train}" etc. from context()
+MIOU_UNIT = "mean IoU after Hungarian matching of clusters to classes, 0-1"
+SAME = "held-out frames of the training drive {train} (same drive)"
+NEW = "test frames of a new drive through another {train} world (new drive)"
+OTHER = "held-out frames of the other subsets {others} (cross-scene)"
+
+
+def _per_method(*paths: str) -> dict[str, list[str]]:
+    return {m: [p.format(m=m, train="{train}") for p in paths] for m, _ in METHODS}
+
+
+# (metric, measured on, unit, {method: candidate paths or functions}); "{train}" etc. filled by context()
 HEADLINE: tuple[tuple[str, str, str, dict[str, Any]], ...] = (
-    ("anchor accuracy R", "{n_test} held-out frames of the training drive {train} (same drive)", R_UNIT,
-     {m: [f"03_clustering.same_drive.{m}.accuracy", f"03_clustering.same_drive.{m}.R"] for m, _ in METHODS}
-     | {"ours": ["03_clustering.same_drive.ours.accuracy", "03_clustering.same_drive.accuracy",
+    ("anchor accuracy R", SAME, R_UNIT, _per_method("03_clustering.subsets.{train}.same_drive.{m}.accuracy")
+     | {"ours": ["03_clustering.subsets.{train}.same_drive.accuracy", "03_clustering.same_drive.accuracy",
                  "03_clustering.anchor_accuracy_test"]}),
-    ("anchor accuracy R", "{n_test_other} held-out frames of the other drives {others} (new drive)", R_UNIT,
-     {m: [f"03_clustering.new_drive.{m}.accuracy", f"03_clustering.new_drive.{m}.R"] for m, _ in METHODS}
-     | {"ours": ["03_clustering.new_drive.ours.accuracy", "03_clustering.new_drive.accuracy",
-                 "03_clustering.anchor_accuracy_other"]}),
-    ("anchor ARI", "same drive {train}", ARI_UNIT,
-     {m: [f"03_clustering.same_drive.{m}.ari"] for m, _ in METHODS}
-     | {"ours": ["03_clustering.same_drive.ours.ari", "03_clustering.same_drive.ari", "03_clustering.scores.{train}.ari"]}),
-    ("anchor ARI", "new drives {others}", ARI_UNIT,
-     {m: [f"03_clustering.new_drive.{m}.ari"] for m, _ in METHODS}
-     | {"ours": ["03_clustering.new_drive.ours.ari", "03_clustering.new_drive.ari", _mean_other("ari")]}),
-    ("pixel mIoU", "{n_seg} held-out frames of {train}, clusters matched to classes (Hungarian)",
-     "mean intersection over union, 0-1",
-     {m: [f"04_segmentation.same_drive.{m}.miou", f"04_segmentation.methods.{m}.miou", f"04_segmentation.miou_{m}"]
-      for m, _ in METHODS} | {"ours": ["04_segmentation.same_drive.ours.miou", "04_segmentation.methods.ours.miou",
-                                       "04_segmentation.miou"]}),
-    ("pixel mIoU", "held-out frames of the new drives {others}", "mean intersection over union, 0-1",
-     {m: [f"04_segmentation.new_drive.{m}.miou"] for m, _ in METHODS}),
+    ("anchor accuracy R", NEW, R_UNIT, {"ours": ["03_clustering.subsets.{train}.new_drive.accuracy"]}),
+    ("anchor accuracy R", OTHER, R_UNIT,
+     {"ours": [_other("03_clustering", "new_drive", "accuracy", "03_clustering.anchor_accuracy_other")]}),
+    ("anchor ARI", SAME, ARI_UNIT, {"ours": ["03_clustering.subsets.{train}.same_drive.ari", "03_clustering.scores.{train}.ari"]}),
+    ("anchor ARI", NEW, ARI_UNIT, {"ours": ["03_clustering.subsets.{train}.new_drive.ari"]}),
+    ("anchor ARI", OTHER, ARI_UNIT, {"ours": [_other("03_clustering", "new_drive", "ari"), lambda m, ctx: _old_other(m, ctx)]}),
+    ("pixel mIoU", "{n_seg} test frames of {train}, {seg_drive}; every method with the same K, window and stride",
+     MIOU_UNIT, _per_method("04_segmentation.methods.{m}.miou", "04_segmentation.miou_{m}")
+     | {"ours": ["04_segmentation.methods.ours.miou", "04_segmentation.miou"]}),
+    ("pixel mIoU", SAME, MIOU_UNIT, {"ours": ["04_segmentation.subsets.{train}.same_drive.miou"]}),
+    ("pixel mIoU", NEW, MIOU_UNIT, {"ours": ["04_segmentation.subsets.{train}.new_drive.miou"]}),
     ("BEV map accuracy", "voted 0.5 m cells of the drive {train} vs the true class map, LiDAR projection",
      "fraction of cells", {"ours": ["06_mapping.map_accuracy_lidar"]}),
-    ("BEV map accuracy", "same, flat-ground projection", "fraction of cells", {"ours": ["06_mapping.map_accuracy_flat"]}),
+    ("BEV map accuracy", "the same cells, flat-ground projection", "fraction of cells",
+     {"ours": ["06_mapping.map_accuracy_flat"]}),
 )
+
+
+def _old_other(m: Mapping[str, Any], ctx: dict) -> Any:
+    """The old layout: ``03_clustering.scores.<subset>.ari`` averaged over the other subsets."""
+    scores = lookup(m, "03_clustering.scores") or {}
+    xs = [value(lookup(s, "ari")) for k, s in scores.items() if k not in ("train", ctx["train"])]
+    xs = [x.mean for x in xs if x is not None]
+    return sum(xs) / len(xs) if xs else None
 
 
 def headline_rows(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> list[Row]:
