@@ -23,6 +23,7 @@ from .rundir import RunDir, write_run_readme
 __all__ = ["compress_png", "png_uri", "render_notebook", "build_report", "rebuild_report", "MAX_WIDTH", "THUMB_WIDTH"]
 
 MAX_WIDTH, THUMB_WIDTH = 1100, 420
+_NOISE = re.compile(r"^(Jupyter environment detected|\[Open3D (INFO|WARNING)\])")  # banners of imported libraries
 
 
 def compress_png(data: bytes, max_width: int = MAX_WIDTH, colours: int = 256) -> bytes:
@@ -75,8 +76,12 @@ def render_notebook(path: Path, name: str) -> tuple[str, str]:
             continue
         outs = []
         for o in c.get("outputs", []):
-            if o.get("output_type") == "stream" and o.get("name") == "stderr":
-                continue  # warnings stay in the executed notebook; the reader's page leaves them out
+            if o.get("output_type") == "stream":
+                if o.get("name") == "stderr":
+                    continue  # warnings stay in the executed notebook; the reader's page leaves them out
+                o["text"] = "".join(l for l in o.get("text", "").splitlines(True) if not _NOISE.match(l))
+                if not o["text"].strip():
+                    continue
             data = o.get("data", {})
             if "image/png" in data:
                 data["image/png"] = png_uri(base64.b64decode(data["image/png"])).split(",", 1)[1]
@@ -117,7 +122,8 @@ def build_report(run: RunDir, names: Sequence[str], profile: Mapping[str, Any],
         if run.notebook(n).is_file():
             title, sec = render_notebook(run.notebook(n), n)
             sections.append(sec)
-            toc.append(f"<a href='#nb-{html.escape(n[:2])}'>{html.escape(title.split(':')[0])}</a>")
+            short = re.sub(r"\s*\(.*?\)", "", title.split(":")[0])
+            toc.append(f"<a href='#nb-{html.escape(n[:2])}'>{html.escape(short)}</a>")
     front = front_page(profile, config, metrics, prov, state, timings, names, _thumbs(run))
     nav = ("<nav class='toc'><b>Results</b><a href='#headline'>headline</a><a href='#real'>real frames</a>"
            "<a href='#findings'>what it shows</a><a href='#table2'>Table II</a><a href='#figures'>figures</a>"
