@@ -116,7 +116,7 @@ def test_headline_reads_the_per_seed_layout_same_drive_new_drive_cross_scene():
     cross = got[("anchor accuracy R", "cross-scene)")]  # B and C averaged per seed: the spread survives
     assert cross.mean == pytest.approx(0.9) and cross.kind == "sd" and cross.hi - cross.lo == pytest.approx(0.02)
     assert got[("pixel mIoU", "new drive)")].kind == "sd"
-    seg = next(x for x in rows if x.metric == "pixel mIoU" and "every method" in x.on)
+    seg = next(x for x in rows if x.metric == "pixel mIoU" and "for all" in x.on)
     assert "new drive" in seg.on and seg.values["handcrafted"].mean == 0.3
     shows, not_shows = findings.findings(SEEDS, CONFIG)
     assert any("same drive 0.970 vs a new drive 0.900 (+0.070; the intervals over 3 seeds separate)" in s for s in shows)

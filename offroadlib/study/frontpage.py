@@ -100,12 +100,14 @@ def headline_table(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> str
     if not rows:
         return "<p class='na'>No headline numbers in this run (notebooks 03-06 did not finish).</p>"
     head = "".join(f"<th>{esc(label)}</th>" for _, label in METHODS)
-    body = "".join(f"<tr><th class='m'>{esc(r.metric)}<span class='s'>{esc(r.on)}; {esc(r.unit)}</span></th>"
+    body = "".join(f"<tr><th class='m'>{esc(r.metric)}<span class='s'>{esc(r.on)}</span></th>"
                    + "".join(f"<td>{cell(r.values[m])}</td>" for m, _ in METHODS) + "</tr>" for r in rows)
     note = _spread_note([v for r in rows for v in r.values.values()])
+    units = "; ".join(f"{m.split()[-1] if m.startswith('anchor') else m}: {u}"
+                      for m, u in dict((r.metric, r.unit) for r in rows).items())
     return (f"<table class='results'><thead><tr><th></th>{head}</tr></thead><tbody>{body}</tbody></table>"
-            f"<p class='caption'>Ours: the trained encoder with K-means centres from the training anchors; the "
-            f"baselines go through the same clustering and scoring. {note}</p>")
+            f"<p class='caption'>{esc(units)}. Ours: the trained encoder with K-means centres from the training "
+            f"anchors; the baselines go through the same clustering and scoring. {note}</p>")
 
 
 def real_table(metrics: Mapping[str, Any]) -> str:

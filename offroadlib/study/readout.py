@@ -148,10 +148,11 @@ def _other(nb: str, drive: str, metric: str, old: str = "") -> Callable[[Mapping
 
 
 R_UNIT, ARI_UNIT = "Rand index of anchor pairs, 0-1", "adjusted Rand index, 0 = chance, 1 = perfect"
-MIOU_UNIT = "mean IoU after Hungarian matching of clusters to classes, 0-1"
+MIOU_UNIT = "mean IoU of pixels after Hungarian matching of clusters to classes, 0-1"
+MAP_UNIT = "fraction of voted 0.5 m BEV cells whose label matches the true class map"
 SAME = "held-out frames of the training drive {train} (same drive)"
-NEW = "test frames of a new drive through another {train} world (new drive)"
-OTHER = "held-out frames of the other subsets {others} (cross-scene)"
+NEW = "test drive through another {train} world (new drive)"
+OTHER = "held-out frames of subsets {others} (cross-scene)"
 
 
 def _per_method(*paths: str) -> dict[str, list[str]]:
@@ -169,14 +170,13 @@ HEADLINE: tuple[tuple[str, str, str, dict[str, Any]], ...] = (
     ("anchor ARI", SAME, ARI_UNIT, {"ours": ["03_clustering.subsets.{train}.same_drive.ari", "03_clustering.scores.{train}.ari"]}),
     ("anchor ARI", NEW, ARI_UNIT, {"ours": ["03_clustering.subsets.{train}.new_drive.ari"]}),
     ("anchor ARI", OTHER, ARI_UNIT, {"ours": [_other("03_clustering", "new_drive", "ari"), lambda m, ctx: _old_other(m, ctx)]}),
-    ("pixel mIoU", "{n_seg} test frames of {train}, {seg_drive}; every method with the same K, window and stride",
+    ("pixel mIoU", "{n_seg} test frames of {train} ({seg_drive}), same K, window, stride for all",
      MIOU_UNIT, _per_method("04_segmentation.methods.{m}.miou", "04_segmentation.miou_{m}")
      | {"ours": ["04_segmentation.methods.ours.miou", "04_segmentation.miou"]}),
     ("pixel mIoU", SAME, MIOU_UNIT, {"ours": ["04_segmentation.subsets.{train}.same_drive.miou"]}),
     ("pixel mIoU", NEW, MIOU_UNIT, {"ours": ["04_segmentation.subsets.{train}.new_drive.miou"]}),
-    ("BEV map accuracy", "voted 0.5 m cells of the drive {train} vs the true class map, LiDAR projection",
-     "fraction of cells", {"ours": ["06_mapping.map_accuracy_lidar"]}),
-    ("BEV map accuracy", "the same cells, flat-ground projection", "fraction of cells",
+    ("BEV map accuracy", "drive {train}, projected through LiDAR", MAP_UNIT, {"ours": ["06_mapping.map_accuracy_lidar"]}),
+    ("BEV map accuracy", "drive {train}, flat-ground projection", MAP_UNIT,
      {"ours": ["06_mapping.map_accuracy_flat"]}),
 )
 
