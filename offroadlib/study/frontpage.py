@@ -175,15 +175,16 @@ def table2(metrics: Mapping[str, Any]) -> str:
             f"not the digits. {_spread_note(allv)}</p>")
 
 
-def _figures(thumbs: Mapping[str, str]) -> str:
-    items = [f"<a class='thumb' href='#nb-{esc(stem[:2])}'><img loading='lazy' alt='{esc(what)}' src='{thumbs[stem]}'/>"
+def _figures(thumbs: Mapping[str, str], rendered: set[str]) -> str:
+    items = [f"<a class='thumb' href='#nb-{esc(stem[:2]) if stem[:2] in rendered else 'figures'}'><img loading='lazy' alt='{esc(what)}' src='{thumbs[stem]}'/>"
              f"<span>{esc(what)} <i>(notebook {esc(stem[:2])})</i></span></a>"
              for stem, what in KEY_FIGURES if stem in thumbs]
     return "<div class='thumbs'>" + "".join(items) + "</div>" if items else "<p class='na'>No figures.</p>"
 
 
-def _status(names: Sequence[str], state: Mapping[str, Any]) -> str:
-    rows = "".join(f"<tr><td><a href='#nb-{esc(n[:2])}'>{esc(n)}</a></td><td class='st-{esc(str(s.get('status', 'not run')))}'>"
+def _status(names: Sequence[str], state: Mapping[str, Any], rendered: set[str]) -> str:
+    link = lambda n: f"<a href='#nb-{esc(n[:2])}'>{esc(n)}</a>" if n[:2] in rendered else esc(n)  # noqa: E731
+    rows = "".join(f"<tr><td>{link(n)}</td><td class='st-{esc(str(s.get('status', 'not run')))}'>"
                    f"{esc(str(s.get('status', 'not run')))}</td><td>{float(s.get('seconds', 0) or 0):.0f} s</td>"
                    f"<td>{esc(str(s.get('error', '')))}</td></tr>" for n in names for s in [state.get(n, {})])
     return f"<table class='status'><tr><th>notebook</th><th>status</th><th>time</th><th>error</th></tr>{rows}</table>"
@@ -191,11 +192,13 @@ def _status(names: Sequence[str], state: Mapping[str, Any]) -> str:
 
 def front_page(profile: Mapping[str, Any], config: Mapping[str, Any], metrics: Mapping[str, Any],
                prov: Mapping[str, Any], state: Mapping[str, Any], timings: Mapping[str, Any],
-               names: Sequence[str], thumbs: Mapping[str, str]) -> str:
-    """HTML of the front page (``thumbs``: figure stem -> image URL, for the key figures present)."""
+               names: Sequence[str], thumbs: Mapping[str, str], rendered: Sequence[str] = ()) -> str:
+    """HTML of the front page (``thumbs``: figure stem -> image URL, for the key figures present;
+    ``rendered``: the notebooks whose section follows on the page, which links may point to)."""
     from .readout import context
 
     seeds = context(metrics, config)["seeds"]
+    done = {n[:2] for n in rendered}
     shows, not_shows = findings(metrics, config)
     li = lambda xs: "".join(f"<li>{x}</li>" for x in xs)  # noqa: E731 - findings are already escaped HTML
     return (f"<section id='results' class='front'>"
@@ -205,5 +208,5 @@ def front_page(profile: Mapping[str, Any], config: Mapping[str, Any], metrics: M
             f"<h2 id='findings'>What this run shows, and what it does not</h2><div class='grid'>"
             f"<div><h3>Shows</h3><ul>{li(shows)}</ul></div><div><h3>Does not show</h3><ul>{li(not_shows)}</ul></div></div>"
             f"<h2 id='table2'>Cross-scene validation (paper Table II)</h2>{table2(metrics)}"
-            f"<h2 id='figures'>Key figures</h2>{_figures(thumbs)}"
-            f"<h2 id='status'>Notebooks</h2>{_status(names, state)}</section>")
+            f"<h2 id='figures'>Key figures</h2>{_figures(thumbs, done)}"
+            f"<h2 id='status'>Notebooks</h2>{_status(names, state, done)}</section>")

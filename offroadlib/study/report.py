@@ -117,14 +117,15 @@ def build_report(run: RunDir, names: Sequence[str], profile: Mapping[str, Any],
     prov = read_json(run.provenance) if run.provenance.is_file() else {}
     config = read_yaml(run.config) if run.config.is_file() else {}
     state = run.read_state()
-    sections, toc = [], []
+    sections, toc, rendered = [], [], []
     for n in names:
         if run.notebook(n).is_file():
+            rendered.append(n)
             title, sec = render_notebook(run.notebook(n), n)
             sections.append(sec)
             short = re.sub(r"\s*\(.*?\)", "", title.split(":")[0])
             toc.append(f"<a href='#nb-{html.escape(n[:2])}'>{html.escape(short)}</a>")
-    front = front_page(profile, config, metrics, prov, state, timings, names, _thumbs(run))
+    front = front_page(profile, config, metrics, prov, state, timings, names, _thumbs(run), rendered)
     nav = ("<nav class='toc'><b>Results</b><a href='#headline'>headline</a><a href='#real'>real frames</a>"
            "<a href='#findings'>what it shows</a><a href='#table2'>Table II</a><a href='#figures'>figures</a>"
            "<a href='#status'>notebooks</a><br/><b>Notebooks</b>" + "".join(toc) + "</nav>")
