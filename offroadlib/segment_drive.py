@@ -42,7 +42,7 @@ NOT_SEGMENTED = 255
 
 
 def select_frames(m, spec: Optional[str] = None) -> list:
-    """Frames of manifest ``m`` chosen by ``spec``: None / ``all``; ``train`` / ``test`` (a split);
+    """Frames of manifest ``m`` chosen by ``spec``: None / ``all``; ``train`` / ``val`` / ``test`` (a split);
     a Python slice of the frame order (``0:100``, ``::10``, ``-50:``); or comma-separated frame ids.
 
     Examples:
@@ -56,7 +56,7 @@ def select_frames(m, spec: Optional[str] = None) -> list:
     if spec is None or spec.strip() in ("", "all"):
         return frames
     s = spec.strip()
-    if s in ("train", "test"):
+    if s in ("train", "val", "test"):
         sel = [f for f in frames if f.split == s]
         if not sel:
             raise fail(f"no frame has split '{s}'", m._path, None, "--frames")

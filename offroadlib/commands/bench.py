@@ -189,7 +189,9 @@ def bench_train(m, steps: int = 10, variant: str = "BG256", **overrides) -> dict
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    sub = p.add_subparsers(dest="what", metavar="{dense,train,bev}", required=True)
+    from .bench_drive import add_drive_arguments
+
+    sub = p.add_subparsers(dest="what", metavar="{dense,train,bev,segment,map}", required=True)
     d = sub.add_parser("dense", help="exact vs fast dense segmentation: time ratio, agreement, accuracy")
     d.add_argument("--manifest", help="manifest to bench on (default: synthetic frames in --work)")
     d.add_argument("--teacher", help="trained encoder run folder (default: train one in --work)")
@@ -214,7 +216,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument("--points", type=int, default=5_000_000)
     b.add_argument("--size", type=int, default=200)
     b.add_argument("--repeats", type=int, default=3)
-    for s in (d, t, b):
+    for s in (d, t, b, *add_drive_arguments(sub)):
         s.add_argument("--json", action="store_true", help="print machine-readable JSON only")
         s.add_argument("--out", help="also write the JSON result to this file")
         s.add_argument("--work", default="runs/bench", help="cache folder for generated data and models")
@@ -258,6 +260,17 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(int(args.threads))
     work = Path(args.work)
     quick = bool(getattr(args, "quick", False))
+    if args.what in ("segment", "map"):
+        from .bench_drive import print_drive, run_drive
+
+        r = run_drive(args)
+        r["hardware"], r["bench"] = hardware(), args.what
+        if args.out:
+            from ..io import write_json
+
+            write_json(args.out, r)
+        print_drive(r, args.json)
+        return 0
     if args.what == "bev":
         from ..bev_bench import bench_bev
 
