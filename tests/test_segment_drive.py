@@ -26,7 +26,7 @@ def test_fast_path_distils_once_writes_every_frame_and_resumes(tiny_drive, tmp_p
         sc = read_scores(out / "scores" / f"{f.id}.npz")
         assert sc["confidence"].shape == (96, 160) and (sc["confidence"][48:] != 0).all()
         assert (sc["margin"][48:] >= 0).all() and (sc["confidence"][:48] == 0).all()
-        assert (out / "overlay" / f"{f.id}.png").is_file()
+        assert (out / "overlay" / f"{f.id}.jpg").is_file()
     import imageio.v3 as iio
 
     assert iio.imread(out / "preview.gif", index=None).shape[0] == len(m.frames)
@@ -47,7 +47,8 @@ def test_exact_path_and_frame_selection(tiny_drive, tmp_path):
     man, run = tiny_drive
     out = tmp_path / "seg"
     assert main(["segment", "--model", str(run), "--manifest", str(man), "--out", str(out), "--no-progress",
-                 "--exact", "--frames", "::2", "--no-preview", "--stride", "2"]) == 0
+                 "--exact", "--frames", "::2", "--no-preview", "--stride", "2", "--overlay", "png"]) == 0
+    assert (out / "overlay" / f"{load_manifest(man).frames[0].id}.png").is_file()
     m = load_manifest(man)
     assert sorted(p.stem for p in (out / "labels").glob("*.png")) == [f.id for f in m.frames[::2]]
     assert not (out / "preview.gif").exists()

@@ -1,7 +1,7 @@
 """``python -m offroadlib segment --model RUN --manifest M --out DIR [--frames SPEC] [--exact]``.
 
 Applies a trained run folder (``RUN/model`` + ``RUN/clusters/centres.npz``) to every selected frame
-of a manifest and writes, per frame, a palette label PNG, confidence / margin arrays and an overlay
+of a manifest and writes, per frame, a palette label PNG, confidence / margin arrays and an overlay (JPEG, or PNG)
 (:mod:`offroadlib.segment_drive`), plus an animated preview. Only images are needed (no
 calibration, poses, LiDAR or masks). The fast path (default) runs the distilled dense student,
 distilling it on the manifest's frames the first time the model meets this clip size and saving it
@@ -28,6 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--distill-steps", type=int, default=300, help="steps when the student must be distilled")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    p.add_argument("--overlay", choices=("jpg", "png"), default="jpg", help="overlay file format (default jpg: 20x faster)")
     p.add_argument("--no-preview", action="store_true", help="skip the animated preview")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     fn, settings = build_segmenter(run_, m, frames, args.exact, args.stride, args.roi, args.distill_steps, args.seed,
                                    progress=not args.no_progress)
     r = segment_drive(m, frames, args.out, fn, settings, cluster_palette(run_.k), progress=not args.no_progress,
-                      preview=not args.no_preview)
+                      preview=not args.no_preview, overlay=args.overlay)
     rate = f"{r.fps:.1f} frames/s" if r.done else "nothing to do"
     print(f"segmented {r.done} frame(s) of {len(frames)} ({r.skipped} already done) with the "
           f"{settings['path']} path, stride {settings['stride']} px, clip {settings['window']} px, K = {settings['k']}: "
