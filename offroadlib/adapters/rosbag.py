@@ -85,6 +85,23 @@ def _messages(reader, conns, bag: Path, topic: str) -> Iterator[tuple[int, int, 
         i += 1
 
 
+def _nearest(t: np.ndarray, at: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index into ``t (C,)`` of the sample nearest each time ``at (F,)`` (any order) and whether it lies within ``tol``.
+
+    >>> _nearest(np.array([0, 10, 30]), np.array([4, 6, 29, 100]), 5)
+    (array([0, 1, 2, 2]), array([ True,  True,  True, False]))
+    """
+    if not len(t):
+        return np.zeros(len(at), np.int64), np.zeros(len(at), bool)
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    j = np.clip(np.searchsorted(ts, at), 1, max(1, len(ts) - 1)) if len(ts) > 1 else np.zeros(len(at), np.int64)
+    if len(ts) > 1:
+        j = np.where(np.abs(ts[j - 1] - at) <= np.abs(ts[j] - at), j - 1, j)
+    idx = order[j]
+    return idx, np.abs(t[idx] - at) <= tol
+
+
 def _time(msg: Any, bag_ns: int) -> int:
     return rm.stamp_ns(msg) or bag_ns
 
@@ -190,8 +207,7 @@ def import_rosbag(bag: str | Path, out: str | Path, image_topic: str, cloud_topi
             times = np.array([round(f.timestamp * 1e9) for f in frames], np.int64)
             if cloud_c:
                 ct = np.asarray(cloud_t, np.int64)
-                nearest = np.abs(ct[None, :] - times[:, None]).argmin(1) if len(ct) else np.zeros(0, int)
-                ok = (np.abs(ct[nearest] - times) <= max_lidar_dt * 1e9) if len(ct) else np.zeros(len(times), bool)
+                nearest, ok = _nearest(ct, times, max_lidar_dt * 1e9)
                 want = {int(j): [k for k in np.flatnonzero(ok & (nearest == j))] for j in np.unique(nearest[ok])}
                 (stage / "lidar").mkdir(parents=True, exist_ok=True)
                 for i, t, msg in _messages(reader, cloud_c, bag, cloud_topic):
