@@ -5,7 +5,10 @@ The run-folder contract: ``RUN/model/`` (loadable by :func:`offroadlib.checkpoin
 ``train`` wrote it. Pixel sizes of a model (clip ``fg_size``, background) are pixels of the frames
 it was trained on; applied to frames of another width they scale with the width (the paper's
 64 px clip at 1920 px). The training width is read from the centres' or the model's metadata
-(``image_width``); a run without it is taken to match the frames it segments (said once).
+(``image_width``), else derived from the clip the run was configured with at 1920 px width
+(``RUN/recipe.json``'s ``clip_1920``, written by ``train --profile``, or ``RUN/config.yaml``'s
+``fg_size_1920`` / ``clip_1920``, written by the study): width = ``fg_size * 1920 / clip_1920``. A run
+with none of these is taken to match the frames it segments (said once).
 
 The fast path needs a dense student distilled for the clip size it will see. The first
 :func:`student_for` call for a clip size distils one on the frames it is given (no labels used;
@@ -79,6 +82,26 @@ def _width_from(meta: Any) -> Optional[int]:
     return None
 
 
+def _width_from_clip(run: Path, fg_size: float) -> Optional[int]:
+    """Training width from the run's clip at 1920 px (recipe.json or config.yaml), None when unknown."""
+    from .io import read_json, read_yaml
+
+    clip = None
+    try:
+        if (run / "recipe.json").is_file():
+            rec = read_json(run / "recipe.json")
+            clip = (rec.get("recipe") or {}).get("clip_1920") if isinstance(rec, dict) else None
+        if clip is None and (run / "config.yaml").is_file():
+            cfg = read_yaml(run / "config.yaml")
+            par = cfg.get("parameters", {}) if isinstance(cfg, dict) else {}
+            clip = par.get("clip_1920", par.get("fg_size_1920")) if isinstance(par, dict) else None
+    except Exception:  # noqa: BLE001  (a side record we cannot read: the width stays unknown)
+        return None
+    if not isinstance(clip, (int, float)) or not clip > 0:
+        return None
+    return int(round(float(fg_size) * 1920.0 / float(clip)))
+
+
 def load_run(run: str | Path, device: str = "cpu") -> RunModel:
     """Load ``RUN/model`` and ``RUN/clusters/centres.npz``.
 
@@ -106,7 +129,7 @@ def load_run(run: str | Path, device: str = "cpu") -> RunModel:
     if centres.shape[1] != model.dim:
         raise fail(f"centres have dimension {centres.shape[1]}, the model embeds in {model.dim}", cpath, None, "centres")
     mmeta = read_json(mdir / "model.json") if (mdir / "model.json").is_file() else {}
-    width = _width_from(cmeta) or _width_from(mmeta)
+    width = _width_from(cmeta) or _width_from(mmeta) or _width_from_clip(run, cfg.fg_size)
     return RunModel(run, model, cfg, centres, {"centres": cmeta, "model": {k: v for k, v in (mmeta or {}).items()
                                                                           if k in ("image_width", "image_size")}},
                     width)
