@@ -136,8 +136,8 @@ def test_findings_flag_differences_inside_the_seed_spread():
     assert any("the intervals over 3 seeds separate" in s for s in shows)
     shows, not_shows = findings.findings(ONE_SEED, CONFIG)
     assert any("this run used one seed" in s for s in not_shows)
-    assert any("RELLIS-3D in general: it is scored on 1 frame" in s for s in not_shows)
-    assert any(s.startswith("Real frames, held-out RUGD sequences, pixel mIoU: RUGD-trained 0.180 vs") for s in shows)
+    assert any("on RELLIS-3D in general: scored on 1 frame." in s for s in not_shows)
+    assert any(s.startswith("Real frames, RUGD, held-out sequences, pixel mIoU: trained on RUGD 0.180 vs") for s in shows)
 
 
 def test_front_page_tables_carry_units_spread_and_the_papers_values():

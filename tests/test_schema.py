@@ -31,9 +31,9 @@ def test_check_reports_types_missing_notebooks_and_undocumented_keys():
     bad = json.loads(json.dumps(good))
     bad["02_training"]["steps"] = 5.5
     bad["07_cross_scene"]["mean_other_BG999"] = 0.1
-    bad["08_real_data"]["rugd_trained.mars.miou"] = 0.2
+    bad["08_real_data"]["rugd_trained.mars.score"] = 0.2
     got = schema.check(bad, ["02_training", "04_segmentation"])
     assert "04_segmentation: missing" in got
     assert "02_training.steps: 5.5 is not of type 'integer'" in got
     assert any(g.startswith("07_cross_scene.mean_other_BG999: not in the schema") for g in got)
-    assert any(g.startswith("08_real_data.rugd_trained.mars.miou: not in the schema") for g in got)
+    assert any(g.startswith("08_real_data.rugd_trained.mars.score: not in the schema") for g in got)

@@ -62,16 +62,23 @@ def _real(metrics: Mapping[str, Any]) -> tuple[list[str], list[str]]:
     m = metrics.get("08_real_data") or {}
     if not m.get("available"):
         return [], ["Anything about real frames: none were available to this run."]
+    from .frontpage import REAL_MODELS, REAL_SETS, real_scores
+
     shows, not_shows = [], []
-    for s, label in (("rugd_test", "held-out RUGD sequences"), ("rellis", "the RELLIS-3D frames")):
-        ours = value(lookup(m, f"rugd_trained.{s}.miou"))
-        base = {k: value(lookup(m, f"{k}.{s}.miou")) for k in ("random_init", "handcrafted")}
+    scores, labels = real_scores(m), dict(REAL_MODELS)
+    trained = [mo for mo in scores if mo.endswith("_trained") and not mo.startswith("synthetic")]
+    for s in dict.fromkeys(s for d in scores.values() for s in d):
+        label = REAL_SETS.get(s, s.replace("_", " "))
+        base = {k: value(scores.get(k, {}).get(s, {}).get("miou")) for k in ("random_init", "handcrafted")}
         best = _best_baseline(base)
-        if ours is not None and best is not None:
-            shows.append(f"Real frames, {label}, pixel mIoU: " + compare("RUGD-trained", ours, best[0], best[1]) + ".")
-    n = lookup(m, "rugd_trained.rellis.n_frames")
-    if isinstance(n, (int, float)) and n <= 3:
-        not_shows.append(f"Transfer to RELLIS-3D in general: it is scored on {int(n)} frame{'s' if n != 1 else ''}.")
+        for mo in trained:
+            ours = value(scores[mo].get(s, {}).get("miou"))
+            if ours is not None and best is not None:
+                shows.append(f"Real frames, {label}, pixel mIoU: " + compare(labels.get(mo, mo), ours, best[0], best[1]) + ".")
+        n = next((value(d[s].get("n_frames")) for d in scores.values() if s in d and d[s].get("n_frames") is not None), None)
+        if n is not None and n.mean <= 3:
+            not_shows.append(f"How well the models do on {label} in general: scored on {n.mean:.0f} "
+                             f"frame{'s' if n.mean != 1 else ''}.")
     return shows, not_shows
 
 

@@ -14,10 +14,13 @@ from typing import Any, Mapping, Optional, Sequence
 from .findings import findings
 from .readout import METHODS, Val, headline_rows, lookup, value
 
-__all__ = ["cell", "setting", "headline_table", "real_table", "table2", "front_page", "REAL_MODELS", "KEY_FIGURES"]
+__all__ = ["cell", "setting", "headline_table", "real_table", "real_scores", "table2", "front_page", "REAL_MODELS",
+           "REAL_SETS", "KEY_FIGURES"]
 
-REAL_MODELS = (("rugd_trained", "trained on RUGD"), ("synthetic_trained", "trained on synthetic A"),
-               ("random_init", "random-init encoder"), ("handcrafted", "hand-made Lab + LBP"))
+REAL_MODELS = (("rugd_trained", "trained on RUGD"), ("ycor_trained", "trained on YCOR"),
+               ("synthetic_trained", "trained on synthetic A"), ("random_init", "random-init encoder"),
+               ("handcrafted", "hand-made Lab + LBP"))
+REAL_SETS = {"rugd_test": "RUGD, held-out sequences", "rellis": "RELLIS-3D", "ycor_test": "YCOR, held-out groups"}
 # (figure file stem, notebook it comes from, what it shows)
 KEY_FIGURES = (("04_segmentations", "held-out frames segmented by each method, beside the truth"),
                ("07_table_accuracy", "Table II on our data: anchor R per train/test subset"),
@@ -111,30 +114,54 @@ def headline_table(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> str
 
 
 def real_table(metrics: Mapping[str, Any]) -> str:
-    """Real frames: each model on held-out RUGD sequences and on RELLIS-3D (R, ARI, mIoU)."""
+    """Real frames: each model on each real evaluation set (R, ARI, mIoU), as notebook 08 recorded them."""
     m = metrics.get("08_real_data")
     if not m:
         return "<p class='na'>Notebook 08 (real frames) did not run.</p>"
     if not m.get("available", 1):
         return "<p class='na'>No real frames in this run: the sample folder (<code>real_data_dir</code>) was absent.</p>"
-    sets = [(s, label) for s, label in (("rugd_test", "RUGD, held-out sequences"), ("rellis", "RELLIS-3D"))
-            if any(value(lookup(m, f"{mo}.{s}.accuracy")) for mo, _ in REAL_MODELS)]
+    scores = real_scores(m)
+    sets = list(dict.fromkeys(s for d in scores.values() for s in d))
     keys = (("accuracy", "R"), ("ari", "ARI"), ("miou", "mIoU"))
-    head1 = "".join(f"<th colspan='{len(keys)}'>{esc(label)}</th>" for _, label in sets)
+    head1 = "".join(f"<th colspan='{len(keys)}'>{esc(REAL_SETS.get(s, s.replace('_', ' ')))}</th>" for s in sets)
     head2 = "".join(f"<th>{k}</th>" for _ in sets for _, k in keys)
     body, allv = [], []
-    for mo, label in REAL_MODELS:
-        vals = [value(lookup(m, f"{mo}.{s}.{k}")) for s, _ in sets for k, _ in keys]
+    labels = dict(REAL_MODELS)
+    for mo in sorted(scores, key=lambda x: list(labels).index(x) if x in labels else len(labels)):
+        vals = [value(scores[mo].get(s, {}).get(k)) for s in sets for k, _ in keys]
         allv += vals
         if any(vals):
-            body.append(f"<tr><th class='m'>{esc(label)}</th>" + "".join(f"<td>{cell(v, 2)}</td>" for v in vals) + "</tr>")
-    n = {s: lookup(m, f"rugd_trained.{s}.n_frames") for s, _ in sets}
-    note = "; ".join(f"{label}: {int(n[s])} frame{'s' if n[s] != 1 else ''}" for s, label in sets
-                     if isinstance(n[s], (int, float)))
+            body.append(f"<tr><th class='m'>{esc(labels.get(mo, mo.replace('_', ' ')))}</th>"
+                        + "".join(f"<td>{cell(v, 2)}</td>" for v in vals) + "</tr>")
+    if not body:
+        return "<p class='na'>Notebook 08 recorded no real-frame scores.</p>"
+    n = {s: next((value(d[s].get("n_frames")) for d in scores.values() if s in d and d[s].get("n_frames") is not None),
+                 None) for s in sets}
+    note = "; ".join(f"{REAL_SETS.get(s, s)}: {n[s].mean:.0f} frame{'s' if n[s].mean != 1 else ''}" for s in sets if n[s])
     return (f"<table class='results'><thead><tr><th rowspan='2'></th>{head1}</tr><tr>{head2}</tr></thead>"
             f"<tbody>{''.join(body)}</tbody></table><p class='caption'>Anchor R (Rand index of simulated anchor "
             f"pairs) and ARI on held-out anchors; pixel mIoU after Hungarian matching of clusters to class "
-            f"groups. {esc(note)}. {_spread_note(allv)}</p>")
+            f"groups; all 0-1. {esc(note)}. {_spread_note(allv)}</p>")
+
+
+def real_scores(m: Mapping[str, Any]) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{model: {set: {metric: value}}}`` from notebook 08's ``"<model>.<set>.<metric>"`` keys or nested dicts.
+
+    Examples:
+        >>> real_scores({"available": 1, "a.rugd_test.miou": 0.2, "scores": {"b": {"rellis": {"miou": 0.1}}}})
+        {'a': {'rugd_test': {'miou': 0.2}}, 'b': {'rellis': {'miou': 0.1}}}
+    """
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for k, v in m.items():
+        parts = k.split(".")
+        if len(parts) == 3:
+            out.setdefault(parts[0], {}).setdefault(parts[1], {})[parts[2]] = v
+        elif isinstance(v, Mapping) and k in ("scores", "models"):
+            for mo, d in v.items():
+                for s, r in (d.items() if isinstance(d, Mapping) else []):
+                    if isinstance(r, Mapping):
+                        out.setdefault(mo, {}).setdefault(s, {}).update(r)
+    return out
 
 
 def table2(metrics: Mapping[str, Any]) -> str:

@@ -109,8 +109,8 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("available", I, "0/1", "1 when real frames were found and scored"),
         ("rugd", I, "0/1", "1 when the RUGD sample folder exists"),
         ("rellis", I, "0/1", "1 when the RELLIS-3D sample folder exists"),
-        (r"^[a-z_]+\.(rugd_test|rellis)\.(accuracy|ari|nmi|miou|pixel_accuracy|n_frames)$", N, "fraction 0-1 / frames",
-         "<model>.<set>.<score>: model rugd_trained | synthetic_trained | random_init | handcrafted, set "
+        (r"^[a-z_]+\.[a-z0-9_]+\.(accuracy|ari|nmi|miou|pixel_accuracy|n_frames)$", N, "fraction 0-1 / frames",
+         "<model>.<set>.<score>: model e.g. rugd_trained | synthetic_trained | random_init | handcrafted, set e.g. "
          "rugd_test (held-out sequences) | rellis; R, ARI, NMI, mIoU, pixel accuracy, frames"),
     ],
 }
