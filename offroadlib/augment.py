@@ -26,41 +26,16 @@ Two implementations of the same draw (``impl``):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from kornia import enhance
 from kornia.color import rgb_to_grayscale
 
+from .config import AUGMENT_IMPLS as IMPLS, AugmentConfig
 from .errors import OffroadError
 
 __all__ = ["AugmentConfig", "draw_params", "apply_params", "augment", "IMPLS", "GREY_WEIGHTS"]
 
-IMPLS = ("fused", "kornia")
 GREY_WEIGHTS = (0.299, 0.587, 0.114)  # kornia.color.rgb_to_grayscale's
-
-
-@dataclass
-class AugmentConfig:
-    """Augmentation settings (probabilities in [0, 1], jitter strengths >= 0; hue <= 0.5)."""
-
-    hflip: float = 0.5
-    vflip: float = 0.5
-    grey: float = 0.2
-    brightness: float = 0.4
-    contrast: float = 0.4
-    saturation: float = 0.4
-    hue: float = 0.0
-
-    def __post_init__(self) -> None:
-        for k in ("hflip", "vflip", "grey"):
-            if not 0.0 <= getattr(self, k) <= 1.0:
-                raise OffroadError(f"augment {k} is a probability in [0, 1], got {getattr(self, k)}")
-        for k in ("brightness", "contrast", "saturation"):
-            if getattr(self, k) < 0:
-                raise OffroadError(f"augment {k} must be >= 0, got {getattr(self, k)}")
-        if not 0.0 <= self.hue <= 0.5:
-            raise OffroadError(f"augment hue must lie in [0, 0.5], got {self.hue}")
 
 
 def draw_params(batch: int, cfg: AugmentConfig, generator: torch.Generator) -> dict[str, torch.Tensor]:

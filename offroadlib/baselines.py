@@ -36,8 +36,8 @@ def random_encoder(cfg=None, seed: int = 0):
     """An untrained :class:`~offroadlib.encoder.PatchEncoder` with seeded weights, in eval mode.
 
     Args:
-        cfg: a :class:`~offroadlib.train.TrainConfig` (architecture: channels, dim, width, input
-            size); default ``TrainConfig()``.
+        cfg: an :class:`~offroadlib.config.EncoderConfig` (or a ``TrainConfig``: architecture,
+            channels, dim, width, input size); default ``EncoderConfig()``.
         seed: weight seed (the global torch RNG is left untouched).
 
     Examples:
@@ -45,9 +45,10 @@ def random_encoder(cfg=None, seed: int = 0):
         >>> bool(torch.equal(a.head.weight, b.head.weight)), a.training
         (True, False)
     """
-    from .train import TrainConfig, build_model
+    from .config import EncoderConfig
+    from .encoder import build_model
 
-    cfg = TrainConfig() if cfg is None else cfg
+    cfg = EncoderConfig() if cfg is None else cfg
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
         model = build_model(cfg)
@@ -57,10 +58,10 @@ def random_encoder(cfg=None, seed: int = 0):
 def random_init_embed_fn(cfg=None, seed: int = 0, batch: int = 4096):
     """Baseline (a) as an :data:`~offroadlib.segment.EmbedFn`: :func:`random_encoder` wrapped by
     :func:`offroadlib.evaluate.encoder_embed_fn` (same window composition as the trained model)."""
+    from .config import EncoderConfig
     from .evaluate import encoder_embed_fn
-    from .train import TrainConfig
 
-    cfg = TrainConfig() if cfg is None else cfg
+    cfg = EncoderConfig() if cfg is None else cfg
     return encoder_embed_fn(random_encoder(cfg, seed), cfg, batch)
 
 

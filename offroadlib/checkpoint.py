@@ -6,7 +6,11 @@
   ``torch.load(weights_only=True)``, which refuses any pickled object that is not such plain data
   (a crafted payload raises :class:`~offroadlib.errors.OffroadError` before anything runs).
 - ``model.safetensors`` + ``model.json``: the final weights (safetensors holds tensors only) and the
-  training config, everything :func:`load_model` needs.
+  config (a :class:`~offroadlib.config.TrainConfig`, or an :class:`~offroadlib.config.EncoderConfig`),
+  everything :func:`load_model` needs.
+
+Files of the first formats (``offroadlib-checkpoint-1``, ``offroadlib-model-1``: flat augmentation
+fields and ``epochs``) still load: their config is read through :func:`offroadlib.config.migrate_config`.
 """
 from __future__ import annotations
 
@@ -20,13 +24,19 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
+from .config import config_from_dict, migrate_config
+from .encoder import build_model
 from .errors import OffroadError, fail
 from .io import atomic_path, read_json, write_json
 
 __all__ = ["save_checkpoint", "load_checkpoint", "save_model", "load_model", "rng_state", "set_rng_state",
-           "git_commit", "CHECKPOINT_FORMAT"]
+           "git_commit", "CHECKPOINT_FORMAT", "MODEL_FORMAT"]
 
-CHECKPOINT_FORMAT = "offroadlib-checkpoint-1"
+CHECKPOINT_FORMAT = "offroadlib-checkpoint-2"
+MODEL_FORMAT = "offroadlib-model-2"
+# earlier formats, read by migrating their config (offroadlib.config.migrate_config)
+OLD_CHECKPOINT_FORMATS = ("offroadlib-checkpoint-1",)
+OLD_MODEL_FORMATS = ("offroadlib-model-1",)
 
 
 def git_commit() -> Optional[str]:
@@ -82,20 +92,23 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     except (pickle.UnpicklingError, RuntimeError, EOFError, AttributeError, ValueError, TypeError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise fail(f"refused to load: not a plain-data checkpoint (weights_only load failed: {first})", path) from None
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
+    if not isinstance(ck, dict) or ck.get("format") not in (CHECKPOINT_FORMAT, *OLD_CHECKPOINT_FORMATS):
         raise fail(f"not an offroadlib checkpoint (expected format '{CHECKPOINT_FORMAT}')", path)
+    if ck["format"] in OLD_CHECKPOINT_FORMATS and isinstance(ck.get("config"), dict):
+        ck["config"] = migrate_config(ck["config"])
     return ck
 
 
 def save_model(out_dir: str | Path, model: torch.nn.Module, config: dict[str, Any],
                extra: Optional[dict[str, Any]] = None) -> tuple[Path, Path]:
-    """Write ``model.safetensors`` (weights) and ``model.json`` (config + ``extra``) atomically."""
+    """Write ``model.safetensors`` (weights) and ``model.json`` (``config``, a config's ``to_dict()``, +
+    ``extra``) atomically."""
     out_dir = Path(out_dir)
     st, js = out_dir / "model.safetensors", out_dir / "model.json"
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     with atomic_path(st) as tmp:
-        save_file(tensors, str(tmp), metadata={"format": "offroadlib-model-1"})
-    write_json(js, {"format": "offroadlib-model-1", "config": config, **(extra or {})})
+        save_file(tensors, str(tmp), metadata={"format": MODEL_FORMAT})
+    write_json(js, {"format": MODEL_FORMAT, "config": config, **(extra or {})})
     return st, js
 
 
@@ -103,12 +116,11 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"):
     """Load a trained encoder safely: a run folder, its ``model.safetensors`` or its ``checkpoint.pt``.
 
     Returns:
-        ``(PatchEncoder in eval mode, TrainConfig)``.
+        ``(PatchEncoder in eval mode, config)``: the config it was saved with, a
+        :class:`~offroadlib.config.TrainConfig` (or an :class:`~offroadlib.config.EncoderConfig`).
     Raises:
         OffroadError: no model there, or an unsafe / malformed file.
     """
-    from .train import TrainConfig, build_model
-
     path = Path(path)
     if path.is_dir():
         path = path / "model.safetensors" if (path / "model.safetensors").is_file() else path / "checkpoint.pt"
@@ -122,6 +134,8 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"):
         except Exception as exc:  # safetensors raises its own error types on corrupt files
             raise fail(f"cannot read safetensors ({type(exc).__name__}: {exc})", path) from None
         cfg_dict, cfg_file = meta["config"], meta_path
+        if meta.get("format") in OLD_MODEL_FORMATS:
+            cfg_dict = migrate_config(cfg_dict)
     else:
         ck = load_checkpoint(path)
         missing = [k for k in ("model", "config") if not isinstance(ck.get(k), dict)]
@@ -131,7 +145,7 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"):
     if not isinstance(cfg_dict, dict):
         raise fail(f"'config' must be a mapping, got {type(cfg_dict).__name__}", cfg_file, None, "config")
     try:
-        cfg = TrainConfig.from_dict(cfg_dict)
+        cfg = config_from_dict(cfg_dict)
     except OffroadError as exc:
         raise fail(str(exc), cfg_file, None, "config") from None
     model = build_model(cfg)

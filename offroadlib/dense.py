@@ -205,7 +205,7 @@ def _assign_columns(z: torch.Tensor, centres: torch.Tensor):
 
 
 def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
-                 stride: int = 3, window: Optional[int] = None, border: str = "clamp",
+                 stride: int = 3, fg_size: Optional[int] = None, border: str = "clamp",
                  bf16: bool = False, jit: bool = True) -> Segmentation:
     """Segment one image with one student pass over the ROI (same windows and blocks as ``segment_exact``).
 
@@ -214,7 +214,7 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
         image: ``(H, W, 3)`` uint8.
         centres: ``(K, D)`` cluster centres (the teacher's, for a distilled student).
         roi, stride, border: see :func:`offroadlib.segment.window_centers`.
-        window: window side for border clamping (default the student's ``fg_size``).
+        fg_size: window side for border clamping (default the student's ``fg_size``).
         bf16: bf16 autocast of the student pass.
         jit: use the frozen TorchScript copy (:func:`frozen`).
     Returns:
@@ -226,11 +226,11 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
     centres = np.asarray(centres, np.float32)
     check_shape(centres, ("K", student.dim), "centres")
     h, w = image.shape[:2]
-    window = int(round(student.cfg.fg_size)) if window is None else int(window)
-    _, grid = window_centers(h, w, roi, stride, window, border)
+    fg_size = int(round(student.cfg.fg_size)) if fg_size is None else int(fg_size)
+    _, grid = window_centers(h, w, roi, stride, fg_size, border)
     m = grid.n_windows
     if m == 0:
-        warnings.warn(f"no window of {window} px fits the ROI {grid.roi} of a {w}x{h} image: nothing segmented",
+        warnings.warn(f"no window of {fg_size} px fits the ROI {grid.roi} of a {w}x{h} image: nothing segmented",
                       RuntimeWarning, stacklevel=2)
         lab, sim, mar = np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)
     else:

@@ -24,7 +24,7 @@ def embed_boxes(model: torch.nn.Module, image: np.ndarray | torch.Tensor, center
         model: a :class:`~offroadlib.encoder.PatchEncoder` (put in eval mode here; runs on its device).
         image: ``(H, W, 3)`` uint8 or a ``(3, H, W)`` tensor (uint8, or float in [0, 1]).
         centers: ``(N, 2)`` ``[x, y]`` pixels.
-        cfg: a :class:`~offroadlib.train.TrainConfig` (``fg_size``, ``bg_scale``, ``input_size``).
+        cfg: a :class:`~offroadlib.config.TrainConfig` (``fg_size``, ``bg_scale``, ``input_size``).
         batch: windows per forward pass.
     """
     if batch < 1:

@@ -18,9 +18,10 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from .config import EncoderConfig
 from .errors import OffroadError
 
-__all__ = ["PatchEncoder"]
+__all__ = ["PatchEncoder", "build_model"]
 
 
 def _conv(cin: int, cout: int, k: int, s: int, p: int) -> list[nn.Module]:
@@ -104,3 +105,8 @@ class PatchEncoder(nn.Module):
         for h in hs:
             h.remove()
         return total
+
+
+def build_model(cfg: EncoderConfig) -> PatchEncoder:
+    """The untrained encoder of ``cfg`` (any :class:`~offroadlib.config.EncoderConfig`, e.g. a ``TrainConfig``)."""
+    return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)

@@ -44,7 +44,7 @@ def encoder_embed_fn(model, cfg, batch: int = 4096) -> EncoderEmbed:
 
     Examples:
         >>> from offroadlib.baselines import random_encoder
-        >>> from offroadlib.train import TrainConfig
+        >>> from offroadlib.config import TrainConfig
         >>> cfg = TrainConfig(fg_size=8, input_size=32, width=0.25, dim=8)
         >>> fn = encoder_embed_fn(random_encoder(cfg, seed=0), cfg)
         >>> z = fn(np.zeros((40, 40, 3), np.uint8), np.array([[10.0, 10.0], [30.0, 20.0]]))
@@ -136,7 +136,7 @@ def evaluate_anchors(source: Any, centres: np.ndarray, labels: Optional[np.ndarr
 def evaluate_segmentation(embed_fn: EmbedFn, manifest: Manifest, frames: Optional[Sequence[Frame | str]],
                           centres: np.ndarray, roi: Roi = "bottom_half", stride: int = 3,
                           ignore_ids: Optional[Sequence[int]] = None, keep: bool = True,
-                          batch: int = 2048, window: Optional[int] = None) -> dict:
+                          batch: int = 2048, fg_size: Optional[int] = None) -> dict:
     """Segment frames with masks and score them against the ground truth (Hungarian, all frames pooled).
 
     Args:
@@ -169,7 +169,7 @@ def evaluate_segmentation(embed_fn: EmbedFn, manifest: Manifest, frames: Optiona
     t0 = time.perf_counter()
     for f in frames:  # one segmentation per frame
         seg = segment_exact(embed_fn, manifest.load_image(f), centres, roi=roi, stride=stride, batch=batch,
-                            window=window)
+                            fg_size=fg_size)
         preds.append(seg.labels)
         gts.append(manifest.load_mask(f))
         secs.append(seg.seconds)

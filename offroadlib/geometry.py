@@ -9,7 +9,8 @@ One convention, used everywhere in offroadlib (also in ``docs/CONVENTIONS.md``):
 - ``a_from_b`` is a ``(4, 4)`` rigid transform with ``p_a = a_from_b @ p_b`` (homogeneous points).
   The manifest gives ``camera_from_vehicle``, ``lidar_from_vehicle`` and, per frame,
   ``world_from_vehicle``.
-- Quaternions are ``[w, x, y, z]`` (scalar first).
+- Quaternions are ``[w, x, y, z]`` (scalar first). The rigid-transform helpers (quaternions,
+  ``pose_matrix``, ``invert_transform``, ``transform_points``) are :mod:`offroadlib.transforms`.
 
 Projection drops points explicitly: :func:`project_points` returns, besides the pixel coordinates,
 a ``front`` mask (camera ``z > min_depth``) and an ``inside`` mask (nearest pixel within the image);
@@ -29,99 +30,15 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .checks import check_shape
-from .manifest import check_rigid
+from .transforms import affine, as_points, check_rigid, invert_transform, make_transform, transform_points
 
 __all__ = [
-    "quat_to_matrix", "matrix_to_quat", "make_transform", "pose_matrix", "invert_transform",
-    "transform_points", "as_points", "CameraModel", "camera_model", "camera_from_vehicle_looking_forward",
+    "CameraModel", "camera_model", "camera_from_vehicle_looking_forward",
     "distort_normalized", "undistort_normalized", "project_points", "pixel_rays",
     "backproject_ground", "backproject_depth", "pixel_grid", "register_point_clouds", "sensor_poses",
 ]
-
-
-# --- rigid transforms ----------------------------------------------------------------------------
-def quat_to_matrix(q: Any) -> np.ndarray:
-    """Unit quaternion ``[w, x, y, z]`` ``(4,)`` or ``(N, 4)`` -> rotation ``(3, 3)`` or ``(N, 3, 3)``.
-
-    Raises:
-        ValueError: wrong shape or a zero quaternion.
-
-    Examples:
-        >>> np.round(quat_to_matrix([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]), 6).tolist()
-        [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
-    """
-    q = np.asarray(q, dtype=np.float64)
-    check_shape(q, (4,) if q.ndim == 1 else ("N", 4), "quaternion [w, x, y, z]")
-    if np.any(np.linalg.norm(q.reshape(-1, 4), axis=1) < 1e-12):
-        raise ValueError("quaternion [w, x, y, z] has zero norm")
-    return Rotation.from_quat(q, scalar_first=True).as_matrix()
-
-
-def matrix_to_quat(r: Any) -> np.ndarray:
-    """Rotation ``(3, 3)`` / ``(N, 3, 3)`` (or a ``(4, 4)`` transform) -> ``[w, x, y, z]`` with ``w >= 0``.
-
-    Examples:
-        >>> np.round(matrix_to_quat(np.eye(3)), 6).tolist()
-        [1.0, 0.0, 0.0, 0.0]
-    """
-    r = np.asarray(r, dtype=np.float64)
-    if r.shape[-2:] == (4, 4):
-        r = r[..., :3, :3]
-    check_shape(r, (3, 3) if r.ndim == 2 else ("N", 3, 3), "rotation")
-    q = Rotation.from_matrix(r).as_quat(scalar_first=True)
-    return q * np.where(q[..., :1] < 0, -1.0, 1.0)
-
-
-def make_transform(rotation: Any, translation: Any) -> np.ndarray:
-    """``(4, 4)`` transform from a rotation ``(3, 3)`` and a translation ``(3,)``."""
-    r = np.asarray(rotation, dtype=np.float64)
-    t = np.asarray(translation, dtype=np.float64)
-    check_shape(r, (3, 3), "rotation")
-    check_shape(t, (3,), "translation")
-    m = np.eye(4)
-    m[:3, :3] = r
-    m[:3, 3] = t
-    return m
-
-
-def pose_matrix(position: Any, quaternion: Any) -> np.ndarray:
-    """``(4, 4)`` transform from a position ``(3,)`` and a quaternion ``[w, x, y, z]``."""
-    q = np.asarray(quaternion, dtype=np.float64)
-    return make_transform(quat_to_matrix(q / np.linalg.norm(q)), position)
-
-
-def invert_transform(t: Any) -> np.ndarray:
-    """Inverse of a rigid ``(4, 4)`` transform (``b_from_a`` from ``a_from_b``), exact: ``[R^T, -R^T t]``."""
-    m = check_rigid(t, "transform")
-    out = np.eye(4)
-    out[:3, :3] = m[:3, :3].T
-    out[:3, 3] = -m[:3, :3].T @ m[:3, 3]
-    return out
-
-
-def _affine(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """``p @ a.T + b`` for points ``(N, d)``; einsum (i: output axis, j: input axis, n: point), which
-    on a loaded machine is many times faster than a BLAS call for so thin a product."""
-    return np.einsum("ij,nj->ni", a, p) + b
-
-
-def as_points(points: Any, name: str = "points") -> np.ndarray:
-    """``points`` as an ``(N, 3+)`` float64 array, or ``ValueError`` saying what came."""
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] < 3:
-        raise ValueError(f"{name}: expected shape (N, 3+), got {p.shape}")
-    return p
-
-
-def transform_points(a_from_b: Any, points_b: Any) -> np.ndarray:
-    """Map points ``(N, 3+)`` from frame b to frame a; returns ``(N, 3)`` float64 (extra columns dropped)."""
-    m = np.asarray(a_from_b, dtype=np.float64)
-    check_shape(m, (4, 4), "transform")
-    p = as_points(points_b)
-    return _affine(m[:3, :3], m[:3, 3], p[:, :3])
 
 
 # --- camera model --------------------------------------------------------------------------------
@@ -262,7 +179,7 @@ def project_points(points_cam: Any, cam: CameraModel, min_depth: float = 1e-3
             # the undistorted radius of the image corners (plus 5 %) cannot be in the image.
             fold[front] = np.hypot(xy[:, 0], xy[:, 1]) > 1.05 * _corner_radius(cam)
         xy = distort_normalized(xy, cam.distortion)
-        uv[front] = _affine(cam.K[:2, :2], cam.K[:2, 2], xy)
+        uv[front] = affine(cam.K[:2, :2], cam.K[:2, 2], xy)
     with np.errstate(invalid="ignore"):
         inside = front & ~fold & (uv[:, 0] >= -0.5) & (uv[:, 0] < cam.width - 0.5) \
             & (uv[:, 1] >= -0.5) & (uv[:, 1] < cam.height - 0.5)
@@ -288,7 +205,7 @@ def pixel_rays(uv: Any, cam: CameraModel) -> np.ndarray:
     uv = np.asarray(uv, dtype=np.float64)
     check_shape(uv, ("N", 2), "uv")
     kinv = np.linalg.inv(cam.K)
-    xy = _affine(kinv[:2, :2], kinv[:2, 2], uv)
+    xy = affine(kinv[:2, :2], kinv[:2, 2], uv)
     xy = undistort_normalized(xy, cam.distortion)
     return np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
 
@@ -310,7 +227,7 @@ def backproject_ground(uv: Any, cam: CameraModel, ground_z: float = 0.0, max_ran
     """
     rays_c = pixel_rays(uv, cam)
     tfc = cam.vehicle_from_camera if target_from_camera is None else check_rigid(target_from_camera, "target_from_camera")
-    d = _affine(tfc[:3, :3], np.zeros(3), rays_c)
+    d = affine(tfc[:3, :3], np.zeros(3), rays_c)
     o = tfc[:3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (ground_z - o[2]) / d[:, 2]

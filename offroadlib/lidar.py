@@ -43,7 +43,8 @@ import numpy as np
 from scipy import ndimage
 
 from .checks import check_shape
-from .geometry import CameraModel, as_points, project_points, transform_points
+from .geometry import CameraModel, project_points
+from .transforms import as_points, transform_points
 
 __all__ = ["LabelTransfer", "segmentation_arrays", "transfer_labels", "local_ground", "height_stats",
            "plot_height_boxes", "plot_height_figure"]

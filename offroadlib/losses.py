@@ -9,11 +9,10 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from .config import MIN_TAU
 from .errors import OffroadError
 
 __all__ = ["info_nce_logits", "info_nce", "MIN_TAU"]
-
-MIN_TAU = 1e-3
 
 
 def info_nce_logits(query: torch.Tensor, positive: torch.Tensor, negatives: torch.Tensor,

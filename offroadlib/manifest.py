@@ -52,32 +52,16 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .errors import OffroadError, fail
 from .io import read_image, read_mask, read_yaml, sha256_file, write_yaml
+from .transforms import check_rigid, pose_matrix
 
 __all__ = [
     "ClassInfo", "Calibration", "Pose", "Anchor", "Depth", "Frame", "GroundTruthMap", "Manifest",
-    "load_manifest", "save_manifest", "check_rigid", "LIDAR_SUFFIXES", "read_lidar", "read_lidar_labels",
+    "load_manifest", "save_manifest", "LIDAR_SUFFIXES", "read_lidar", "read_lidar_labels",
 ]
 
 LIDAR_SUFFIXES = (".bin", ".npy", ".ply", ".pcd")
 LABEL_SUFFIXES = (".label", ".npy")
-RIGID_TOL = 1e-4
 QUAT_TOL = 1e-3
-
-
-def check_rigid(m: Any, name: str = "transform") -> np.ndarray:
-    """Return ``m`` as a (4, 4) float64 rigid transform or raise ``ValueError`` saying why."""
-    a = np.asarray(m, dtype=np.float64)
-    if a.shape != (4, 4):
-        raise ValueError(f"{name} must be 4x4, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} has non-finite entries")
-    if not np.allclose(a[3], [0, 0, 0, 1], atol=1e-9):
-        raise ValueError(f"{name} last row must be [0, 0, 0, 1], got {a[3].tolist()}")
-    r = a[:3, :3]
-    err = np.abs(r.T @ r - np.eye(3)).max()
-    if err > RIGID_TOL or np.linalg.det(r) < 0:
-        raise ValueError(f"{name} is not rigid (rotation part not orthonormal with det +1; |R^T R - I| = {err:.2e})")
-    return a
 
 
 class _Model(BaseModel):
@@ -191,8 +175,6 @@ class Pose(_Model):
         """world_from_vehicle ``(4, 4)`` float64."""
         if self.matrix is not None:
             return np.asarray(self.matrix, dtype=np.float64)
-        from .geometry import pose_matrix  # geometry imports this module: import at call time
-
         return pose_matrix(self.position, self.quaternion)
 
 

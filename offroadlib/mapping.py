@@ -30,8 +30,8 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from .checks import check_shape
-from .geometry import (CameraModel, backproject_depth, backproject_ground, camera_model, invert_transform,
-                       pixel_grid, transform_points)
+from .geometry import CameraModel, backproject_depth, backproject_ground, camera_model, pixel_grid
+from .transforms import invert_transform, transform_points
 from .errors import fail
 from .io import atomic_path, write_npz, write_png
 from .lidar import LabelTransfer, segmentation_arrays, transfer_labels

@@ -64,11 +64,11 @@ def resolve_roi(height: int, width: int, roi: Roi = "bottom_half") -> tuple[int,
     return (x0, y0, x1, y1)
 
 
-def _axis(lo: int, hi: int, stride: int, window: int, border: str):
+def _axis(lo: int, hi: int, stride: int, fg_size: int, border: str):
     """Blocks along one axis: unique window centres ``(n,)`` and, per block, its window index (-1 = none)."""
     starts = np.arange(lo, hi, stride)
     centre = (starts + np.minimum(starts + stride, hi) - 1) / 2.0
-    cmin, cmax = lo - 0.5 + window / 2.0, hi - 0.5 - window / 2.0
+    cmin, cmax = lo - 0.5 + fg_size / 2.0, hi - 0.5 - fg_size / 2.0
     if cmax < cmin:  # ROI narrower than a window
         return np.zeros(0), np.full(len(starts), -1, np.int64)
     if border == "clamp":
@@ -87,7 +87,7 @@ class BlockGrid:
 
     roi: tuple[int, int, int, int]
     stride: int
-    window: int
+    fg_size: int  # the window side
     xs: np.ndarray
     ys: np.ndarray
     col_of_block: np.ndarray
@@ -116,34 +116,34 @@ class BlockGrid:
 
 
 def window_centers(height: int, width: int, roi: Roi = "bottom_half", stride: int = 3,
-                   window: int = 32, border: str = "clamp") -> tuple[np.ndarray, BlockGrid]:
+                   fg_size: int = 32, border: str = "clamp") -> tuple[np.ndarray, BlockGrid]:
     """Centres of the sliding windows over the ROI.
 
     Args:
         height, width: image size.
         roi: see :func:`resolve_roi`.
         stride: block size in pixels (the paper: 3).
-        window: foreground window size in pixels (it must fit inside the ROI).
+        fg_size: side of the (foreground) window in pixels (it must fit inside the ROI).
         border: ``"clamp"`` (shift border windows inward) or ``"drop"`` (leave those blocks -1).
 
     Returns:
         ``centers (M, 2)`` float32 ``[x, y]`` (row-major: y slow, x fast) and the :class:`BlockGrid`.
 
     Examples:
-        >>> c, g = window_centers(12, 12, roi="full", stride=3, window=10)
+        >>> c, g = window_centers(12, 12, roi="full", stride=3, fg_size=10)
         >>> c[:2, 0].tolist(), g.n_windows, g.col_of_block.tolist()
         ([4.5, 6.5], 4, [0, 0, 1, 1])
     """
-    if int(stride) < 1 or int(window) < 1:
-        raise fail(f"stride and window must be >= 1, got stride={stride}, window={window}")
+    if int(stride) < 1 or int(fg_size) < 1:
+        raise fail(f"stride and window side fg_size must be >= 1, got stride={stride}, fg_size={fg_size}")
     if border not in ("clamp", "drop"):
         raise fail(f"border must be 'clamp' or 'drop', got '{border}'")
     r = resolve_roi(int(height), int(width), roi)
-    xs, col = _axis(r[0], r[2], int(stride), int(window), border)
-    ys, row = _axis(r[1], r[3], int(stride), int(window), border)
+    xs, col = _axis(r[0], r[2], int(stride), int(fg_size), border)
+    ys, row = _axis(r[1], r[3], int(stride), int(fg_size), border)
     gx, gy = np.meshgrid(xs, ys)
     centers = np.stack([gx.ravel(), gy.ravel()], axis=1).astype(np.float32).reshape(-1, 2)
-    grid = BlockGrid(r, int(stride), int(window), xs, ys, col, row, (int(height), int(width)))
+    grid = BlockGrid(r, int(stride), int(fg_size), xs, ys, col, row, (int(height), int(width)))
     return centers, grid
 
 
@@ -162,7 +162,7 @@ class Segmentation:
 
 
 def segment_exact(embed_fn: EmbedFn, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
-                  stride: int = 3, batch: int = 2048, window: int | None = None,
+                  stride: int = 3, batch: int = 2048, fg_size: int | None = None,
                   border: str = "clamp") -> Segmentation:
     """Segment one image by encoding one window per ``stride x stride`` block of the ROI.
 
@@ -171,7 +171,7 @@ def segment_exact(embed_fn: EmbedFn, image: np.ndarray, centres: np.ndarray, roi
         image: ``(H, W, 3)`` uint8.
         centres: ``(K, D)`` cluster centres.
         roi, stride, border: see :func:`window_centers`.
-        window: foreground size; default ``embed_fn.fg_size`` when it has one, else 32.
+        fg_size: window side; default ``embed_fn.fg_size`` when it has one, else 32.
 
     Returns:
         :class:`Segmentation`.
@@ -179,7 +179,7 @@ def segment_exact(embed_fn: EmbedFn, image: np.ndarray, centres: np.ndarray, roi
     Examples:
         >>> img = np.zeros((40, 40, 3), np.uint8); img[:, :20, 0] = 255  # red | black
         >>> mean_rgb = lambda im, c: im[c[:, 1].astype(int), c[:, 0].astype(int)].astype(np.float32) + 1
-        >>> s = segment_exact(mean_rgb, img, np.array([[1., 1, 1], [1, 0, 0]]), roi="full", window=4)
+        >>> s = segment_exact(mean_rgb, img, np.array([[1., 1, 1], [1, 0, 0]]), roi="full", fg_size=4)
         >>> s.labels[0, [0, 39]].tolist(), bool(s.valid.all())
         ([1, 0], True)
     """
@@ -188,13 +188,13 @@ def segment_exact(embed_fn: EmbedFn, image: np.ndarray, centres: np.ndarray, roi
     check_shape(image, ("H", "W", 3), "image")
     centres = np.asarray(centres, dtype=np.float32)
     check_shape(centres, ("K", "D"), "centres")
-    if window is None:
-        window = int(getattr(embed_fn, "fg_size", 32))
+    if fg_size is None:
+        fg_size = int(getattr(embed_fn, "fg_size", 32))
     h, w = image.shape[:2]
-    centers, grid = window_centers(h, w, roi, stride, window, border)
+    centers, grid = window_centers(h, w, roi, stride, fg_size, border)
     m = len(centers)
     if m == 0:
-        warnings.warn(f"no window of {window} px fits the ROI {grid.roi} of a {w}x{h} image: "
+        warnings.warn(f"no window of {fg_size} px fits the ROI {grid.roi} of a {w}x{h} image: "
                       "nothing segmented", RuntimeWarning, stacklevel=2)
     lab = np.empty(m, np.int64)
     sim = np.empty(m, np.float32)

@@ -4,11 +4,11 @@ One step: draw ``batch_size`` queries with a positive and ``n_neg`` negatives ea
 (:mod:`~offroadlib.sampling`), compose the ``(B * (2 + n), C, S, S)`` samples in one batched
 crop-and-resize (:mod:`~offroadlib.patches`), augment them with one draw per sample shared by both
 halves (:mod:`~offroadlib.augment`), encode all of them in one forward pass and take InfoNCE
-(:mod:`~offroadlib.losses`). Every epoch a checkpoint is written atomically; ``resume=True``
+(:mod:`~offroadlib.losses`). Every ``steps_per_epoch`` steps a checkpoint is written atomically; ``resume=True``
 continues exactly (same weights bit for bit on CPU as an uninterrupted run).
 
 The optimiser is Adam (the paper does not name one; the authors' SGD lr 0.1 needs many more epochs
-than a CPU budget allows). Defaults are the quick CPU profile (see :class:`TrainConfig`).
+than a CPU budget allows). The settings are a :class:`~offroadlib.config.TrainConfig`.
 """
 from __future__ import annotations
 
@@ -19,159 +19,48 @@ import io
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
 import numpy as np
 import torch
 
-from .augment import IMPLS as AUGMENT_IMPLS, AugmentConfig, apply_params, draw_params
-from .checkpoint import load_checkpoint, load_model, rng_state, save_checkpoint, save_model, set_rng_state, git_commit
+from .augment import apply_params, draw_params
+from .checkpoint import load_checkpoint, rng_state, save_checkpoint, save_model, set_rng_state, git_commit
+from .config import TrainConfig
 from .device import resolve_device
-from .encoder import PatchEncoder
-from .checks import check_config_keys
+from .encoder import PatchEncoder, build_model
 from .errors import OffroadError
 from .io import sha256_file, write_json, write_text
-from .losses import MIN_TAU, info_nce
+from .losses import info_nce
 from .manifest import Manifest
 from .patches import ScaledFrames, compose, to_image_tensor
 from .sampling import AnchorTable
 
-__all__ = ["lr_at", "ema_momentum", "TrainConfig", "TrainData", "TrainResult", "build_model", "prepare", "train", "profile_step",
-           "load_model", "RESUMABLE_CHANGES"]
+__all__ = ["lr_at", "ema_momentum", "TrainData", "TrainResult", "prepare", "train", "profile_step",
+           "RESUMABLE_CHANGES"]
 
 # config keys a resumed run may change (anything else must match the checkpoint)
-RESUMABLE_CHANGES = ("epochs", "device", "num_threads")
-LR_SCHEDULES = ("constant", "cosine")
+RESUMABLE_CHANGES = ("steps", "device", "num_threads")
 
 
 def lr_at(cfg: "TrainConfig", step: int) -> float:
     """Learning rate of optimiser step ``step`` (0-based): linear warm-up over ``warmup_steps``, then
-    constant or cosine decay to 0 at the run's last step (``epochs * steps_per_epoch``).
+    constant or cosine decay to 0 at the run's last step (``steps``).
 
     Examples:
-        >>> c = TrainConfig(lr=1.0, lr_schedule="cosine", epochs=1, steps_per_epoch=10)
+        >>> c = TrainConfig(lr=1.0, lr_schedule="cosine", steps=10)
         >>> [round(lr_at(c, k), 3) for k in (0, 5, 9)]
         [1.0, 0.5, 0.024]
     """
-    total = cfg.epochs * cfg.steps_per_epoch
+    total = cfg.steps
     if step < cfg.warmup_steps:
         return cfg.lr * (step + 1) / cfg.warmup_steps
     if cfg.lr_schedule == "cosine":
         span = max(1, total - cfg.warmup_steps)
         return cfg.lr * 0.5 * (1.0 + math.cos(math.pi * min(step - cfg.warmup_steps, span) / span))
     return cfg.lr
-
-
-@dataclass
-class TrainConfig:
-    """Everything a training run depends on (saved in every checkpoint and in ``model.json``).
-
-    Sizes are pixels of the source frames (defaults for 640 px wide frames); ``bg_scale=None`` turns
-    the background off (3-channel input). ``jitter`` is the max positive/negative centre offset (px).
-
-    Defaults (640x360 frames): 2 epochs x 50 steps x 32 queries (576 patches a step), width 0.5,
-    Adam lr 1e-3 with a cosine decay to 0 (``lr_schedule``, optional linear ``warmup_steps``), and the
-    returned model is an exponential moving average of the weights (``ema`` 0.995, warmed up as in
-    :func:`ema_momentum`; 0 turns it off). Windows are cut from frames resized once per window side
-    (``fast_crop``, :class:`~offroadlib.patches.ScaledFrames`) and colour-jittered by one affine map per
-    sample (``augment_impl="fused"``; ``"kornia"`` is the step-wise reference, see
-    :mod:`offroadlib.augment`).
-
-    Why the schedule and the average (measured with the quick profile's sizes: synthetic subset A at
-    320x180, 16 px clips, 32 px input, 8 negatives, 16 queries, 1500 steps; KMeans(6) on the 8 training
-    frames' anchors; mean per-frame Rand index on A's 6 held-out frames): at a constant lr the score
-    of the last iterate wandered between 0.78 and 0.91 from one 300-step checkpoint to the next
-    (0.834 at 1500 steps); with the cosine decay 0.939 / 0.932 / 0.946 for seeds 0 / 1 / 2, with the
-    weight average on top 0.948, with 32 queries a step 0.981 / 0.972 / 0.946, and with 16 negatives
-    as well 0.987 / 0.954 / 0.974 (the quick profile's settings; see the study's metrics for the run
-    behind the README's figures). The within-frame objective still ties classes across frames
-    only through what their textures share; these runs were scored on A's held-out frames.
-    """
-
-    fg_size: float = 32.0
-    bg_scale: Optional[float] = 4.0
-    input_size: int = 64
-    n_neg: int = 16
-    jitter: float = 10.0
-    batch_size: int = 32
-    steps_per_epoch: int = 50
-    epochs: int = 2
-    lr: float = 1e-3
-    lr_schedule: str = "cosine"
-    warmup_steps: int = 0
-    ema: float = 0.995
-    weight_decay: float = 0.0
-    tau: float = 0.07
-    dim: int = 128
-    width: float = 0.5
-    augment: bool = True
-    hflip: float = 0.5
-    vflip: float = 0.5
-    grey: float = 0.2
-    brightness: float = 0.4
-    contrast: float = 0.4
-    saturation: float = 0.4
-    hue: float = 0.0
-    seed: int = 0
-    device: str = "auto"
-    bf16: bool = False
-    num_threads: Optional[int] = None
-    fast_crop: bool = True
-    augment_impl: str = "fused"
-
-    def __post_init__(self) -> None:
-        if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):
-            raise OffroadError(f"need fg_size > 0 and bg_scale >= 1 or None, got {self.fg_size}, {self.bg_scale}")
-        for k in ("input_size", "n_neg", "batch_size", "steps_per_epoch", "epochs", "dim"):
-            if int(getattr(self, k)) < 1:
-                raise OffroadError(f"train config {k} must be >= 1, got {getattr(self, k)}")
-        if not self.lr > 0 or self.jitter < 0 or not self.width > 0 or self.weight_decay < 0:
-            raise OffroadError("train config needs lr > 0, jitter >= 0, width > 0, weight_decay >= 0")
-        if self.augment_impl not in AUGMENT_IMPLS:
-            raise OffroadError(f"train config augment_impl must be one of {AUGMENT_IMPLS}, got {self.augment_impl!r}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise OffroadError(f"train config lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
-        if int(self.warmup_steps) < 0 or not 0.0 <= self.ema < 1.0:
-            raise OffroadError(f"train config needs warmup_steps >= 0 and 0 <= ema < 1, got "
-                               f"{self.warmup_steps}, {self.ema}")
-        if not self.tau > MIN_TAU:
-            raise OffroadError(f"temperature tau must be > {MIN_TAU}, got {self.tau}")
-        self.augment_config()  # validates probabilities and strengths
-
-    @property
-    def in_channels(self) -> int:
-        return 3 if self.bg_scale is None else 6
-
-    def augment_config(self) -> AugmentConfig:
-        return AugmentConfig(self.hflip, self.vflip, self.grey, self.brightness, self.contrast, self.saturation, self.hue)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
-        """Build from a dict; unknown keys raise :class:`OffroadError` naming them."""
-        check_config_keys(cls, d, "train")
-        defaults = cls().to_dict()
-        out = {}
-        for k, v in d.items():  # coerce CLI / YAML scalars (3 -> 3.0 for floats; "3" -> 3 for ints)
-            ref = defaults[k]
-            try:
-                if v is not None and isinstance(ref, bool):
-                    if not isinstance(v, bool):
-                        raise ValueError
-                elif v is not None and isinstance(ref, (int, float)) and not isinstance(v, bool):
-                    v = type(ref)(v)
-                elif v is not None and k in ("bg_scale",):
-                    v = float(v)
-                elif v is not None and k in ("num_threads",):
-                    v = int(v)
-            except (TypeError, ValueError):
-                raise OffroadError(f"train config {k}: expected {type(ref).__name__}, got {v!r}") from None
-            out[k] = v
-        return cls(**out)
 
 
 @dataclass
@@ -204,10 +93,6 @@ class TrainResult:
     paths: dict[str, Path]
     config: TrainConfig
     log: dict[str, Any]
-
-
-def build_model(cfg: TrainConfig) -> PatchEncoder:
-    return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)
 
 
 def prepare(manifests: Manifest | Sequence[Manifest], split: Optional[str] = "train",
@@ -260,8 +145,8 @@ def _step_inputs(data: TrainData, cfg: TrainConfig, rng: np.random.Generator, ge
     else:
         x = compose(data.images, centers, idx, cfg.fg_size, cfg.bg_scale, cfg.input_size)
     t1 = _sync(device)
-    if cfg.augment:
-        x = apply_params(x, draw_params(x.shape[0], cfg.augment_config(), gen), cfg.augment_impl)
+    if cfg.augment is not None:
+        x = apply_params(x, draw_params(x.shape[0], cfg.augment, gen), cfg.augment_impl)
     t2 = _sync(device)
     if timing is not None:
         timing["sample_s"] += t1 - t0
@@ -328,12 +213,13 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
 
     Args:
         manifests: one or more manifests; frames with anchors of ``split`` are used.
-        cfg: the run's config. On resume only ``epochs``, ``device``, ``num_threads`` may differ.
+        cfg: the run's config. On resume only ``steps``, ``device``, ``num_threads`` may differ.
         resume: continue from ``out_dir/checkpoint.pt``. The learning-rate schedule and the weight average
             follow the config's total length, so a run stopped (``stop_after_epoch``, or killed) and resumed
-            with the same config is bit-identical to an uninterrupted one; resuming with more ``epochs``
+            with the same config is bit-identical to an uninterrupted one; resuming with more ``steps``
             stretches the remaining cosine schedule to the new end.
-        stop_after_epoch: stop after this epoch (a time-boxed part of the run; ``resume`` continues it).
+        stop_after_epoch: stop after this many checkpoint intervals of ``steps_per_epoch`` steps (a
+            time-boxed part of the run; ``resume`` continues it).
     Returns:
         :class:`TrainResult` (model in eval mode, per-step history, paths, config, log).
     Raises:
@@ -374,12 +260,15 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
         set_rng_state(ck["rng"], rng, gen)
         start_epoch, step, history, epoch_s = ck["epoch"], ck["step"], list(ck["history"]), list(ck["epoch_s"])
     t_run = time.perf_counter()
-    end_epoch = cfg.epochs if stop_after_epoch is None else max(start_epoch, min(cfg.epochs, int(stop_after_epoch)))
-    for epoch in range(start_epoch, end_epoch):
+    spe = cfg.steps_per_epoch
+    start_step = step
+    end_step = cfg.steps if stop_after_epoch is None else max(step, min(cfg.steps, int(stop_after_epoch) * spe))
+    while step < end_step:  # one checkpoint interval ("epoch") per pass; the last one may be shorter
+        epoch = step // spe
         model.train()
         t_ep = time.perf_counter()
-        bar = tqdm(range(cfg.steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress,
-                   leave=False, file=sys.stderr)
+        bar = tqdm(range(min(spe - step % spe, end_step - step)), desc=f"epoch {epoch + 1}/{cfg.epochs}",
+                   disable=not progress, leave=False, file=sys.stderr)
         for _ in bar:
             for g in opt.param_groups:
                 g["lr"] = lr_at(cfg, step)
@@ -415,7 +304,7 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     if history:
         paths["loss_png"] = _plot_loss(history, out / "loss.png")
     patches = cfg.batch_size * (2 + cfg.n_neg)
-    steps_here = (end_epoch - start_epoch) * cfg.steps_per_epoch
+    steps_here = step - start_step
     log = {"total_s": total, "epoch_s": epoch_s, "resumed_from_epoch": start_epoch if resume else None,
            "queries_per_s": cfg.batch_size * steps_here / total if total > 0 else None,
            "samples_per_s": patches * steps_here / total if total > 0 else None,

@@ -13,29 +13,30 @@ from __future__ import annotations
 from typing import Any
 
 from .errors import OffroadError
-from .train import TrainConfig
+from .config import TrainConfig
 
 __all__ = ["VARIANTS", "variant_config"]
 
 VARIANTS: dict[str, dict[str, Any]] = {
-    "base": {"augment": False, "bg_scale": None},
-    "base_DA": {"augment": True, "bg_scale": None},
-    "BG192": {"augment": True, "bg_scale": 3.0},
-    "BG256": {"augment": True, "bg_scale": 4.0},
-    "BG320": {"augment": True, "bg_scale": 5.0},
+    "base": {"augment": None, "bg_scale": None},
+    "base_DA": {"bg_scale": None},
+    "BG192": {"bg_scale": 3.0},
+    "BG256": {"bg_scale": 4.0},
+    "BG320": {"bg_scale": 5.0},
 }
 
 
 def variant_config(name: str, **overrides: Any) -> TrainConfig:
-    """The :class:`TrainConfig` of variant ``name`` with ``overrides`` applied on top.
+    """The :class:`~offroadlib.config.TrainConfig` of variant ``name`` with ``overrides`` applied on top
+    (the variants with augmentation use the default :class:`~offroadlib.config.AugmentConfig`).
 
     Raises:
         OffroadError: unknown variant or config key.
 
     Examples:
-        >>> variant_config("BG192", epochs=1).bg_scale, variant_config("base").in_channels
+        >>> variant_config("BG192", steps=1).bg_scale, variant_config("base").in_channels
         (3.0, 3)
     """
     if name not in VARIANTS:
         raise OffroadError(f"unknown variant '{name}' (choose from {', '.join(VARIANTS)})")
-    return TrainConfig.from_dict({**TrainConfig().to_dict(), **VARIANTS[name], **overrides})
+    return TrainConfig.from_dict({**VARIANTS[name], **overrides})

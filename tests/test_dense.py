@@ -16,7 +16,7 @@ from offroadlib.errors import OffroadError
 from offroadlib.evaluate import encoder_embed_fn
 from offroadlib.patches import crop_and_resize, to_image_tensor
 from offroadlib.segment import segment_exact
-from offroadlib.train import TrainConfig
+from offroadlib.config import TrainConfig
 
 TINY = DenseConfig(dim=8, widths=(8, 8, 16, 16), margin=16, fg_size=8)
 TCFG = TrainConfig(fg_size=8, bg_scale=4.0, input_size=32, width=0.25, dim=8)

@@ -8,7 +8,8 @@ import torch
 from offroadlib.embed import embed_anchors, embed_boxes
 from offroadlib.errors import OffroadError
 from offroadlib.patches import box_centers, compose, to_image_tensor
-from offroadlib.train import TrainConfig, build_model
+from offroadlib.config import TrainConfig
+from offroadlib.encoder import build_model
 
 from test_train import make_texture_manifest  # noqa: E402  (tests/ is on sys.path under pytest)
 

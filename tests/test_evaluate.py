@@ -86,7 +86,7 @@ def test_random_encoder_embed_fn_through_segment_exact(manifest):
     """Integration with the real encoder: labels equal argmax over directly embedded windows."""
     from offroadlib.embed import embed_boxes
     from offroadlib.segment import segment_exact, window_centers
-    from offroadlib.train import TrainConfig
+    from offroadlib.config import TrainConfig
 
     cfg = TrainConfig(fg_size=16, bg_scale=2.0, input_size=32, width=0.25, dim=16)
     fn = random_init_embed_fn(cfg, seed=0, batch=64)

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from offroadlib import geometry as g
+from offroadlib import transforms as tf
 from offroadlib.manifest import Calibration, Pose
 
 RNG = np.random.default_rng(0)
@@ -20,50 +21,50 @@ def _rand_quats(n):
 
 
 def test_quaternion_known_value_and_manifest_agreement():
-    r = g.quat_to_matrix([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])   # +90 deg about z: x -> y
+    r = tf.quat_to_matrix([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])   # +90 deg about z: x -> y
     np.testing.assert_allclose(r @ [1, 0, 0], [0, 1, 0], atol=1e-12)
     for q in _rand_quats(20):
         m = Pose(position=(1, 2, 3), quaternion=tuple(q)).as_matrix()
-        np.testing.assert_allclose(g.quat_to_matrix(q), m[:3, :3], atol=1e-12)
-        np.testing.assert_allclose(g.pose_matrix([1, 2, 3], q), m, atol=1e-12)
+        np.testing.assert_allclose(tf.quat_to_matrix(q), m[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(tf.pose_matrix([1, 2, 3], q), m, atol=1e-12)
 
 
 def test_quaternion_round_trip_both_ways():
     q = _rand_quats(50)
-    r = g.quat_to_matrix(q)
+    r = tf.quat_to_matrix(q)
     assert r.shape == (50, 3, 3)
-    q2 = g.matrix_to_quat(r)
+    q2 = tf.matrix_to_quat(r)
     assert np.all(q2[:, 0] >= 0)
     np.testing.assert_allclose(q2, q * np.sign(q[:, :1]), atol=1e-10)
-    np.testing.assert_allclose(g.matrix_to_quat(g.make_transform(r[0], [1, 2, 3])), q2[0], atol=1e-12)
+    np.testing.assert_allclose(tf.matrix_to_quat(tf.make_transform(r[0], [1, 2, 3])), q2[0], atol=1e-12)
 
 
 def test_quaternion_errors():
     with pytest.raises(ValueError, match="zero norm"):
-        g.quat_to_matrix([0, 0, 0, 0])
+        tf.quat_to_matrix([0, 0, 0, 0])
     with pytest.raises(ValueError, match="expected shape"):
-        g.quat_to_matrix([1, 0, 0])
+        tf.quat_to_matrix([1, 0, 0])
 
 
 def test_invert_and_transform_points():
-    t = g.pose_matrix([1.0, -2.0, 0.5], _rand_quats(1)[0])
-    np.testing.assert_allclose(t @ g.invert_transform(t), np.eye(4), atol=1e-12)
+    t = tf.pose_matrix([1.0, -2.0, 0.5], _rand_quats(1)[0])
+    np.testing.assert_allclose(t @ tf.invert_transform(t), np.eye(4), atol=1e-12)
     p = RNG.normal(size=(7, 4))
     homog = (t @ np.c_[p[:, :3], np.ones(7)].T).T[:, :3]
-    np.testing.assert_allclose(g.transform_points(t, p), homog, atol=1e-12)   # extra column ignored
-    assert g.transform_points(t, np.zeros((0, 3))).shape == (0, 3)
+    np.testing.assert_allclose(tf.transform_points(t, p), homog, atol=1e-12)   # extra column ignored
+    assert tf.transform_points(t, np.zeros((0, 3))).shape == (0, 3)
     bad = np.eye(4)
     bad[0, 0] = 2
     with pytest.raises(ValueError, match="not rigid"):
-        g.invert_transform(bad)
+        tf.invert_transform(bad)
     with pytest.raises(ValueError, match=r"\(N, 3\+\)"):
-        g.transform_points(t, np.zeros((5, 2)))
+        tf.transform_points(t, np.zeros((5, 2)))
 
 
 def test_camera_axes_convention():
     cam = _cam(pitch=0.0)
     # a point 10 m ahead and 1 m to the left of the vehicle, at camera height: left of centre, on the horizon row
-    pc = g.transform_points(cam.camera_from_vehicle, [[10.5, 1.0, 1.6]])
+    pc = tf.transform_points(cam.camera_from_vehicle, [[10.5, 1.0, 1.6]])
     np.testing.assert_allclose(pc, [[-1.0, 0.0, 10.0]], atol=1e-12)
     uv, front, inside = g.project_points(pc, cam)
     assert front[0] and inside[0]
@@ -84,7 +85,7 @@ def test_project_backproject_ground_round_trip(dist):
     cam = _cam(dist)
     xy = np.c_[RNG.uniform(3, 30, 500), RNG.uniform(-8, 8, 500)]
     pts = np.c_[xy, np.zeros(500)]
-    uv, front, inside = g.project_points(g.transform_points(cam.camera_from_vehicle, pts), cam)
+    uv, front, inside = g.project_points(tf.transform_points(cam.camera_from_vehicle, pts), cam)
     assert front.all() and inside.sum() > 100
     back, ok = g.backproject_ground(uv[inside], cam)
     assert ok.all()
@@ -134,7 +135,7 @@ def test_backproject_depth_recovers_flat_ground(kind):
     cam = _cam([-0.1, 0.01, 0.0, 0.0, 0.0])
     uv = g.pixel_grid(cam.width, cam.height)
     ground, ok = g.backproject_ground(uv, cam)
-    pc = g.transform_points(cam.camera_from_vehicle, ground[ok])
+    pc = tf.transform_points(cam.camera_from_vehicle, ground[ok])
     depth = np.zeros((cam.height, cam.width))
     val = pc[:, 2] if kind == "z" else np.linalg.norm(pc, axis=1)
     depth[uv[ok, 1].astype(int), uv[ok, 0].astype(int)] = val
@@ -152,7 +153,7 @@ def test_backproject_depth_recovers_flat_ground(kind):
 
 
 def test_camera_model_from_manifest_calibration():
-    lfv = g.make_transform(np.eye(3), [-0.2, 0.0, -1.9])
+    lfv = tf.make_transform(np.eye(3), [-0.2, 0.0, -1.9])
     calib = Calibration(image_size=(160, 90), K=[[90, 0, 79.5], [0, 92, 44.5], [0, 0, 1]],
                         distortion=[0.0, 0.0, 0.0, 0.0],
                         camera_from_vehicle=g.camera_from_vehicle_looking_forward(1.6).tolist(),
@@ -160,8 +161,8 @@ def test_camera_model_from_manifest_calibration():
     cam = g.camera_model(calib)
     assert (cam.width, cam.height) == (160, 90) and cam.distortion is None   # all-zero distortion dropped
     p_lidar = np.array([[5.0, 1.0, -1.0]])
-    direct = g.transform_points(cam.camera_from_vehicle, g.transform_points(g.invert_transform(lfv), p_lidar))
-    np.testing.assert_allclose(g.transform_points(cam.camera_from_lidar, p_lidar), direct, atol=1e-12)
+    direct = tf.transform_points(cam.camera_from_vehicle, tf.transform_points(tf.invert_transform(lfv), p_lidar))
+    np.testing.assert_allclose(tf.transform_points(cam.camera_from_lidar, p_lidar), direct, atol=1e-12)
     assert g.camera_model(cam) is cam
     with pytest.raises(ValueError, match="distortion"):
         g.CameraModel(K=cam.K, width=10, height=10, camera_from_vehicle=np.eye(4), distortion=[1, 2])
@@ -176,8 +177,8 @@ def test_register_point_clouds_recovers_known_motion():
     box2 = np.c_[rng.uniform(10, 12, 1500), np.full(1500, 1.0), rng.uniform(0, 2, 1500)]
     target = np.concatenate([ground, walls, box, box2])
     yaw = np.deg2rad(2.0)
-    true = g.make_transform(g.quat_to_matrix([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]), [0.3, -0.1, 0.02])
-    source = g.transform_points(g.invert_transform(true), target)      # target = true @ source
+    true = tf.make_transform(tf.quat_to_matrix([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]), [0.3, -0.1, 0.02])
+    source = tf.transform_points(tf.invert_transform(true), target)      # target = true @ source
     est, fit = g.register_point_clouds(source, target, voxel=0.1, max_distance=0.5)
     assert fit > 0.9
     np.testing.assert_allclose(est[:3, 3], true[:3, 3], atol=0.02)
@@ -186,13 +187,13 @@ def test_register_point_clouds_recovers_known_motion():
 
 def test_sensor_poses_chain():
     cam = _cam()
-    cam.lidar_from_vehicle = g.make_transform(np.eye(3), [0.0, 0.0, -1.9])
-    wfv = g.pose_matrix([10.0, 5.0, 0.3], [np.cos(0.3), 0, 0, np.sin(0.3)])
+    cam.lidar_from_vehicle = tf.make_transform(np.eye(3), [0.0, 0.0, -1.9])
+    wfv = tf.pose_matrix([10.0, 5.0, 0.3], [np.cos(0.3), 0, 0, np.sin(0.3)])
     p = g.sensor_poses(cam, wfv)
     # the camera centre sits 0.5 m ahead, 1.6 m up in the vehicle frame; the LiDAR 1.9 m up
-    np.testing.assert_allclose(p["world_from_camera"][:3, 3], g.transform_points(wfv, [[0.5, 0, 1.6]])[0], atol=1e-12)
-    np.testing.assert_allclose(p["world_from_lidar"][:3, 3], g.transform_points(wfv, [[0, 0, 1.9]])[0], atol=1e-12)
+    np.testing.assert_allclose(p["world_from_camera"][:3, 3], tf.transform_points(wfv, [[0.5, 0, 1.6]])[0], atol=1e-12)
+    np.testing.assert_allclose(p["world_from_lidar"][:3, 3], tf.transform_points(wfv, [[0, 0, 1.9]])[0], atol=1e-12)
     pw = np.array([[20.0, 3.0, 0.0]])
-    via_cam = g.transform_points(p["world_from_camera"], g.transform_points(g.invert_transform(p["world_from_camera"]), pw))
+    via_cam = tf.transform_points(p["world_from_camera"], tf.transform_points(tf.invert_transform(p["world_from_camera"]), pw))
     np.testing.assert_allclose(via_cam, pw, atol=1e-12)
     assert "world_from_lidar" not in g.sensor_poses(_cam(), wfv)

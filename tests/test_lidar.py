@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from offroadlib import geometry as g
+from offroadlib import transforms as tf
 from offroadlib import lidar as L
 
 RNG = np.random.default_rng(1)
@@ -14,7 +15,7 @@ W, H = 160, 90
 
 def _cam():
     K = np.array([[90.0, 0, 79.5], [0, 90.0, 44.5], [0, 0, 1]])
-    lfv = g.make_transform(np.eye(3), [0.0, 0.0, -1.9])          # LiDAR 1.9 m above the vehicle origin
+    lfv = tf.make_transform(np.eye(3), [0.0, 0.0, -1.9])          # LiDAR 1.9 m above the vehicle origin
     return g.CameraModel(K=K, width=W, height=H, lidar_from_vehicle=lfv,
                          camera_from_vehicle=g.camera_from_vehicle_looking_forward(1.5, 0.3, 5.0))
 
@@ -31,7 +32,7 @@ def _seg():
 def _points_at_pixels(cam, uv, depth):
     """LiDAR-frame points that project exactly onto pixel centres ``uv`` at camera depth ``depth``."""
     pc = g.pixel_rays(uv, cam) * depth[:, None]
-    return g.transform_points(cam.lidar_from_vehicle @ cam.vehicle_from_camera, pc)
+    return tf.transform_points(cam.lidar_from_vehicle @ cam.vehicle_from_camera, pc)
 
 
 def test_transfer_labels_values_and_counts_add_up():
@@ -41,7 +42,7 @@ def test_transfer_labels_values_and_counts_add_up():
     p_lab = _points_at_pixels(cam, uv_lab, np.array([5.0, 8.0, 12.0, 20.0, 3.0]))
     p_unseg = _points_at_pixels(cam, np.array([[155.0, 50.0], [20.0, 2.0]]), np.array([6.0, 6.0]))
     p_out = _points_at_pixels(cam, np.array([[-3.0, 50.0], [80.0, 95.0], [170.0, 10.0]]), np.full(3, 6.0))
-    p_behind = g.transform_points(cam.lidar_from_vehicle, [[-5.0, 0.0, 1.0], [-1.0, 3.0, 0.0]])
+    p_behind = tf.transform_points(cam.lidar_from_vehicle, [[-5.0, 0.0, 1.0], [-1.0, 3.0, 0.0]])
     p_invalid = np.array([[0.0, 0.0, 0.0], [np.nan, 1.0, 1.0]])
     pts = np.concatenate([p_lab, p_unseg, p_out, p_behind, p_invalid])
     pts = np.c_[pts, np.ones(len(pts))]                                # intensity column is ignored

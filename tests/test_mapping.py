@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from offroadlib import geometry as g
+from offroadlib import transforms as tf
 from offroadlib.io import read_mask
 from offroadlib.mapping import BevGrid, SemanticMap, hungarian_mapping, score_map, write_ply
 
@@ -32,7 +33,7 @@ def _terrain(x, y, bumpy):
 
 def _cam():
     K = np.array([[90.0, 0, 79.5], [0, 90.0, 44.5], [0, 0, 1]])
-    return g.CameraModel(K=K, width=W, height=H, lidar_from_vehicle=g.make_transform(np.eye(3), [0, 0, -1.9]),
+    return g.CameraModel(K=K, width=W, height=H, lidar_from_vehicle=tf.make_transform(np.eye(3), [0, 0, -1.9]),
                          camera_from_vehicle=g.camera_from_vehicle_looking_forward(1.6, 0.5, 8.0))
 
 
@@ -40,7 +41,7 @@ def _poses(bumpy):
     out = []
     for i, (x, yaw) in enumerate([(0.0, 0.0), (2.0, 0.08), (4.0, -0.05), (6.0, 0.0)]):
         z0 = float(_terrain(np.array([x]), np.array([0.0]), bumpy)[0])
-        out.append(g.make_transform(g.quat_to_matrix([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]), [x, 0.0, z0]))
+        out.append(tf.make_transform(tf.quat_to_matrix([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]), [x, 0.0, z0]))
     return out
 
 
@@ -67,7 +68,7 @@ def worlds():
 
 def _render(cam, pose, pts, cls):
     """Segmentation (H, W) int64 by forward projection, nearest surface point per pixel, -1 where none."""
-    pc = g.transform_points(cam.camera_from_vehicle @ g.invert_transform(pose), pts)
+    pc = tf.transform_points(cam.camera_from_vehicle @ tf.invert_transform(pose), pts)
     uv, _, inside = g.project_points(pc, cam)
     pix = np.rint(uv[inside, 1]).astype(int) * W + np.rint(uv[inside, 0]).astype(int)
     order = np.lexsort((pc[inside, 2], pix))
@@ -79,7 +80,7 @@ def _render(cam, pose, pts, cls):
 
 def _lidar(cam, pose, pts, cls, rng, n=40_000, max_range=20.0):
     """A LiDAR scan: the surface points nearest the sensor per 0.4 x 0.4 degree beam (occlusion), subsampled."""
-    pl = g.transform_points(cam.lidar_from_vehicle @ g.invert_transform(pose), pts)
+    pl = tf.transform_points(cam.lidar_from_vehicle @ tf.invert_transform(pose), pts)
     rng_ = np.linalg.norm(pl, axis=1)
     near = np.flatnonzero(np.hypot(pl[:, 0], pl[:, 1]) < max_range)
     az = np.floor(np.degrees(np.arctan2(pl[near, 1], pl[near, 0])) / 0.4).astype(int)
@@ -109,7 +110,7 @@ def _build(worlds, bumpy, mode, perm=None, max_range=20.0):
             assert k["labelled"] == k["outside_grid"] + k["accumulated"]
             assert tr.points_world.shape == (k["labelled"], 3) and np.all(tr.labels_world >= 0)
             # world points sit where the scan's points are: back to LiDAR frame they match the input
-            back = g.transform_points(cam.lidar_from_vehicle @ g.invert_transform(pose), tr.points_world)
+            back = tf.transform_points(cam.lidar_from_vehicle @ tf.invert_transform(pose), tr.points_world)
             np.testing.assert_allclose(back, scan[tr.labelled], atol=1e-9)
     return sm, gt
 
@@ -245,11 +246,11 @@ def test_crop_ego_identity_and_rotation():
     lab, conf, ego = m.crop_ego(np.eye(4), (4.0, 4.0))
     np.testing.assert_array_equal(lab, m.label_map()[3:7, 3:7])
     assert ego.shape == (4, 4) and np.all(conf == 1.0)
-    yaw90 = g.make_transform(g.quat_to_matrix([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]), [0, 0, 0])
+    yaw90 = tf.make_transform(tf.quat_to_matrix([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]), [0, 0, 0])
     lab90, _, _ = m.crop_ego(yaw90, (4.0, 4.0))
     # ego (row r, col c) = vehicle (x_c, y_r) = world (-y_r, x_c): world row = c, world col = 3 - r
     np.testing.assert_array_equal(lab90, m.label_map()[3:7, 3:7].T[::-1])
-    far, fconf, _ = m.crop_ego(g.make_transform(np.eye(3), [100, 0, 0]), (4.0, 4.0))
+    far, fconf, _ = m.crop_ego(tf.make_transform(np.eye(3), [100, 0, 0]), (4.0, 4.0))
     assert np.all(far == -1) and np.all(fconf == 0)
 
 
@@ -294,7 +295,7 @@ def test_confidence_in_camera(worlds):
     assert np.all(conf[known] > 0) and np.all(conf[~known] == 0)
     # with a depth image of the same flat ground the two agree
     ground, ok = g.backproject_ground(g.pixel_grid(W, H), cam)
-    z = g.transform_points(cam.camera_from_vehicle, np.nan_to_num(ground))[:, 2]
+    z = tf.transform_points(cam.camera_from_vehicle, np.nan_to_num(ground))[:, 2]
     depth = np.where(ok, z, 0.0).reshape(H, W)
     conf_d, known_d = sm.confidence_in_camera(cam, pose, depth=depth)
     np.testing.assert_array_equal(known_d, known)
@@ -305,7 +306,7 @@ def test_flat_mode_world_plane_equals_vehicle_plane_for_level_pose(worlds):
     _, w = worlds
     cam = _cam()
     seg = w[False][2][2]
-    pose = g.make_transform(g.quat_to_matrix([np.cos(0.1), 0, 0, np.sin(0.1)]), [4.0, 0.5, 2.0])
+    pose = tf.make_transform(tf.quat_to_matrix([np.cos(0.1), 0, 0, np.sin(0.1)]), [4.0, 0.5, 2.0])
     a, b = SemanticMap(BevGrid.centered((15, 0), (40, 40)), 4), SemanticMap(BevGrid.centered((15, 0), (40, 40)), 4)
     a.add_frame_flat(seg, cam, pose, ground_z=0.0, max_range=20.0)
     b.add_frame_flat(seg, cam, pose, ground_z=2.0, max_range=20.0, plane="world")   # same plane, world z = 2
@@ -320,7 +321,7 @@ def test_add_frame_depth_equals_flat_on_flat_ground(worlds):
     pose = _poses(False)[1]
     seg = w[False][2][1]
     ground, ok = g.backproject_ground(g.pixel_grid(W, H), cam, max_range=20.0)
-    z = g.transform_points(cam.camera_from_vehicle, np.nan_to_num(ground))[:, 2]
+    z = tf.transform_points(cam.camera_from_vehicle, np.nan_to_num(ground))[:, 2]
     depth = np.where(ok, z, 0.0).reshape(H, W)
     a, b = SemanticMap(BevGrid.centered((15, 0), (40, 40)), 4), SemanticMap(BevGrid.centered((15, 0), (40, 40)), 4)
     a.add_frame_flat(seg, cam, pose, max_range=20.0)

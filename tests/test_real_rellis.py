@@ -15,6 +15,7 @@ from conftest import shared_data
 from skimage import io as skio
 
 from offroadlib import geometry as g
+from offroadlib import transforms as tf
 from offroadlib import lidar as L
 from offroadlib.mapping import BevGrid, SemanticMap
 
@@ -28,7 +29,7 @@ def rellis():
     fx, fy, cx, cy = np.loadtxt(root / "camera_info.txt")
     k = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
     tr = yaml.safe_load((root / "transforms.yaml").read_text())["os1_cloud_node-pylon_camera_node"]
-    stored = g.pose_matrix([tr["t"][a] for a in "xyz"], [tr["q"][a] for a in "wxyz"])
+    stored = tf.pose_matrix([tr["t"][a] for a in "xyz"], [tr["q"][a] for a in "wxyz"])
     pts = np.fromfile(root / "000104.bin", dtype=np.float32).reshape(-1, 4)
     lab = (np.fromfile(root / "000104.label", dtype=np.uint32) & 0xFFFF).astype(np.int64)
     mask = skio.imread(root / "frame000104-1581624663_149.png").astype(np.int64)
@@ -48,7 +49,7 @@ def _agreement(r, lab):
 
 
 def test_rellis_inverted_transform_transfers_labels(rellis):
-    cam = rellis["cam"](g.invert_transform(rellis["stored"]))
+    cam = rellis["cam"](tf.invert_transform(rellis["stored"]))
     r = L.transfer_labels(rellis["pts"], rellis["mask"], cam)
     c = r.counts
     assert c["n_in"] == 131072 and c["invalid"] == 53364                   # no-return (0, 0, 0) points
@@ -59,7 +60,7 @@ def test_rellis_inverted_transform_transfers_labels(rellis):
     per = {cl: np.mean(r.labels[r.labelled & (rellis["lab"] == cl)] == cl) for cl in (TREE, BUSH, GRASS)}
     assert per[TREE] > 0.85 and per[BUSH] > 0.8 and per[GRASS] > 0.45, per
     # without distortion nearly the same near the image centre (PROVENANCE: 77.3 %)
-    r0 = L.transfer_labels(rellis["pts"], rellis["mask"], rellis["cam"](g.invert_transform(rellis["stored"]), None))
+    r0 = L.transfer_labels(rellis["pts"], rellis["mask"], rellis["cam"](tf.invert_transform(rellis["stored"]), None))
     assert abs(_agreement(r0, rellis["lab"])[0] - agree) < 0.02
 
 
@@ -85,7 +86,7 @@ def test_rellis_height_statistics_tree_bush_above_grass(rellis):
 
 
 def test_rellis_one_frame_bev_map(rellis, tmp_path):
-    cam = rellis["cam"](g.invert_transform(rellis["stored"]))
+    cam = rellis["cam"](tf.invert_transform(rellis["stored"]))
     r = cam.vehicle_from_camera[:3, :3]
     assert r[:, 2] @ [1, 0, 0] > 0.99 and r[:, 0] @ [0, -1, 0] > 0.99   # camera looks along vehicle +x
     sm = SemanticMap(BevGrid((40.0, 40.0), 0.2, origin=(0.0, -20.0)), 35, keep_points=True)

@@ -32,7 +32,7 @@ def test_resolve_roi():
 
 
 def test_window_centers_drop_are_block_centres_and_inside_roi():
-    c, g = window_centers(60, 90, roi="bottom_half", stride=3, window=9, border="drop")
+    c, g = window_centers(60, 90, roi="bottom_half", stride=3, fg_size=9, border="drop")
     x0, y0, x1, y1 = g.roi
     assert (x0, y0, x1, y1) == (0, 30, 90, 60)
     # block centres x = 1, 4, 7, ...; windows must fit: centre in [4, 85] for 9 px
@@ -43,7 +43,7 @@ def test_window_centers_drop_are_block_centres_and_inside_roi():
 
 
 def test_window_centers_clamp_covers_roi_with_unique_windows():
-    c, g = window_centers(50, 50, roi="full", stride=4, window=11)
+    c, g = window_centers(50, 50, roi="full", stride=4, fg_size=11)
     assert len(np.unique(c, axis=0)) == len(c)
     lo, hi = -0.5 + 5.5, 49.5 - 5.5
     assert c.min() >= lo and c.max() <= hi
@@ -94,7 +94,7 @@ def test_segment_exact_tiny_roi_warns_and_returns_minus_one():
 def test_segment_exact_checks_embed_output():
     bad = lambda im, c: np.zeros((len(c), 4), np.float32)  # noqa: E731  D=4 but centres D=3
     with pytest.raises(ValueError, match="embed_fn output"):
-        segment_exact(bad, np.zeros((20, 20, 3), np.uint8), np.eye(3), roi="full", window=4)
+        segment_exact(bad, np.zeros((20, 20, 3), np.uint8), np.eye(3), roi="full", fg_size=4)
 
 
 def test_palette_and_colorize():

@@ -84,7 +84,7 @@ def test_profiles_load_and_cover_the_notebook_parameters(name):
 
 def test_paper_profile_has_the_papers_settings():
     p = runner.load_profile("paper")["parameters"]
-    assert p["input_size"] == 224 and p["n_negatives"] == 16 and p["K"] == 6 and p["stride"] == 3
+    assert p["input_size"] == 224 and p["n_neg"] == 16 and p["K"] == 6 and p["stride"] == 3
     assert runner.load_profile("paper")["data"]["train_frames"] == {"A": 50, "B": 100, "C": 80}
 
 

@@ -16,10 +16,11 @@ import torch
 from offroadlib.errors import OffroadError
 from offroadlib.manifest import Manifest, load_manifest
 from offroadlib.io import write_png, write_yaml
-from offroadlib.train import TrainConfig, lr_at, profile_step, train
+from offroadlib.config import AugmentConfig, TrainConfig
+from offroadlib.train import lr_at, profile_step, train
 
 TINY = dict(fg_size=12.0, bg_scale=2.0, input_size=32, n_neg=4, jitter=3.0, batch_size=4, steps_per_epoch=3,
-            epochs=2, dim=8, width=0.125, num_threads=1)
+            steps=6, dim=8, width=0.125, num_threads=1)
 
 
 def _textures(size: int = 256) -> list[np.ndarray]:
@@ -96,17 +97,17 @@ def test_resume_is_bit_exact(manifest, tmp_path, extra):
     assert res.log["resumed_from_epoch"] == 1
 
 
-def test_resume_with_more_epochs_continues(manifest, tmp_path):
-    """Extending a finished run (more epochs) continues from its checkpoint and step count."""
-    cfg = {**TINY, "epochs": 1}
+def test_resume_with_more_steps_continues(manifest, tmp_path):
+    """Extending a finished run (more steps) continues from its checkpoint and step count."""
+    cfg = {**TINY, "steps": 3}
     train(manifest, TrainConfig(**cfg), tmp_path, progress=False)
-    res = train(manifest, TrainConfig(**{**cfg, "epochs": 2}), tmp_path, resume=True, progress=False)
+    res = train(manifest, TrainConfig(**{**cfg, "steps": 6}), tmp_path, resume=True, progress=False)
     assert [h["step"] for h in res.history] == list(range(1, 2 * TINY["steps_per_epoch"] + 1))
     assert res.log["resumed_from_epoch"] == 1
 
 
 def test_resume_refuses_changed_config(manifest, tmp_path):
-    train(manifest, TrainConfig(**{**TINY, "epochs": 1}), tmp_path, progress=False)
+    train(manifest, TrainConfig(**{**TINY, "steps": 3}), tmp_path, progress=False)
     with pytest.raises(OffroadError, match="config differs in \\['lr'\\]"):
         train(manifest, TrainConfig(**{**TINY, "lr": 0.5}), tmp_path, resume=True, progress=False)
     with pytest.raises(OffroadError, match="checkpoint not found"):
@@ -114,28 +115,28 @@ def test_resume_refuses_changed_config(manifest, tmp_path):
 
 
 def test_same_seed_same_run_other_seed_differs(manifest, tmp_path):
-    cfg = TrainConfig(**{**TINY, "epochs": 1})
+    cfg = TrainConfig(**{**TINY, "steps": 3})
     a = train(manifest, cfg, tmp_path / "a", progress=False).history
     b = train(manifest, cfg, tmp_path / "b", progress=False).history
-    c = train(manifest, TrainConfig(**{**TINY, "epochs": 1, "seed": 1}), tmp_path / "c", progress=False).history
+    c = train(manifest, TrainConfig(**{**TINY, "steps": 3, "seed": 1}), tmp_path / "c", progress=False).history
     assert [h["loss"] for h in a] == [h["loss"] for h in b]
     assert [h["loss"] for h in a] != [h["loss"] for h in c]
 
 
 def test_config_validation_and_roundtrip():
-    cfg = TrainConfig(bg_scale=None, epochs=3)
+    cfg = TrainConfig(bg_scale=None, steps=3)
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg and cfg.in_channels == 3
     with pytest.raises(OffroadError, match="unknown train config key"):
         TrainConfig.from_dict({"epoch": 3})
-    assert TrainConfig.from_dict({"lr": 1, "epochs": 3.0, "bg_scale": 3}).bg_scale == 3.0
+    assert TrainConfig.from_dict({"lr": 1, "steps": 3.0, "bg_scale": 3}).bg_scale == 3.0
     with pytest.raises(OffroadError, match="expected int"):
-        TrainConfig.from_dict({"epochs": "many"})
+        TrainConfig.from_dict({"steps": "many"})
     with pytest.raises(OffroadError, match="tau"):
         TrainConfig(tau=1e-6)
     with pytest.raises(OffroadError, match="bg_scale"):
         TrainConfig(bg_scale=0.5)
     with pytest.raises(OffroadError, match="probability"):
-        TrainConfig(grey=1.5)
+        TrainConfig(augment=AugmentConfig(grey=1.5))
     with pytest.raises(OffroadError, match="batch_size"):
         TrainConfig(batch_size=0)
     with pytest.raises(OffroadError, match="lr_schedule"):
@@ -151,21 +152,21 @@ def test_config_validation_and_roundtrip():
 
 
 def test_lr_schedule():
-    c = TrainConfig(lr=0.1, lr_schedule="cosine", warmup_steps=4, epochs=2, steps_per_epoch=10)
+    c = TrainConfig(lr=0.1, lr_schedule="cosine", warmup_steps=4, steps=20, steps_per_epoch=10)
     lrs = [lr_at(c, k) for k in range(20)]
     assert lrs[:4] == pytest.approx([0.025, 0.05, 0.075, 0.1])  # linear warm-up
     assert all(a >= b for a, b in zip(lrs[3:], lrs[4:])) and lrs[-1] < 0.002  # cosine decay towards 0
     assert lrs[4 + 8] == pytest.approx(0.05)  # half-way through the decay
-    const = TrainConfig(lr=0.1, lr_schedule="constant", epochs=2, steps_per_epoch=10)
+    const = TrainConfig(lr=0.1, lr_schedule="constant", steps=20, steps_per_epoch=10)
     assert {lr_at(const, k) for k in range(20)} == {0.1}
 
 
 def test_ema_model_is_the_average(manifest, tmp_path):
     """With ``ema`` the saved model is the running average, not the last iterate; after one step the
     momentum is min(ema, 1/10) (warm-up), so the average is 0.1 * w0 + 0.9 * w1."""
-    cfg = {**TINY, "epochs": 1, "steps_per_epoch": 1}
+    cfg = {**TINY, "steps": 1, "steps_per_epoch": 1}
     torch.manual_seed(TINY.get("seed", 0))
-    from offroadlib.train import build_model
+    from offroadlib.encoder import build_model
 
     w0 = build_model(TrainConfig(**cfg)).state_dict()
     raw = train(manifest, TrainConfig(**cfg, ema=0.0), tmp_path / "raw", progress=False).model.state_dict()
@@ -184,7 +185,7 @@ def test_fast_crop_matches_bilinear_training(manifest):
 
     from offroadlib.train import _step_inputs, prepare
 
-    cfg = TrainConfig(**{**TINY, "augment": False})
+    cfg = TrainConfig(**{**TINY, "augment": None})
     data = prepare(manifest, "train")
     xs = []
     for fast in (True, False):
@@ -200,7 +201,7 @@ def test_fast_crop_matches_bilinear_training(manifest):
 
 def test_split_fallback_and_no_frames(tmp_path):
     m = make_texture_manifest(tmp_path / "nosplit", n_train=2, n_test=0, splits=False)
-    res = train(m, TrainConfig(**{**TINY, "epochs": 1, "bf16": True}), tmp_path / "run", progress=False)
+    res = train(m, TrainConfig(**{**TINY, "steps": 3, "bf16": True}), tmp_path / "run", progress=False)
     assert res.log["n_frames"] == 2 and any("no frame has a split" in n for n in res.log["notes"])
     with pytest.raises(OffroadError, match="no annotated frames"):
         train(m, TrainConfig(**TINY), tmp_path / "r2", split="test", progress=False)  # only 'train' falls back
@@ -217,7 +218,7 @@ def test_cli_train(manifest, tmp_path, capsys):
     from offroadlib.cli import main
 
     args = ["train", "--manifest", str(manifest.path), "--out", str(tmp_path), "--no-progress", "--variant", "base"]
-    for k, v in {**TINY, "epochs": 1}.items():
+    for k, v in {**TINY, "steps": 3}.items():
         if k != "bg_scale":
             args += ["--set", f"{k}={v}"]
     assert main(args) == 0
@@ -231,7 +232,7 @@ def test_cli_train(manifest, tmp_path, capsys):
 
 def test_resume_refuses_changed_images(tmp_path):
     m = make_texture_manifest(tmp_path / "d", n_train=2, n_test=0)
-    train(m, TrainConfig(**{**TINY, "epochs": 1}), tmp_path / "run", progress=False)
+    train(m, TrainConfig(**{**TINY, "steps": 3}), tmp_path / "run", progress=False)
     img = m.load_image(m.frames[0])
     write_png(m.resolve(m.frames[0].image), 255 - img)
     with pytest.raises(OffroadError, match="data hashes differ"):

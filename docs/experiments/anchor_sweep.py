@@ -4,7 +4,7 @@ Trains BG256 on subset A of the quick study's data with the quick profile's size
 JSON, fits KMeans(6) on the training anchors and prints the mean per-frame Rand index on the test
 frames of A, B and C as one JSON line.
 
-    .venv/bin/python docs/experiments/anchor_sweep.py TAG '{"batch_size": 32, "n_negatives": 16, "seed": 2}' [DATA]
+    .venv/bin/python docs/experiments/anchor_sweep.py TAG '{"batch_size": 32, "n_neg": 16, "seed": 2}' [DATA]
 
 DATA defaults to ``data`` (``make data``). The run folder goes to ``/tmp/anchor_sweep/TAG``.
 """
@@ -30,8 +30,8 @@ def mean_rand(s, pred) -> float:
 def main() -> None:
     tag, over = sys.argv[1], json.loads(sys.argv[2])
     data = sys.argv[3] if len(sys.argv) > 3 else "data"
-    p = dict(variant="BG256", image_width=320, fg_size_1920=96, input_size=32, n_negatives=8, batch_size=16,
-             steps=1500, lr=1e-3, temperature=0.07, feature_dim=64, seed=0, device="cpu", num_threads=2)
+    p = dict(variant="BG256", image_width=320, fg_size_1920=96, input_size=32, n_neg=8, batch_size=16,
+             steps=1500, lr=1e-3, tau=0.07, dim=64, seed=0, device="cpu", num_threads=2)
     p.update(over)
     ms = {s: load_manifest(f"{data}/{s}/manifest.yaml") for s in "ABC"}
     cfg = train_config(**p)

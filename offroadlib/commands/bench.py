@@ -83,7 +83,7 @@ def _teacher(args, m, work: Path, quick: bool):
 
         over = dict(QUICK["teacher"]) if quick else {"batch_size": 16}
         steps = QUICK["teacher_steps"] if quick else args.teacher_steps
-        cfg = variant_config("BG256", epochs=1, steps_per_epoch=steps, seed=args.seed, **over)
+        cfg = variant_config("BG256", steps=steps, steps_per_epoch=steps, seed=args.seed, **over)
         print(f"training a teacher (BG256, {steps} steps) in {out}", file=sys.stderr)
         train(m, cfg, out, progress=False)
     return load_model(out)

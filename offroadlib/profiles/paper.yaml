@@ -11,18 +11,18 @@ data:
   subsets: {A: 300, B: 400, C: 360}
   train_frames: {A: 50, B: 100, C: 80}
   test_frames: {A: 30, B: 30, C: 30}
-parameters:
+parameters:                 # names and defaults: offroadlib/config.py, StudyParameters
   seed: 0
   device: auto
   variant: BG256
   fg_size_1920: 64         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 224
-  n_negatives: 16
+  n_neg: 16
   batch_size: 16
   steps: 20000
   lr: 0.001                 # Adam (the library's optimiser; the paper names none)
-  temperature: 0.07
-  feature_dim: 128
+  tau: 0.07                 # InfoNCE temperature
+  dim: 128                   # embedding dimension of the encoder
   K: 6
   k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
   stride: 3
@@ -33,7 +33,7 @@ parameters:
   map_size_m: 80.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
   cross_steps: 20000
-  cross_n_negatives: 16
+  cross_n_neg: 16
   cross_batch_size: 16
   cross_seg_frames: 10        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data

@@ -10,18 +10,18 @@ data:
   subsets: {A: 30, B: 30, C: 30}
   train_frames: {A: 8, B: 10, C: 10}   # ~ the paper's 50/100/80 scaled down
   test_frames: {A: 6, B: 6, C: 6}
-parameters:
+parameters:                 # names and defaults: offroadlib/config.py, StudyParameters
   seed: 0
   device: auto
   variant: BG256
   fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 32
-  n_negatives: 16           # paper 16; held-out R on A, seeds 0/1/2: 8 -> 0.981/0.972/0.946, 16 -> 0.987/0.954/0.974
+  n_neg: 16           # paper 16; held-out R on A, seeds 0/1/2: 8 -> 0.981/0.972/0.946, 16 -> 0.987/0.954/0.974
   batch_size: 32            # queries per step; held-out R on A, seed 0, 8 negatives: 16 -> 0.948, 32 -> 0.981
   steps: 1500
   lr: 0.001                 # Adam (the library's optimiser; the paper names none)
-  temperature: 0.07
-  feature_dim: 64
+  tau: 0.07                 # InfoNCE temperature
+  dim: 64                   # embedding dimension of the encoder
   K: 6
   k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
   stride: 6
@@ -32,7 +32,7 @@ parameters:
   map_size_m: 60.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
   cross_steps: 200
-  cross_n_negatives: 8       # negatives per query for the cross-scene variants
+  cross_n_neg: 8       # negatives per query for the cross-scene variants
   cross_batch_size: 8
   cross_seg_frames: 2        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data

@@ -9,18 +9,18 @@ data:                       # synthetic subsets, generated into --data when abse
   subsets: {A: 8, B: 6, C: 6}         # frames per subset
   train_frames: {A: 3, B: 2, C: 2}    # frames carrying training anchors
   test_frames: {A: 2, B: 2, C: 2}     # frames carrying evaluation anchors (the rest: unannotated drive)
-parameters:                 # plain values handed to the notebooks (each takes those it declares)
+parameters:                 # plain values handed to the notebooks (each takes those it declares; names and defaults: offroadlib/config.py, StudyParameters)
   seed: 0
   device: auto
   variant: BG256            # the main model of notebooks 02-06 (base, base_DA, BG192, BG256, BG320)
   fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 32            # encoder input (paper 224)
-  n_negatives: 4            # paper 16
+  n_neg: 4            # paper 16
   batch_size: 4
   steps: 6
   lr: 0.001                 # Adam (the library's optimiser; the paper names none)
-  temperature: 0.07
-  feature_dim: 16
+  tau: 0.07                 # InfoNCE temperature
+  dim: 16                   # embedding dimension of the encoder
   K: 4                      # paper 6
   k_sweep: [2, 3, 4]
   stride: 8                 # segmentation window stride (paper 3)
@@ -31,7 +31,7 @@ parameters:                 # plain values handed to the notebooks (each takes t
   map_size_m: 40.0
   cross_variants: [base, BG256]
   cross_steps: 4
-  cross_n_negatives: 4
+  cross_n_neg: 4
   cross_batch_size: 4
   cross_seg_frames: 1        # held-out frames per subset segmented for the pixel mIoU table
   real_data_dir: ../shared/data

@@ -99,8 +99,8 @@ def _fn_anchor_sets(embed_fn, manifests: dict[str, Manifest], split: str) -> dic
 
 
 def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_dir: str | Path, *,
-                    fg_size_1920: float, input_size: int, n_negatives: int, batch_size: int, steps: int,
-                    lr: float, temperature: float, feature_dim: int, K: int, ks: Sequence[int], stride: int,
+                    fg_size_1920: float, input_size: int, n_neg: int, batch_size: int, steps: int,
+                    lr: float, tau: float, dim: int, K: int, ks: Sequence[int], stride: int,
                     n_seg_frames: int, segmentation_path: str = "fast", seed: int = 0, device: str = "auto",
                     baselines: bool = True, keep_models: bool = False, log=print) -> CrossSceneResult:
     """Train every variant on every subset and score every (train, test) pair; see the module docstring.
@@ -119,7 +119,7 @@ def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_
         sweeps = []
         for tname, tm in ms.items():
             cfg = pipeline.train_config(row if row in PAPER_TABLE else "BG256", tm.calibration.width, fg_size_1920,
-                                        input_size, n_negatives, batch_size, steps, lr, temperature, feature_dim,
+                                        input_size, n_neg, batch_size, steps, lr, tau, dim,
                                         seed, device)
             t0 = time.perf_counter()
             if row in PAPER_TABLE:

@@ -29,32 +29,34 @@ def subset_name(m: Manifest) -> str:
     return str(getattr(m, "name", None) or m.path.parent.name)
 
 
-def train_config(variant: str, image_width: int, fg_size_1920: float, input_size: int, n_negatives: int,
-                 batch_size: int, steps: int, lr: float, temperature: float, feature_dim: int, seed: int,
+def train_config(variant: str, image_width: int, fg_size_1920: float, input_size: int, n_neg: int,
+                 batch_size: int, steps: int, lr: float, tau: float, dim: int, seed: int,
                  device: str = "auto", **extra: Any):
-    """The :class:`~offroadlib.train.TrainConfig` of ``variant`` for frames ``image_width`` px wide.
+    """The :class:`~offroadlib.config.TrainConfig` of ``variant`` for frames ``image_width`` px wide.
 
+    The arguments are the study parameters of the same names (:class:`~offroadlib.config.StudyParameters`).
     Pixel sizes follow the paper's convention: ``fg_size_1920`` is the clip side at 1920 px width,
-    scaled to the frames (the background is ``bg_scale`` times the clip, per variant). ``steps`` is
-    split into epochs of at most 50 steps (a checkpoint each). The positive/negative centre jitter is
-    half the clip side (the authors' code: +-32 px around a 64 px clip), unless ``extra`` sets it.
+    scaled to the frames (:func:`~offroadlib.config.at_width`; the background is ``bg_scale`` times the
+    clip, per variant). A checkpoint is written every ``steps_per_epoch`` steps: the largest divisor of
+    ``steps`` up to 50. The positive/negative centre jitter is half the clip side (the authors' code:
+    +-32 px around a 64 px clip), unless ``extra`` sets it.
 
     Examples:
         >>> c = train_config("BG256", 640, 96, 64, 16, 8, 120, 1e-3, 0.07, 32, 0)
-        >>> c.fg_size, c.bg_scale, c.jitter, c.epochs * c.steps_per_epoch
-        (32.0, 4.0, 16.0, 120)
+        >>> c.fg_size, c.bg_scale, c.jitter, c.steps, c.steps_per_epoch
+        (32.0, 4.0, 16.0, 120, 40)
     """
+    from ..config import at_width
     from ..variants import variant_config
 
     spe = max(1, min(int(steps), 50))
     while steps % spe:
         spe -= 1
-    fg = float(fg_size_1920) * image_width / 1920.0
+    fg = at_width(fg_size_1920, image_width)
     extra.setdefault("jitter", fg / 2.0)
-    return variant_config(variant, fg_size=fg, input_size=int(input_size),
-                          n_neg=int(n_negatives), batch_size=int(batch_size), steps_per_epoch=spe,
-                          epochs=int(steps) // spe, lr=float(lr), tau=float(temperature), dim=int(feature_dim),
-                          seed=int(seed), device=device, **extra)
+    return variant_config(variant, fg_size=fg, input_size=int(input_size), n_neg=int(n_neg),
+                          batch_size=int(batch_size), steps_per_epoch=spe, steps=int(steps), lr=float(lr),
+                          tau=float(tau), dim=int(dim), seed=int(seed), device=device, **extra)
 
 
 def annotation_summary(manifests: Sequence[Manifest]) -> dict[str, dict[str, float]]:
@@ -90,7 +92,7 @@ def sample_composition(m: Manifest, cfg, seed: int = 0, n_neg: int = 4) -> dict[
     """
     import torch
 
-    from ..augment import apply_params, draw_params
+    from ..augment import AugmentConfig, apply_params, draw_params
     from ..patches import compose, to_image_tensor
     from ..sampling import AnchorTable
 
@@ -101,7 +103,7 @@ def sample_composition(m: Manifest, cfg, seed: int = 0, n_neg: int = 4) -> dict[
     c = torch.as_tensor(d.centers[0], dtype=torch.float32)
     x = compose(to_image_tensor(img)[None], c, torch.zeros(len(c), dtype=torch.long), cfg.fg_size,
                 cfg.bg_scale if cfg.bg_scale else 4.0, cfg.input_size)
-    params = draw_params(len(c), cfg.augment_config(), torch.Generator().manual_seed(seed))
+    params = draw_params(len(c), cfg.augment or AugmentConfig(), torch.Generator().manual_seed(seed))
     return {"image": img, "centers": d.centers[0], "roles": ["query", "positive"] + ["negative"] * n_neg,
             "samples": x.numpy(), "augmented": apply_params(x, params, cfg.augment_impl).numpy(),
             "params": {k: v.tolist() for k, v in params.items()}, "fg_size": cfg.fg_size,
@@ -204,7 +206,7 @@ def segment_frames(embed_fn, m: Manifest, frames: Sequence, centres: np.ndarray,
         from ..errors import fail
 
         raise fail(f"segmentation_path must be 'fast' or 'exact', got '{path}'")
-    window = int(getattr(embed_fn, "fg_size", 32))
+    fg_size = int(getattr(embed_fn, "fg_size", 32))
     fn = embed_fn
     if path == "fast" and student is None and hasattr(embed_fn, "model"):
         from ..dense import exact_embed_fn
@@ -216,9 +218,9 @@ def segment_frames(embed_fn, m: Manifest, frames: Sequence, centres: np.ndarray,
         if path == "fast" and student is not None:
             from ..dense import segment_fast
 
-            out.append(segment_fast(student, img, centres, roi=roi, stride=stride, window=window))
+            out.append(segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=fg_size))
         else:
-            out.append(segment_exact(fn, img, centres, roi=roi, stride=stride, window=window))
+            out.append(segment_exact(fn, img, centres, roi=roi, stride=stride, fg_size=fg_size))
     return out
 
 

@@ -21,10 +21,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Iterable, Optional, Sequence
 
-import yaml
-
 from ..errors import fail
 from ..io import read_yaml, write_yaml, write_json
+from ..overrides import parse_set
 from . import provenance
 from .rundir import RunDir
 
@@ -81,7 +80,8 @@ def apply_overrides(profile: dict[str, Any], sets: Iterable[str]) -> dict[str, A
     """Return a copy of ``profile`` with ``key=value`` overrides applied.
 
     ``key`` is a parameter name, or ``data.<key>[.<key>...]`` for the data section. Values are
-    parsed as YAML scalars (``steps=20`` -> int, ``lr=1e-3`` -> float, ``x=[1, 2]`` -> list).
+    parsed by :func:`offroadlib.overrides.parse_set` (``steps=20`` -> int, ``lr=1e-3`` -> float,
+    ``x=[1, 2]`` -> list).
 
     Raises:
         OffroadError: a malformed item or a key the profile does not have (the error names it).
@@ -93,19 +93,7 @@ def apply_overrides(profile: dict[str, Any], sets: Iterable[str]) -> dict[str, A
     """
     out = json.loads(json.dumps(profile))
     for item in sets:
-        if "=" not in item:
-            raise fail(f"--set '{item}': expected key=value")
-        key, raw = item.split("=", 1)
-        key = key.strip()
-        try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
-            value = raw
-        if isinstance(value, str):  # YAML 1.1 reads 1e-3 as a string
-            try:
-                value = float(value) if value.strip().lower() not in ("nan", "inf", "-inf") else value
-            except ValueError:
-                pass
+        key, value = parse_set(item)
         parts = key.split(".")
         node = out["parameters"]
         if parts[0] == "data" and len(parts) > 1:

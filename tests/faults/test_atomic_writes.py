@@ -28,7 +28,8 @@ def _writers():
     from offroadlib.mapping import BevGrid, SemanticMap
     from offroadlib.plots import save_figure
     from offroadlib.study.rundir import RunDir, write_metrics
-    from offroadlib.train import TrainConfig, build_model
+    from offroadlib.config import TrainConfig
+    from offroadlib.encoder import build_model
 
     def semantic_map(d):
         m = SemanticMap(BevGrid((2.0, 2.0), 1.0), 2, keep_points=True)

@@ -13,7 +13,7 @@ import yaml
 from .faultkit import make_dataset, read_doc, write_doc
 
 TINY = ["--set", "dim=8", "--set", "width=0.0625", "--set", "input_size=32", "--set", "fg_size=4", "--set", "bg_scale=2",
-        "--set", "batch_size=4", "--set", "n_neg=2", "--set", "steps_per_epoch=2", "--set", "epochs=1",
+        "--set", "batch_size=4", "--set", "n_neg=2", "--set", "steps=2",
         "--set", "device=cpu", "--set", "num_threads=1", "--no-progress"]
 
 
@@ -64,14 +64,14 @@ def test_validate_missing_and_malformed(tmp_path, fault):
 
 # --- train -------------------------------------------------------------------------------------------------
 SET_CASES = [
-    ("epochs a word", "epochs=many", ["epochs"]),
+    ("steps a word", "steps=many", ["steps"]),
     ("unknown key", "temperature=0.1", ["temperature"]),
-    ("no equals", "epochs", ["--set", "epochs"]),
+    ("no equals", "steps", ["--set", "steps"]),
     ("tau zero", "tau=0", ["tau"]),
     ("negative lr", "lr=-1", ["lr"]),
     ("zero batch", "batch_size=0", ["batch_size"]),
     ("bg_scale below 1", "bg_scale=0.5", ["bg_scale"]),
-    ("flip probability 2", "hflip=2", ["hflip"]),
+    ("flip probability 2", "augment.hflip=2", ["hflip"]),
     ("augment a string", "augment=yes please", ["augment"]),
     ("dim a list", "dim=[1, 2]", ["dim"]),
     ("lr NaN", "lr=.nan", ["lr"]),

@@ -20,7 +20,7 @@ from safetensors.torch import load_file
 from .faultkit import PY, REPO, make_dataset
 from offroadlib.checkpoint import load_checkpoint
 
-SETS = {"epochs": 3, "steps_per_epoch": 60, "batch_size": 4, "n_neg": 2, "fg_size": 4, "bg_scale": 2,
+SETS = {"steps": 180, "steps_per_epoch": 60, "batch_size": 4, "n_neg": 2, "fg_size": 4, "bg_scale": 2,
         "input_size": 32, "dim": 8, "width": 0.0625, "num_threads": 1, "device": "cpu", "seed": 7}
 ENV = dict(os.environ, PYTHONWARNINGS="ignore", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
 
@@ -81,7 +81,7 @@ def test_killed_training_resumes_bit_identical(tmp_path):
     assert (ref / "loss.csv").read_text() == (cut / "loss.csv").read_text()
     la, lb = (json.loads((d / "train_log.json").read_text()) for d in (ref, cut))
     assert la["final_loss"] == lb["final_loss"] and lb["resumed_from_epoch"] == 1
-    assert len((ref / "loss.csv").read_text().splitlines()) == 1 + SETS["epochs"] * SETS["steps_per_epoch"]
+    assert len((ref / "loss.csv").read_text().splitlines()) == 1 + SETS["steps"]
     leftovers = [p.name for p in cut.iterdir() if p.name.startswith(".")]
     assert not leftovers, f"temporary files left behind: {leftovers}"
 

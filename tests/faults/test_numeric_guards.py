@@ -69,7 +69,7 @@ def test_frame_with_no_valid_window_is_all_unknown():
 
     img = np.zeros((20, 20, 3), np.uint8)
     with pytest.warns(RuntimeWarning, match="no window"):
-        s = segment_exact(embed, img, np.eye(3, dtype=np.float32), roi="bottom_half", window=16)
+        s = segment_exact(embed, img, np.eye(3, dtype=np.float32), roi="bottom_half", fg_size=16)
     assert s.n_windows == 0 and not s.valid.any() and (s.labels == -1).all()
     assert np.all(np.isfinite(s.similarity)) and np.all(s.similarity == 0) and np.all(s.margin == 0)
     assert sum(calls) == 0

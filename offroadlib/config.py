@@ -1,0 +1,311 @@
+"""The config vocabulary: every setting's one name and one default.
+
+- :class:`EncoderConfig`: what inference needs (the encoder's architecture and the window it
+  reads); saved with every model.
+- :class:`AugmentConfig`: the augmentation draw (:mod:`offroadlib.augment`).
+- :class:`TrainConfig`: an :class:`EncoderConfig` plus how to train it; nests an
+  :class:`AugmentConfig` as ``augment`` (``None``: no augmentation) and takes ``steps``.
+- :class:`StudyParameters`: the study's notebook parameters. A profile's ``parameters`` keys and
+  the notebooks' ``parameters`` cells use exactly these names, and their defaults here are the
+  notebooks' defaults (``tests/test_config.py`` checks both). Training keys take their defaults from
+  :class:`TrainConfig`; ``<field>_1920`` is a pixel size at 1920 px image width, scaled to the
+  frames by :func:`at_width` (``fg_size_1920`` -> ``fg_size``).
+
+Adding a setting: add a field (with a type annotation and a default) to the class it belongs to;
+:meth:`from_dict` coerces and checks it from its annotation; a study parameter also goes into
+:class:`StudyParameters`, the profiles and the notebook cells that use it.
+
+Files written before this vocabulary (``offroadlib-model-1`` / ``offroadlib-checkpoint-1``: flat
+augmentation fields, ``augment: bool``, ``epochs``) are read through :func:`migrate_config`.
+"""
+from __future__ import annotations
+
+import math
+import typing
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from typing import Any, Optional
+
+from .checks import check_config_keys
+from .errors import OffroadError
+
+__all__ = ["EncoderConfig", "AugmentConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS", "LR_SCHEDULES",
+           "MIN_TAU", "at_width", "config_from_dict", "migrate_config", "REFERENCE_WIDTH"]
+
+AUGMENT_IMPLS = ("fused", "kornia")
+LR_SCHEDULES = ("constant", "cosine")
+MIN_TAU = 1e-3  # smallest InfoNCE temperature accepted (below it the logits overflow float32)
+REFERENCE_WIDTH = 1920  # ``*_1920`` sizes are pixels at this image width (the paper's frames)
+
+
+def at_width(size_1920: float, width: int) -> float:
+    """A pixel size given at 1920 px width (``fg_size_1920``) in pixels of frames ``width`` px wide.
+
+    Examples:
+        >>> at_width(96, 320), at_width(64, 1920)
+        (16.0, 64.0)
+    """
+    return float(size_1920) * int(width) / REFERENCE_WIDTH
+
+
+def _coerce(cls: type, d: Any, what: str) -> dict[str, Any]:
+    """Check ``d``'s keys against dataclass ``cls`` and coerce CLI / YAML scalars by the fields'
+    annotations (3 -> 3.0 for floats, "3" -> 3 for ints, a mapping -> a nested config)."""
+    if not isinstance(d, dict):
+        raise OffroadError(f"{what} config must be a mapping, got {type(d).__name__}")
+    check_config_keys(cls, d, what)
+    hints = typing.get_type_hints(cls)
+    out = {}
+    for k, v in d.items():
+        t = hints[k]
+        args = typing.get_args(t)
+        optional = typing.get_origin(t) is typing.Union and type(None) in args
+        if optional:
+            t = next(a for a in args if a is not type(None))
+        if v is None and optional:
+            out[k] = None
+            continue
+        if isinstance(t, type) and issubclass(t, _Config):  # a nested config: a mapping of its fields
+            if not isinstance(v, (dict, t)):
+                raise OffroadError(f"{what} config {k}: expected a mapping of {t.__name__} fields"
+                                   f"{' or null' if optional else ''}, got {v!r}")
+            out[k] = v if isinstance(v, t) else t.from_dict(v)
+            continue
+        try:
+            if t is bool:
+                if not isinstance(v, bool):
+                    raise ValueError
+            elif t in (int, float):
+                if isinstance(v, bool) or v is None:
+                    raise ValueError
+                if t is int and isinstance(v, float) and not v.is_integer():
+                    raise ValueError
+                v = t(v)
+            elif t is str and not isinstance(v, str):
+                raise ValueError
+        except (TypeError, ValueError, OverflowError):
+            name = t.__name__ if isinstance(t, type) else str(t)
+            raise OffroadError(f"{what} config {k}: expected {name}, got {v!r}") from None
+        out[k] = v
+    return out
+
+
+class _Config:
+    """``to_dict`` / ``from_dict`` shared by the config dataclasses (``_what`` names them in errors)."""
+
+    _what = "config"
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]):
+        """Build from a (possibly partial) mapping; unknown keys and wrong types raise
+        :class:`OffroadError` naming them; missing keys take their defaults."""
+        return cls(**_coerce(cls, d, cls._what))
+
+    @classmethod
+    def defaults(cls) -> dict[str, Any]:
+        """Field name -> default value."""
+        out = {}
+        for f in fields(cls):
+            out[f.name] = f.default_factory() if f.default is MISSING else f.default
+        return out
+
+
+@dataclass
+class AugmentConfig(_Config):
+    """Augmentation settings (probabilities in [0, 1], jitter strengths >= 0; hue <= 0.5)."""
+
+    _what = "augment"
+    hflip: float = 0.5
+    vflip: float = 0.5
+    grey: float = 0.2
+    brightness: float = 0.4
+    contrast: float = 0.4
+    saturation: float = 0.4
+    hue: float = 0.0
+
+    def __post_init__(self) -> None:
+        for k in ("hflip", "vflip", "grey"):
+            if not 0.0 <= getattr(self, k) <= 1.0:
+                raise OffroadError(f"augment {k} is a probability in [0, 1], got {getattr(self, k)}")
+        for k in ("brightness", "contrast", "saturation"):
+            if getattr(self, k) < 0:
+                raise OffroadError(f"augment {k} must be >= 0, got {getattr(self, k)}")
+        if not 0.0 <= self.hue <= 0.5:
+            raise OffroadError(f"augment hue must lie in [0, 0.5], got {self.hue}")
+
+
+@dataclass
+class EncoderConfig(_Config):
+    """What a trained encoder needs at inference (saved with the model; :func:`offroadlib.encoder.build_model`).
+
+    Sizes are pixels of the source frames (defaults for 640 px wide frames): the clip side ``fg_size``,
+    the background window ``bg_scale`` times the clip (``None``: no background, 3-channel input), both
+    resized to ``input_size``; the encoder's output dimension ``dim`` and channel multiplier ``width``.
+    """
+
+    _what = "encoder"
+    fg_size: float = 32.0
+    bg_scale: Optional[float] = 4.0
+    input_size: int = 64
+    dim: int = 128
+    width: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):
+            raise OffroadError(f"need fg_size > 0 and bg_scale >= 1 or None, got {self.fg_size}, {self.bg_scale}")
+        for k in ("input_size", "dim"):
+            if int(getattr(self, k)) < 1:
+                raise OffroadError(f"{self._what} config {k} must be >= 1, got {getattr(self, k)}")
+        if not self.width > 0:
+            raise OffroadError(f"{self._what} config needs width > 0, got {self.width}")
+
+    @property
+    def in_channels(self) -> int:
+        return 3 if self.bg_scale is None else 6
+
+    def encoder_config(self) -> "EncoderConfig":
+        """The :class:`EncoderConfig` part (itself for an encoder config)."""
+        names = {f.name for f in fields(EncoderConfig)}
+        return EncoderConfig(**{k: v for k, v in asdict(self).items() if k in names})
+
+
+@dataclass
+class TrainConfig(EncoderConfig):
+    """Everything a training run depends on (saved in every checkpoint and in ``model.json``).
+
+    The encoder's fields (:class:`EncoderConfig`), then: ``n_neg`` negatives per query, ``jitter``
+    the max positive/negative centre offset (px), ``batch_size`` queries a step, ``steps`` optimiser
+    steps in all with a checkpoint every ``steps_per_epoch``; Adam ``lr`` with a cosine decay to 0
+    (``lr_schedule``, optional linear ``warmup_steps``), InfoNCE temperature ``tau``; the returned
+    model is an exponential moving average of the weights (``ema``; 0 turns it off). ``augment`` is
+    the augmentation draw (``None``: none), applied by ``augment_impl`` (``"fused"``: one affine colour
+    map per sample; ``"kornia"``: the step-wise reference, see :mod:`offroadlib.augment`). Windows are
+    cut from frames resized once per window side (``fast_crop``, :class:`~offroadlib.patches.ScaledFrames`).
+
+    These defaults are the library's (640 px frames, a short CPU run); the study's profiles set their
+    own sizes (``offroadlib/profiles/*.yaml``). Why the cosine schedule and the weight average:
+    ``docs/experiments/README.md``.
+    """
+
+    _what = "train"
+    n_neg: int = 16
+    jitter: float = 10.0
+    batch_size: int = 32
+    steps: int = 100
+    steps_per_epoch: int = 50
+    lr: float = 1e-3
+    lr_schedule: str = "cosine"
+    warmup_steps: int = 0
+    ema: float = 0.995
+    weight_decay: float = 0.0
+    tau: float = 0.07
+    augment: Optional[AugmentConfig] = field(default_factory=AugmentConfig)
+    augment_impl: str = "fused"
+    fast_crop: bool = True
+    seed: int = 0
+    device: str = "auto"
+    bf16: bool = False
+    num_threads: Optional[int] = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for k in ("n_neg", "batch_size", "steps", "steps_per_epoch"):
+            if int(getattr(self, k)) < 1:
+                raise OffroadError(f"train config {k} must be >= 1, got {getattr(self, k)}")
+        if not self.lr > 0 or self.jitter < 0 or self.weight_decay < 0:
+            raise OffroadError("train config needs lr > 0, jitter >= 0, width > 0, weight_decay >= 0")
+        if self.augment_impl not in AUGMENT_IMPLS:
+            raise OffroadError(f"train config augment_impl must be one of {AUGMENT_IMPLS}, got {self.augment_impl!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise OffroadError(f"train config lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if int(self.warmup_steps) < 0 or not 0.0 <= self.ema < 1.0:
+            raise OffroadError(f"train config needs warmup_steps >= 0 and 0 <= ema < 1, got "
+                               f"{self.warmup_steps}, {self.ema}")
+        if not self.tau > MIN_TAU:
+            raise OffroadError(f"temperature tau must be > {MIN_TAU}, got {self.tau}")
+        if self.augment is not None and not isinstance(self.augment, AugmentConfig):
+            raise OffroadError(f"train config augment: expected an AugmentConfig or None, got {self.augment!r}")
+
+    @property
+    def epochs(self) -> int:
+        """Checkpoint intervals: ``ceil(steps / steps_per_epoch)`` (the last one may be shorter)."""
+        return math.ceil(self.steps / self.steps_per_epoch)
+
+
+def config_from_dict(d: dict[str, Any]) -> EncoderConfig:
+    """The config a model file holds: an :class:`EncoderConfig` when ``d`` has only encoder keys, else
+    a :class:`TrainConfig` (unknown keys and bad values raise :class:`OffroadError` naming them)."""
+    enc = {f.name for f in fields(EncoderConfig)}
+    return EncoderConfig.from_dict(d) if isinstance(d, dict) and set(d) <= enc else TrainConfig.from_dict(d)
+
+
+def migrate_config(d: dict[str, Any]) -> dict[str, Any]:
+    """A config dict of the first file formats (``offroadlib-model-1`` / ``-checkpoint-1``) in today's
+    vocabulary: ``epochs`` x ``steps_per_epoch`` -> ``steps``; the seven flat augmentation fields and
+    ``augment: bool`` -> ``augment: {...}`` or ``None``. Other keys pass through unchanged.
+
+    Examples:
+        >>> migrate_config({"epochs": 2, "steps_per_epoch": 3, "augment": True, "hue": 0.1})
+        {'steps_per_epoch': 3, 'steps': 6, 'augment': {'hue': 0.1}}
+        >>> migrate_config({"augment": False, "grey": 0.3})["augment"] is None
+        True
+    """
+    if not isinstance(d, dict):
+        return d
+    out = dict(d)
+    if "epochs" in out:
+        epochs = out.pop("epochs")
+        spe = out.get("steps_per_epoch", TrainConfig.steps_per_epoch)
+        try:
+            out["steps"] = int(epochs) * int(spe)
+        except (TypeError, ValueError):
+            out["steps"] = epochs  # left for TrainConfig.from_dict to refuse, naming the field
+    flat = {k: out.pop(k) for k in [f.name for f in fields(AugmentConfig)] if k in out}
+    if flat or isinstance(out.get("augment"), bool):
+        on = out.pop("augment", True)
+        out["augment"] = flat if on is True else None if on is False else on
+    return out
+
+
+@dataclass(frozen=True)
+class StudyParameters(_Config):
+    """The study's parameters: the one list of names a profile's ``parameters`` and the notebooks'
+    ``parameters`` cells may use, with the notebooks' defaults (a notebook run on its own, e.g. in
+    ``make lab``). The profiles set the study's sizes; ``run_dir`` and ``manifests`` are set by the runner.
+
+    Training keys are :class:`TrainConfig` fields (their defaults are its defaults) except
+    ``fg_size_1920`` (``fg_size`` at 1920 px width) and ``variant`` (:mod:`offroadlib.variants`);
+    ``cross_*`` are the cross-scene variants' (notebook 07), ``real_*`` the real-data notebook's (08).
+    """
+
+    _what = "study"
+    seed: int = TrainConfig.seed
+    device: str = TrainConfig.device
+    variant: str = "BG256"
+    fg_size_1920: float = EncoderConfig.fg_size * REFERENCE_WIDTH / 640  # 96: the 640 px default
+    input_size: int = EncoderConfig.input_size
+    n_neg: int = TrainConfig.n_neg
+    batch_size: int = TrainConfig.batch_size
+    steps: int = TrainConfig.steps
+    lr: float = TrainConfig.lr
+    tau: float = TrainConfig.tau
+    dim: int = EncoderConfig.dim
+    K: int = 6
+    k_sweep: tuple = (2, 3, 4, 5, 6, 7, 8, 9, 10)
+    stride: int = 6
+    segmentation_path: str = "fast"
+    distill_steps: int = 300
+    n_seg_frames: int = 6
+    map_cell_m: float = 0.5
+    map_size_m: float = 60.0
+    cross_variants: tuple = ("base", "base_DA", "BG192", "BG256", "BG320")
+    cross_steps: int = 120
+    cross_n_neg: int = TrainConfig.n_neg
+    cross_batch_size: int = 16
+    cross_seg_frames: int = 2
+    real_data_dir: str = "../shared/data"
+    real_steps: int = 150
+    real_test_sequences: tuple = ("trail-6", "trail-9", "village", "park-2")
+    real_stride_1920: int = 24
