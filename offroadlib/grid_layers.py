@@ -30,7 +30,7 @@ from typing import Any, Optional
 import numpy as np
 
 from .errors import fail
-from .geometry import invert_transform, transform_points
+from .transforms import invert_transform, transform_points
 from .io import write_npz
 from .mapping import BevGrid, SemanticMap
 

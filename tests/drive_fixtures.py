@@ -14,10 +14,11 @@ def make_run(manifest_path: Path, out: Path, steps: int = 4, k: int = 4) -> Path
     from offroadlib.dense import exact_embed_fn
     from offroadlib.evaluate import train_centres
     from offroadlib.manifest import load_manifest
-    from offroadlib.train import TrainConfig, train
+    from offroadlib.config import TrainConfig
+    from offroadlib.train import train
 
     m = load_manifest(manifest_path)
-    cfg = TrainConfig(fg_size=8, input_size=32, width=0.25, dim=16, batch_size=4, n_neg=2, epochs=1,
+    cfg = TrainConfig(fg_size=8, input_size=32, width=0.25, dim=16, batch_size=4, n_neg=2, steps=steps,
                       steps_per_epoch=steps, jitter=4, ema=0.0, seed=0)
     train(m, cfg, out / "model", progress=False)
     model, cfg = load_model(out / "model")

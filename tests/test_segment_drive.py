@@ -59,7 +59,7 @@ def test_exact_path_and_frame_selection(tiny_drive, tmp_path):
 
     r = load_run(run)
     f = m.frames[0]
-    s = segment_exact(exact_embed_fn(r.model, r.cfg), m.load_image(f), r.centres, stride=2, window=8)
+    s = segment_exact(exact_embed_fn(r.model, r.cfg), m.load_image(f), r.centres, stride=2, fg_size=8)
     np.testing.assert_array_equal(read_label_png(out / "labels" / f"{f.id}.png"), s.labels)
 
 

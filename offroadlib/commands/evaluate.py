@@ -62,7 +62,7 @@ def evaluate_run(run, m, split: str = "test", stride=None, max_frames=None) -> d
         out["notes"].append(f"no frame of split '{split}' has a ground-truth mask: no pixel scores")
     else:
         st = default_stride(width) if stride is None else int(stride)
-        segs = [segment_exact(fn, m.load_image(f), run.centres, stride=st, window=int(round(cfg.fg_size)), batch=4096)
+        segs = [segment_exact(fn, m.load_image(f), run.centres, stride=st, fg_size=int(round(cfg.fg_size)), batch=4096)
                 for f in pool]  # one frame at a time
         px = pixel_scores(segs, [m.load_mask(f) for f in pool], m.ignore_ids, n_pred=run.k)
         out["pixels"] = dict(px, n_frames=len(pool), stride=st)

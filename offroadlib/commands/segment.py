@@ -61,7 +61,7 @@ def build_segmenter(run, m, frames, exact: bool, stride, roi: str, distill_steps
     centres = run.centres
     if exact:
         fn = exact_embed_fn(run.model, cfg)
-        return (lambda img: segment_exact(fn, img, centres, roi=roi, stride=stride, window=window, batch=4096)), settings
+        return (lambda img: segment_exact(fn, img, centres, roi=roi, stride=stride, fg_size=window, batch=4096)), settings
     from ..run_model import student_for
 
     pool = [f for f in m.frames if f.split != "test"]
@@ -72,7 +72,7 @@ def build_segmenter(run, m, frames, exact: bool, stride, roi: str, distill_steps
               "(no label is used)", file=sys.stderr)
     student, folder, _ = student_for(run, src, width, steps=distill_steps, seed=seed, progress=progress)
     settings["student"] = sha256_file(folder / "student.safetensors")
-    return (lambda img: segment_fast(student, img, centres, roi=roi, stride=stride, window=window)), settings
+    return (lambda img: segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=window)), settings
 
 
 def run(args: argparse.Namespace) -> int:

@@ -49,9 +49,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out) if args.out else Path("runs") / str(profile["name"])
     if args.report_only:
-        from .report import rebuild_report
-
-        path = rebuild_report(out)
+        path = runner.rebuild_report(out)
         print(f"report: {path} ({path.stat().st_size / 1e6:.2f} MB)")
         return 0
     return runner.run_study(profile, out, data_dir=args.data, manifests=args.manifest, resume=args.resume,

@@ -5,7 +5,7 @@ One stylesheet (``report.css``, inlined), a table of contents, notebooks rendere
 palette PNG of at most :data:`MAX_WIDTH` px (thumbnails :data:`THUMB_WIDTH` px). The page is one
 self-contained file; its size is printed by the runner and written in the footer.
 
-:func:`rebuild_report` makes the page again from an existing run folder (``study --report-only``).
+:func:`offroadlib.study.runner.rebuild_report` makes the page again from an existing run folder (``study --report-only``).
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from typing import Any, Mapping, Optional, Sequence
 from ..io import read_json, read_yaml, write_text
 from .rundir import RunDir, write_run_readme
 
-__all__ = ["compress_png", "png_uri", "render_notebook", "build_report", "rebuild_report", "MAX_WIDTH", "THUMB_WIDTH"]
+__all__ = ["compress_png", "png_uri", "render_notebook", "build_report", "MAX_WIDTH", "THUMB_WIDTH"]
 
 MAX_WIDTH, THUMB_WIDTH = 1100, 420
 _NOISE = re.compile(r"^(Jupyter environment detected|\[Open3D (INFO|WARNING)\])")  # banners of imported libraries
@@ -143,25 +143,3 @@ def build_report(run: RunDir, names: Sequence[str], profile: Mapping[str, Any],
     path = write_text(run.report, page)
     write_run_readme(run)
     return path
-
-
-def rebuild_report(out: str | Path) -> Path:
-    """Build ``report.html`` again from an existing run folder (its config, state, metrics and notebooks).
-
-    Raises:
-        OffroadError: ``out`` is not a run folder (no ``config.yaml``).
-    """
-    from ..errors import fail
-    from .runner import PROFILES, load_profile
-
-    run = RunDir(Path(out).resolve())
-    if not run.config.is_file():
-        raise fail("not a run folder (no config.yaml): run the study into it first", run.root)
-    config = read_yaml(run.config) or {}
-    name = str(config.get("profile") or run.root.name)
-    profile = load_profile(name) if name in PROFILES else {"name": name}
-    names = [str(n) for n in config.get("notebooks") or []] or sorted(p.stem for p in (run.root / "notebooks").glob("[0-9]*.ipynb"))
-    if not run.metrics.is_file():  # a run stopped before its end: merge what finished
-        state = run.read_state()
-        run.merge_metrics([n for n in names if state.get(n, {}).get("status") == "ok"])
-    return build_report(run, names, profile)

@@ -27,7 +27,7 @@ from ..overrides import parse_set
 from . import provenance
 from .rundir import RunDir
 
-__all__ = ["NOTEBOOKS", "EXPECTED_METRICS", "PROFILES", "REPO_ROOT", "load_profile", "apply_overrides",
+__all__ = ["rebuild_report", "NOTEBOOKS", "EXPECTED_METRICS", "PROFILES", "REPO_ROOT", "load_profile", "apply_overrides",
            "notebook_parameters", "discover_notebooks", "resume_keys", "prepare_data", "check_metrics",
            "run_study"]
 
@@ -340,3 +340,24 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
         log(f"report: {run.report} ({run.report.stat().st_size / 1e6:.2f} MB)")
     log(f"{'done' if rc == 0 else 'stopped'} in {total:.1f} s (data {data_seconds:.1f} s)")
     return rc
+
+
+def rebuild_report(out: str | Path) -> Path:
+    """Build ``report.html`` again from an existing run folder (its config, state, metrics and notebooks).
+
+    Raises:
+        OffroadError: ``out`` is not a run folder (no ``config.yaml``).
+    """
+    from .report import build_report
+
+    run = RunDir(Path(out).resolve())
+    if not run.config.is_file():
+        raise fail("not a run folder (no config.yaml): run the study into it first", run.root)
+    config = read_yaml(run.config) or {}
+    name = str(config.get("profile") or run.root.name)
+    profile = load_profile(name) if name in PROFILES else {"name": name}
+    names = [str(n) for n in config.get("notebooks") or []] or sorted(p.stem for p in (run.root / "notebooks").glob("[0-9]*.ipynb"))
+    if not run.metrics.is_file():  # a run stopped before its end: merge what finished
+        state = run.read_state()
+        run.merge_metrics([n for n in names if state.get(n, {}).get("status") == "ok"])
+    return build_report(run, names, profile)

@@ -42,7 +42,7 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
     "02_training": [
         ("first_loss", N, "nats", "InfoNCE loss, mean of the first 10 % of steps"),
         ("final_loss", N, "nats", "InfoNCE loss, mean of the last 10 % of steps"),
-        ("chance_loss", N, "nats", "log(1 + n_negatives): the loss of an encoder that tells nothing apart"),
+        ("chance_loss", N, "nats", "log(1 + n_neg): the loss of an encoder that tells nothing apart"),
         ("steps", I, "steps", "training steps run"),
         ("train_seconds", N, "s", "wall time of the training"),
         ("query_pos_sim", N, "cosine", "mean similarity of a held-out query anchor to anchors of its label"),
