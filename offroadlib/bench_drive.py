@@ -66,7 +66,7 @@ def bench_segment(run, m, n_frames: int = 5000, exact_frames: int = 3, stride: O
                   warm: int = 100, distill_steps: int = 300, seed: int = 0, work: Optional[Path] = None) -> dict:
     """Fast path over ``n_frames`` cycled frames (rate, memory) and the exact path on ``exact_frames``."""
     from .commands.segment import build_segmenter
-    from .segment import cluster_palette
+    from .colors import cluster_palette
     from .segment_drive import segment_drive
 
     pal = cluster_palette(run.k)
@@ -104,7 +104,7 @@ def bench_map(run, m, n_frames: int = 5000, warm: int = 100, mode: str = "flat",
     """``map`` over ``n_frames`` cycled frames of ``m`` (segmented once, fast path): rate and memory."""
     from .commands.segment import build_segmenter
     from .drive_map import map_drive
-    from .segment import cluster_palette
+    from .colors import cluster_palette
     from .segment_drive import segment_drive
 
     scratch = Path(tempfile.mkdtemp(prefix="bench-map-", dir=work))

@@ -17,11 +17,11 @@ from .errors import OffroadError
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "validate": ("offroadlib.commands.validate", "validate a data manifest and print a summary"),
-    "synth": ("offroadlib.synth.cli", "generate a synthetic off-road dataset and its manifest"),
+    "synth": ("offroadlib.commands.synth", "generate a synthetic off-road dataset and its manifest"),
     "train": ("offroadlib.commands.train", "train the patch encoder on a manifest's anchors"),
-    "import": ("offroadlib.adapters.cli", "turn a dataset folder (rugd, rellis3d, orfd, folder) into a manifest"),
-    "anchors": ("offroadlib.adapters.anchors_cli", "simulate or import anchors (LabelMe, COCO, CVAT)"),
-    "study": ("offroadlib.study.cli", "run the numbered notebooks as a parameterised report"),
+    "import": ("offroadlib.commands.import_data", "turn a dataset folder (rugd, rellis3d, orfd, folder) into a manifest"),
+    "anchors": ("offroadlib.commands.anchors", "simulate or import anchors (LabelMe, COCO, CVAT)"),
+    "study": ("offroadlib.commands.study", "run the numbered notebooks as a parameterised report"),
     "bench": ("offroadlib.commands.bench", "benchmarks: dense segmentation, training step, BEV accumulation"),
     "segment": ("offroadlib.commands.segment", "segment every frame of a drive with a trained run folder"),
     "map": ("offroadlib.commands.map", "build the BEV map of a segmented drive (grid_map layers, PNG, PLY)"),

@@ -72,7 +72,7 @@ def map_drive(m, seg_dir: str | Path, out: str | Path, mode: str = "flat", cell:
     from .grid_layers import LayeredMap, grid_map_message, save_layers
     from .io import read_json, write_json, write_png
     from .mapping import write_ply
-    from .plots import colorize
+    from .colors import colorize
     from .segment_drive import frame_file, read_label_png
 
     t0 = time.perf_counter()

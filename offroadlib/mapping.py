@@ -268,7 +268,7 @@ class SemanticMap:
 
 def _palette(palette: Any, n: int) -> np.ndarray:
     if palette is None:
-        from .segment import cluster_palette
+        from .colors import cluster_palette
         palette = cluster_palette(n)
     pal = np.asarray(palette, dtype=np.uint8)
     if pal.ndim != 2 or pal.shape[1] != 3 or pal.shape[0] < n:

@@ -2,7 +2,8 @@
 
 Every helper returns the ``Figure`` so a notebook can show it and :func:`save_figure` can put it in
 the run folder's ``figures/`` (the report's front page). Colours: cluster ids use
-:func:`cluster_colors` (tab10), true classes the manifest's palette.
+:func:`offroadlib.colors.cluster_palette`, true classes the manifest's palette; label maps are
+coloured by :func:`offroadlib.colors.colorize`.
 """
 from __future__ import annotations
 
@@ -13,43 +14,25 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Rectangle
 
-__all__ = ["cluster_colors", "colorize", "save_figure", "anchors_figure", "label_counts_figure",
+from .colors import cluster_palette
+
+__all__ = ["save_figure", "write_figure", "anchors_figure", "label_counts_figure",
            "composition_figure", "patches_figure", "loss_figure", "similarity_figure", "k_sweep_figure",
-           "segmentation_figure", "scores_figure", "maps_figure", "overlay_figure", "table_figure"]
-
-
-def cluster_colors(k: int) -> np.ndarray:
-    """``(k, 3)`` uint8 colours for cluster ids 0..k-1 (tab10, then tab20 beyond 10).
-
-    Examples:
-        >>> cluster_colors(3).shape, cluster_colors(3).dtype
-        ((3, 3), dtype('uint8'))
-    """
-    cmap = plt.get_cmap("tab10" if k <= 10 else "tab20")
-    return (np.asarray([cmap(i % cmap.N)[:3] for i in range(k)]) * 255).round().astype(np.uint8)
-
-
-def colorize(labels: np.ndarray, palette: np.ndarray, invalid: Sequence[int] = (0, 0, 0)) -> np.ndarray:
-    """Label map ``(H, W)`` int -> ``(H, W, 3)`` uint8 (negative labels get ``invalid``).
-
-    Examples:
-        >>> colorize(np.array([[0, 1], [-1, 1]]), np.array([[255, 0, 0], [0, 255, 0]], np.uint8))[1, 0].tolist()
-        [0, 0, 0]
-    """
-    labels = np.asarray(labels)
-    pal = np.vstack([np.asarray(palette, np.uint8).reshape(-1, 3), np.asarray(invalid, np.uint8)[None]])
-    idx = np.where((labels >= 0) & (labels < len(pal) - 1), labels, len(pal) - 1)
-    return pal[idx]
+           "segmentation_figure", "scores_figure", "maps_figure", "overlay_figure", "table_figure", "plot_height_boxes", "plot_height_figure"]
 
 
 def save_figure(fig: Any, run_dir: str | Path, name: str, dpi: int = 110) -> Path:
     """Save ``fig`` as ``<run_dir>/figures/<name>.png`` (atomically) and return the path."""
+    return write_figure(fig, Path(run_dir) / "figures" / f"{name}.png", dpi)
+
+
+def write_figure(fig: Any, dest: str | Path, dpi: int = 110) -> Path:
+    """Save ``fig`` as the PNG ``dest`` (atomically) and return the path."""
     from .io import atomic_path
 
-    dest = Path(run_dir) / "figures" / f"{name}.png"
     with atomic_path(dest) as tmp:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png")
-    return dest
+    return Path(dest)
 
 
 def _grid(n: int, cols: int, size: tuple[float, float]) -> tuple[Any, np.ndarray]:
@@ -68,7 +51,7 @@ def anchors_figure(images: Sequence[np.ndarray], boxes: Sequence[np.ndarray], la
     for i, (img, b, l) in enumerate(zip(images, boxes, labels)):
         ax = axes[i]
         ax.imshow(img)
-        col = cluster_colors(max(int(np.max(l, initial=0)) + 1, 1)) / 255.0
+        col = cluster_palette(max(int(np.max(l, initial=0)) + 1, 1)) / 255.0
         for (x, y, w, h), lab in zip(np.asarray(b), np.asarray(l)):
             ax.add_patch(Rectangle((x, y), w, h, fill=False, lw=1.5, ec=col[int(lab)]))
         ax.set_title(titles[i] if i < len(titles) else f"{len(b)} anchors", fontsize=9)
@@ -80,7 +63,7 @@ def label_counts_figure(counts: Sequence[Mapping[int, int]], names: Sequence[str
     fig, ax = plt.subplots(figsize=(max(4.0, 0.35 * len(counts) + 2), 3.0))
     labels = sorted({k for c in counts for k in c})
     bottom = np.zeros(len(counts))
-    col = cluster_colors(max(labels, default=0) + 1) / 255.0
+    col = cluster_palette(max(labels, default=0) + 1) / 255.0
     for lab in labels:
         v = np.array([c.get(lab, 0) for c in counts], float)
         ax.bar(np.arange(len(counts)), v, bottom=bottom, color=col[lab], label=f"label {lab}")
@@ -131,14 +114,24 @@ def patches_figure(samples: np.ndarray, row_titles: Sequence[str], col_titles: S
     return fig
 
 
-def loss_figure(curves: Mapping[str, Sequence[float]], smooth: int = 10) -> Any:
-    """InfoNCE loss per step for one or more runs (thin: raw; thick: running mean over ``smooth``)."""
-    fig, ax = plt.subplots(figsize=(6, 3))
+def loss_figure(curves: Mapping[str, Sequence[float]], smooth: int = 10, pyplot: bool = True) -> Any:
+    """InfoNCE loss per step for one or more runs (thin: raw; thick: running mean over ``smooth``).
+    ``pyplot=False`` builds the figure without pyplot (training writes ``loss.png`` with it: a notebook
+    that trains shows no extra figure)."""
+    if pyplot:
+        fig, ax = plt.subplots(figsize=(6, 3))
+    else:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(6, 3), dpi=100)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
     for name, v in curves.items():
         v = np.asarray(v, float)
-        line, = ax.plot(v, lw=0.6, alpha=0.4)
+        line, = ax.plot(np.arange(1, len(v) + 1), v, lw=0.6, alpha=0.4)
         if len(v) >= smooth > 1:
-            ax.plot(np.arange(smooth - 1, len(v)), np.convolve(v, np.ones(smooth) / smooth, "valid"),
+            ax.plot(np.arange(smooth, len(v) + 1), np.convolve(v, np.ones(smooth) / smooth, "valid"),
                     color=line.get_color(), lw=1.8, label=name)
         else:
             line.set_label(name)
@@ -254,4 +247,66 @@ def table_figure(values: np.ndarray, row_names: Sequence[str], col_names: Sequen
     ax.set_xticks(np.arange(v.shape[1]), col_names, fontsize=7, rotation=30)
     ax.set_yticks(np.arange(v.shape[0]), row_names, fontsize=8)
     ax.set_title(title, fontsize=9)
+    return fig
+
+
+# --- LiDAR height statistics (paper Fig. 9; numbers from offroadlib.lidar.height_stats) -------------
+def _lookup(table: Any, i: int, default: Any) -> Any:
+    if table is None:
+        return default
+    if isinstance(table, Mapping):
+        return table.get(i, default)
+    return table[i] if 0 <= i < len(table) else default
+
+
+def plot_height_boxes(stats: Mapping[int, Any], colors: Any, names: Any, ax: Any = None, key: str = "cell_mean",
+                      title: Optional[str] = None, ylabel: Optional[str] = None, log: bool = False) -> Any:
+    """Box plots of one statistic per label, boxes filled in the label colours (paper Fig. 9).
+
+    Args:
+        stats: ``{id: dict from height_stats}`` or ``{id: (n,) array}``; key: ``"height"``,
+            ``"cell_mean"`` or ``"cell_var"``; colors: ``(L, 3)`` uint8/float palette or ``{id: rgb}``;
+            names: list or ``{id: name}``; ax: matplotlib axes (a new figure when None);
+            log: logarithmic y axis (variances span decades).
+
+    Returns:
+        the matplotlib ``Figure``.
+    """
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(1.0 + 0.7 * max(len(stats), 1), 3.2))
+    else:
+        fig = ax.figure
+    ids = list(stats)
+    data = [np.asarray(stats[i][key] if isinstance(stats[i], Mapping) else stats[i], dtype=float) for i in ids]
+    data = [d if d.size else np.array([np.nan]) for d in data]
+    bp = ax.boxplot(data, patch_artist=True, showfliers=False, widths=0.6)
+    for patch, i in zip(bp["boxes"], ids):
+        c = np.asarray(_lookup(colors, i, (128, 128, 128)), dtype=float)
+        patch.set_facecolor(c / 255.0 if c.max() > 1.0 else c)
+        patch.set_edgecolor("black")
+    for med in bp["medians"]:
+        med.set_color("black")
+    ax.set_xticks(range(1, len(ids) + 1), [str(_lookup(names, i, i)) for i in ids], rotation=30, ha="right")
+    default_y = {"height": "point height (m)", "cell_mean": "cell mean height (m)", "cell_var": "cell height variance (m²)"}
+    ax.set_ylabel(ylabel or default_y.get(key, key))
+    if title:
+        ax.set_title(title)
+    if log:
+        ax.set_yscale("log")
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_height_figure(stats: Mapping[int, Any], colors: Any, names: Any, truth: Optional[Mapping[int, Any]] = None,
+                       truth_colors: Any = None, truth_names: Any = None, log_var: bool = False) -> Any:
+    """Fig. 9 layout: cell mean height (top) and cell height variance (bottom, log axis with ``log_var``)
+    per cluster, and per true class in a second column when ``truth`` stats are given. Returns the ``Figure``."""
+    ncol = 1 if truth is None else 2
+    fig, axes = plt.subplots(2, ncol, figsize=(4.2 * ncol, 6.0), squeeze=False)
+    for c, (st, col, nm, who) in enumerate([(stats, colors, names, "clusters"),
+                                             (truth, truth_colors, truth_names, "true classes")][:ncol]):
+        plot_height_boxes(st, col, nm, ax=axes[0, c], key="cell_mean", title=f"height, {who}")
+        plot_height_boxes(st, col, nm, ax=axes[1, c], key="cell_var", title=f"height variance, {who}", log=log_var)
+    fig.tight_layout()
     return fig

@@ -1,4 +1,4 @@
-"""Exact sliding-window segmentation (the paper's online step) and label colouring.
+"""Exact sliding-window segmentation (the paper's online step); label colours are :mod:`offroadlib.colors`.
 
 The region of interest (ROI; the paper uses the bottom half) is tiled by ``stride x stride``
 blocks. One window per block, centred on the block (pixel centre convention of
@@ -30,7 +30,7 @@ from .cluster import assign
 from .errors import fail
 
 __all__ = ["EmbedFn", "BlockGrid", "Segmentation", "resolve_roi", "window_centers", "segment_exact",
-           "label_agreement", "cluster_palette", "colorize"]
+           "label_agreement"]
 
 EmbedFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``embed_fn(image (H, W, 3) uint8, centers (N, 2) float [x, y]) -> (N, D) float32``."""
@@ -224,34 +224,3 @@ def label_agreement(a: Sequence[Segmentation], b: Sequence[Segmentation]) -> flo
         num += int((x.labels[both] == y.labels[both]).sum())
         den += int(both.sum())
     return num / den if den else float("nan")
-
-
-def cluster_palette(k: int) -> np.ndarray:
-    """``(k, 3)`` uint8 distinct colours in a fixed order (tab10, then tab20's light shades, then HSV).
-
-    Examples:
-        >>> cluster_palette(3).tolist()
-        [[31, 119, 180], [255, 127, 14], [44, 160, 44]]
-    """
-    from matplotlib import colormaps
-
-    base = np.asarray(colormaps["tab10"].colors)
-    light = np.asarray(colormaps["tab20"].colors)[1::2]
-    cols = np.concatenate([base, light])
-    if k > len(cols):
-        hue = np.linspace(0, 1, k - len(cols), endpoint=False)
-        cols = np.concatenate([cols, colormaps["hsv"](hue)[:, :3]])
-    return np.round(cols[:k] * 255).astype(np.uint8)
-
-
-def colorize(labels: np.ndarray, palette: np.ndarray | None = None, invalid=(0, 0, 0)) -> np.ndarray:
-    """Colour a label map ``(H, W)`` (``-1`` = ``invalid`` colour) with ``palette (K, 3)`` -> ``(H, W, 3)`` uint8."""
-    labels = np.asarray(labels)
-    if palette is None:
-        palette = cluster_palette(max(int(labels.max()) + 1, 1) if labels.size else 1)
-    palette = np.asarray(palette, dtype=np.uint8)
-    check_shape(palette, ("K", 3), "palette")
-    if labels.size and labels.max() >= len(palette):
-        raise fail(f"label {int(labels.max())} has no colour in a palette of {len(palette)}")
-    lut = np.concatenate([np.asarray(invalid, np.uint8)[None], palette])
-    return lut[np.clip(labels, -1, None) + 1]

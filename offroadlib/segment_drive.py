@@ -3,7 +3,7 @@
 Per frame ``F`` (file name = frame id, ``/`` -> ``__``) the output folder gets
 
 - ``labels/F.png``: palette PNG, pixel value = cluster id, 255 = not segmented (outside the ROI),
-  palette = the cluster colours (:func:`offroadlib.segment.cluster_palette`);
+  palette = the cluster colours (:func:`offroadlib.colors.cluster_palette`);
 - ``scores/F.npz``: the confidence (cosine to the best centre) and the margin (best minus
   second-best cosine) of every ``stride x stride`` block of the ROI, ``confidence_blocks (nby, nbx)``
   and ``margin_blocks`` float16, with ``roi (x0, y0, x1, y1)``, ``stride`` and ``shape (H, W)``: a

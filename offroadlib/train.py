@@ -302,7 +302,11 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     w.writerows(history)
     write_text(paths["loss_csv"], buf.getvalue())
     if history:
-        paths["loss_png"] = _plot_loss(history, out / "loss.png")
+        from .plots import loss_figure, write_figure
+
+        loss = [h["loss"] for h in history]
+        paths["loss_png"] = write_figure(loss_figure({"loss": loss}, smooth=min(20, len(loss)), pyplot=False),
+                                         out / "loss.png", dpi=100)
     patches = cfg.batch_size * (2 + cfg.n_neg)
     steps_here = step - start_step
     log = {"total_s": total, "epoch_s": epoch_s, "resumed_from_epoch": start_epoch if resume else None,
@@ -314,30 +318,6 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
            "git_commit": git_commit(), "manifest_hashes": data.manifest_hashes}
     write_json(paths["log"], log)
     return TrainResult(model, history, paths, cfg, log)
-
-
-def _plot_loss(history: list[dict[str, float]], dest: Path) -> Path:
-    """The loss curve (per step, and its 20-step running mean) as a PNG."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from .io import atomic_path
-
-    steps = np.array([h["step"] for h in history])
-    loss = np.array([h["loss"] for h in history])
-    k = min(20, loss.size)
-    fig = Figure(figsize=(5, 3), dpi=100)  # no pyplot: leaves a notebook's backend alone
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    ax.plot(steps, loss, lw=0.6, alpha=0.5, label="loss")
-    ax.plot(steps[k - 1:], np.convolve(loss, np.ones(k) / k, mode="valid"), lw=1.5, label=f"mean of {k}")
-    ax.set_xlabel("step")
-    ax.set_ylabel("InfoNCE")
-    ax.legend()
-    fig.tight_layout()
-    with atomic_path(dest) as tmp:
-        fig.savefig(tmp, format="png")
-    return dest
 
 
 def profile_step(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, steps: int = 20,

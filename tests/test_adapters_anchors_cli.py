@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("offroadlib.annotate", reason="the simulated annotator (offroadlib/annotate.py) is absent")
 
-from offroadlib.adapters.anchors_cli import frame_seed  # noqa: E402
+from offroadlib.adapters.simulate import frame_seed  # noqa: E402
 from offroadlib.adapters.groups import load_groups  # noqa: E402
 from offroadlib.cli import main  # noqa: E402
 from offroadlib.io import write_png  # noqa: E402

@@ -106,7 +106,7 @@ def test_random_encoder_embed_fn_through_segment_exact(manifest):
 
 def test_real_rugd_handcrafted_beats_chance(tmp_path, shared):
     """Real RUGD frames (6 class groups, simulated anchors): pixel scores against the real masks."""
-    from offroadlib.adapters.anchors_cli import simulate_manifest_anchors
+    from offroadlib.adapters.simulate import simulate_manifest_anchors
     from offroadlib.adapters.groups import grouped_manifest
     from offroadlib.adapters.rugd import import_rugd
     from offroadlib.metrics import hungarian_scores

@@ -8,6 +8,7 @@ import pytest
 from offroadlib import geometry as g
 from offroadlib import transforms as tf
 from offroadlib import lidar as L
+from offroadlib import plots
 
 RNG = np.random.default_rng(1)
 W, H = 160, 90
@@ -135,13 +136,13 @@ def test_plot_height_boxes_colours_and_labels():
     pal = np.zeros((10, 3), np.uint8)
     pal[3], pal[4] = (0, 102, 0), (0, 255, 0)
     names = {3: "grass", 4: "tree", 9: "empty"}
-    fig = L.plot_height_boxes(stats, pal, names)
+    fig = plots.plot_height_boxes(stats, pal, names)
     ax = fig.axes[0]
     assert [t.get_text() for t in ax.get_xticklabels()] == ["grass", "tree", "empty"]
     faces = [p.get_facecolor()[:3] for p in ax.patches]
     np.testing.assert_allclose(faces[0], np.array([0, 102, 0]) / 255, atol=1e-6)
     np.testing.assert_allclose(faces[1], np.array([0, 1.0, 0]), atol=1e-6)
-    fig2 = L.plot_height_figure(stats, pal, names, truth=stats, truth_colors=pal, truth_names=names, log_var=True)
+    fig2 = plots.plot_height_figure(stats, pal, names, truth=stats, truth_colors=pal, truth_names=names, log_var=True)
     assert len(fig2.axes) == 4 and fig2.axes[2].get_yscale() == "log" and fig2.axes[0].get_yscale() == "linear"
     import matplotlib.pyplot as plt
     plt.close("all")

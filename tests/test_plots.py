@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from offroadlib import plots  # noqa: E402
+from offroadlib import colors, plots  # noqa: E402
 
 RNG = np.random.default_rng(0)
 IMG = RNG.integers(0, 255, (40, 60, 3), dtype=np.uint8)
@@ -27,10 +27,10 @@ def _rects(ax):
 
 
 def test_cluster_colors_distinct_and_colorize_marks_invalid():
-    c = plots.cluster_colors(10)
+    c = colors.cluster_palette(10)
     assert c.shape == (10, 3) and len({tuple(x) for x in c}) == 10
     lab = np.array([[0, 1, -1], [9, 10, 2]])
-    rgb = plots.colorize(lab, c, invalid=(1, 2, 3))
+    rgb = colors.colorize(lab, c, invalid=(1, 2, 3), out_of_range="invalid")
     assert rgb[0, 0].tolist() == c[0].tolist() and rgb[1, 0].tolist() == c[9].tolist()
     assert rgb[0, 2].tolist() == [1, 2, 3] and rgb[1, 1].tolist() == [1, 2, 3]  # -1 and out of range
 

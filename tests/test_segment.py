@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from offroadlib.errors import OffroadError
-from offroadlib.segment import cluster_palette, colorize, resolve_roi, segment_exact, window_centers
+from offroadlib.colors import cluster_palette, colorize
+from offroadlib.segment import resolve_roi, segment_exact, window_centers
 
 
 def mean_colour_embed(fg=8):

@@ -47,7 +47,7 @@ class BoxRecord:
 
 
 def default_box_size(width: int) -> int:
-    """Anchor box side: 32 px at 640 px wide, scaled to the image width (authors: 64 px at 1920).
+    """Anchor box side: 32 px at 640 px wide, scaled to the image width (96 px at 1920).
 
     >>> default_box_size(640), default_box_size(688), default_box_size(1920)
     (32, 34, 96)

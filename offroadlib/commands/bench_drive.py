@@ -69,7 +69,7 @@ def _run_folder(args, work: Path, quick: bool):
             raise fail("training the bench model needs anchors on train frames", m.path, None, "--manifest")
         over = dict(fg_size=8.0, input_size=32, width=0.25, dim=16, batch_size=4, n_neg=2) if quick else {"batch_size": 16}
         steps = 4 if quick else args.teacher_steps
-        cfg = variant_config("BG256", epochs=1, steps_per_epoch=steps, seed=args.seed, **over)
+        cfg = variant_config("BG256", steps=steps, steps_per_epoch=steps, seed=args.seed, **over)
         print(f"training a BG256 encoder ({steps} steps) in {run}", file=sys.stderr)
         train(m, cfg, run / "model", progress=False)
         model, cfg = load_model(run / "model")

@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..manifest import load_manifest
     from ..run_model import load_run
-    from ..segment import cluster_palette
+    from ..colors import cluster_palette
     from ..segment_drive import segment_drive, select_frames
 
     if args.threads:

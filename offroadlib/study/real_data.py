@@ -29,7 +29,7 @@ def available(real_dir: str | Path) -> dict[str, bool]:
 
 
 def _with_anchors(m: Manifest, out: Path, per_frame: int, seed: int, frames: str = "all") -> Manifest:
-    from ..adapters.anchors_cli import simulate_manifest_anchors
+    from ..adapters.simulate import simulate_manifest_anchors
     from ..adapters.groups import grouped_manifest
 
     g = grouped_manifest(m, None, out / "grouped")

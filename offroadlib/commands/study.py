@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import runner
+    from ..study import runner
 
     profile = runner.apply_overrides(runner.load_profile(args.profile), args.sets)
     if args.only_data:

@@ -50,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .groups import grouped_manifest, load_groups
+    from ..adapters.groups import grouped_manifest, load_groups
 
     from ..errors import fail
 
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {g.path}: {len(g.frames)} frames, classes = {len(g.classes)} groups, ignore id {g.ignore_ids[0]}")
         return 0
     if args.kind == "rosbag":
-        from .rosbag import import_rosbag
+        from ..adapters.rosbag import import_rosbag
 
         for flag, v in (("--bag", args.bag), ("--image-topic", args.image_topic)):
             if not v:
@@ -83,20 +83,20 @@ def run(args: argparse.Namespace) -> int:
     tests = tuple(s for s in args.test_sequences.split(",") if s)
     common = dict(split=args.split, split_column=args.split_column, test_sequences=tests, link=not args.copy)
     if args.kind == "rugd":
-        from .rugd import import_rugd
+        from ..adapters.rugd import import_rugd
 
         m = import_rugd(args.root, args.out, **common)
     elif args.kind == "rellis3d":
-        from .rellis3d import import_rellis3d
+        from ..adapters.rellis3d import import_rellis3d
 
         m = import_rellis3d(args.root, args.out, keep_no_return=args.keep_no_return,
                             distortion=args.distortion, **common)
     elif args.kind == "orfd":
-        from .orfd import import_orfd
+        from ..adapters.orfd import import_orfd
 
         m = import_orfd(args.root, args.out, **common)
     else:
-        from .folder import import_folder
+        from ..adapters.folder import import_folder
 
         m = import_folder(args.root, args.out, masks=args.masks, dataset=args.dataset, pattern=args.pattern,
                           colors=args.colors, **common)
