@@ -62,7 +62,7 @@ def _real(metrics: Mapping[str, Any]) -> tuple[list[str], list[str]]:
     m = metrics.get("08_real_data") or {}
     if not m.get("available"):
         return [], ["Anything about real frames: none were available to this run."]
-    from .frontpage import REAL_MODELS, REAL_SETS, real_scores
+    from .readout import REAL_MODELS, REAL_SETS, real_scores
 
     shows, not_shows = [], []
     scores, labels = real_scores(m), dict(REAL_MODELS)

@@ -12,15 +12,10 @@ import html
 from typing import Any, Mapping, Optional, Sequence
 
 from .findings import findings
-from .readout import METHODS, Val, headline_rows, lookup, value
+from .readout import METHODS, REAL_MODELS, REAL_SETS, Val, headline_rows, lookup, real_scores, value
 
-__all__ = ["cell", "setting", "headline_table", "real_table", "real_scores", "table2", "front_page", "REAL_MODELS",
-           "REAL_SETS", "KEY_FIGURES"]
+__all__ = ["cell", "setting", "headline_table", "real_table", "table2", "front_page", "KEY_FIGURES"]
 
-REAL_MODELS = (("rugd_trained", "trained on RUGD"), ("ycor_trained", "trained on YCOR"),
-               ("synthetic_trained", "trained on synthetic A"), ("random_init", "random-init encoder"),
-               ("handcrafted", "hand-made Lab + LBP"))
-REAL_SETS = {"rugd_test": "RUGD, held-out sequences", "rellis": "RELLIS-3D", "ycor_test": "YCOR, held-out groups"}
 # (figure file stem, notebook it comes from, what it shows)
 KEY_FIGURES = (("04_segmentations", "held-out frames segmented by each method, beside the truth"),
                ("07_table_accuracy", "Table II on our data: anchor R per train/test subset"),
@@ -142,26 +137,6 @@ def real_table(metrics: Mapping[str, Any]) -> str:
             f"<tbody>{''.join(body)}</tbody></table><p class='caption'>Anchor R (Rand index of simulated anchor "
             f"pairs) and ARI on held-out anchors; pixel mIoU after Hungarian matching of clusters to class "
             f"groups; all 0-1. {esc(note)}. {_spread_note(allv)}</p>")
-
-
-def real_scores(m: Mapping[str, Any]) -> dict[str, dict[str, dict[str, Any]]]:
-    """``{model: {set: {metric: value}}}`` from notebook 08's ``"<model>.<set>.<metric>"`` keys or nested dicts.
-
-    Examples:
-        >>> real_scores({"available": 1, "a.rugd_test.miou": 0.2, "scores": {"b": {"rellis": {"miou": 0.1}}}})
-        {'a': {'rugd_test': {'miou': 0.2}}, 'b': {'rellis': {'miou': 0.1}}}
-    """
-    out: dict[str, dict[str, dict[str, Any]]] = {}
-    for k, v in m.items():
-        parts = k.split(".")
-        if len(parts) == 3:
-            out.setdefault(parts[0], {}).setdefault(parts[1], {})[parts[2]] = v
-        elif isinstance(v, Mapping) and k in ("scores", "models"):
-            for mo, d in v.items():
-                for s, r in (d.items() if isinstance(d, Mapping) else []):
-                    if isinstance(r, Mapping):
-                        out.setdefault(mo, {}).setdefault(s, {}).update(r)
-    return out
 
 
 def table2(metrics: Mapping[str, Any]) -> str:

@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Optional, Sequence
 
-__all__ = ["Val", "lookup", "first", "value", "separated", "Row", "headline_rows", "context", "METHODS"]
+__all__ = ["Val", "lookup", "first", "value", "separated", "Row", "headline_rows", "context", "METHODS", "REAL_MODELS", "REAL_SETS", "real_scores"]
 
 METHODS = (("ours", "ours"), ("random_init", "random-init encoder"), ("handcrafted", "hand-made Lab + LBP"))
 
@@ -205,3 +205,30 @@ def headline_rows(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> list
         if any(v is not None for v in vals.values()):
             rows.append(Row(metric, on.format(**ctx), unit, vals))
     return rows
+
+
+# --- notebook 08's real-data scores (front page table and findings) -------------------------
+REAL_MODELS = (("rugd_trained", "trained on RUGD"), ("ycor_trained", "trained on YCOR"),
+               ("synthetic_trained", "trained on synthetic A"), ("random_init", "random-init encoder"),
+               ("handcrafted", "hand-made Lab + LBP"))
+REAL_SETS = {"rugd_test": "RUGD, held-out sequences", "rellis": "RELLIS-3D", "ycor_test": "YCOR, held-out groups"}
+
+
+def real_scores(m: Mapping[str, Any]) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{model: {set: {metric: value}}}`` from notebook 08's ``"<model>.<set>.<metric>"`` keys or nested dicts.
+
+    Examples:
+        >>> real_scores({"available": 1, "a.rugd_test.miou": 0.2, "scores": {"b": {"rellis": {"miou": 0.1}}}})
+        {'a': {'rugd_test': {'miou': 0.2}}, 'b': {'rellis': {'miou': 0.1}}}
+    """
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for k, v in m.items():
+        parts = k.split(".")
+        if len(parts) == 3:
+            out.setdefault(parts[0], {}).setdefault(parts[1], {})[parts[2]] = v
+        elif isinstance(v, Mapping) and k in ("scores", "models"):
+            for mo, d in v.items():
+                for s, r in (d.items() if isinstance(d, Mapping) else []):
+                    if isinstance(r, Mapping):
+                        out.setdefault(mo, {}).setdefault(s, {}).update(r)
+    return out
