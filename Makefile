@@ -8,7 +8,7 @@ PROFILE ?= quick
 OUT ?= runs/$(PROFILE)
 STAMP := $(VENV)/.installed
 
-.PHONY: venv sysdeps data study test test-fast lab bench clean
+.PHONY: venv sysdeps data study test test-fast lab notebooks bench clean
 
 sysdeps:
 	@if ! ldconfig -p 2>/dev/null | grep -q libusb-1.0.so.0; then \
@@ -38,8 +38,13 @@ test: $(STAMP)
 	$(MAKE) sysdeps
 	$(VPY) -m pytest -q --doctest-modules offroadlib tests $(ARGS)
 
+# jupytext pairs notebooks/NN_name.py with notebooks/NN_name.ipynb (notebooks/jupytext.toml): edits in the
+# lab are saved to both; `make notebooks` writes each .ipynb again clean from its .py (commit both).
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks
+
+notebooks:
+	$(VPY) -m offroadlib.study.pairing
 
 bench: $(STAMP)
 	$(VPY) -m offroadlib bench dense

@@ -1,6 +1,6 @@
 """The committed notebooks are clean: no outputs, no execution counts, no noisy metadata, a
-parameters cell of plain values, no sys.path hacks or star imports, and each one matches its
-plain-text twin in offroadlib/study/nb_sources (rebuild with `python -m offroadlib.study.authoring`)."""
+parameters cell of plain values, no sys.path hacks or star imports, and each one matches the
+py:percent source jupytext pairs it with (notebooks/NN_name.py; rebuild with `make notebooks`)."""
 from __future__ import annotations
 
 import re
@@ -9,7 +9,9 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from offroadlib.study import authoring, runner
+import jupytext
+
+from offroadlib.study import pairing, runner
 
 NOTEBOOKS = sorted(runner.DEFAULT_NOTEBOOKS.glob("*.ipynb"))
 
@@ -37,7 +39,7 @@ def problems(nb) -> list[str]:
 
 
 def test_checker_catches_dirty_notebooks():
-    nb = authoring.parse_percent("# %% tags=[\"parameters\"]\nx = 1\n# %%\nprint(x)\n")
+    nb = pairing.clean_notebook(jupytext.reads("# %% tags=[\"parameters\"]\nx = 1\n\n# %%\nprint(x)\n", fmt="py:percent"))
     assert problems(nb) == []  # star import is in a second cell: caught below
     nb.cells[1].source = "from os import *"
     nb.cells[1].outputs = [nbformat.v4.new_output("stream", text="hi")]
@@ -50,8 +52,8 @@ def test_checker_catches_dirty_notebooks():
 
 def test_every_study_notebook_exists():
     names = {p.stem for p in NOTEBOOKS}
-    sources = {p.stem for p in authoring.SOURCES.glob("*.nbpy")}
-    assert names == sources, f"notebooks and twins differ: {names ^ sources}"
+    sources = {p.stem for p in runner.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.py")}
+    assert names == sources, f"notebooks and their .py sources differ: {names ^ sources}"
     assert names <= set(runner.NOTEBOOKS)
 
 
@@ -61,8 +63,8 @@ def test_notebook_is_clean_and_matches_its_twin(path: Path):
     assert problems(nb) == []
     params = runner.notebook_parameters(path)  # raises when a value is not a plain literal
     assert "run_dir" in params
-    twin = authoring.parse_percent((authoring.SOURCES / f"{path.stem}.nbpy").read_text())
-    assert nbformat.writes(twin) == nbformat.writes(nb), "rebuild: python -m offroadlib.study.authoring"
+    twin = pairing.read_source(pairing.source_of(path))
+    assert nbformat.writes(twin) == nbformat.writes(nb), "the pair differs: run `make notebooks`"
     last = [c for c in nb.cells if c.cell_type == "code"][-1].source
     assert "write_metrics" in last and f'"{path.stem}"' in last, "the last code cell must write the notebook's metrics"
     end = nb.cells[-1]
@@ -72,3 +74,35 @@ def test_notebook_is_clean_and_matches_its_twin(path: Path):
     assert len(keys) >= 2, "'Try this' lists at least two overrides"
     known = set(runner.load_profile("quick")["parameters"])
     assert set(keys) <= known, f"'Try this' overrides keys the profile lacks: {set(keys) - known}"
+
+
+def test_pairing_config_and_round_trip(tmp_path):
+    """jupytext pairs the folder's notebooks with py:percent files (``make lab`` saves both), and a
+    notebook written back to the percent format gives its source unchanged (no header, only tags)."""
+    import tomllib
+
+    cfg = tomllib.loads((runner.DEFAULT_NOTEBOOKS / "jupytext.toml").read_text())
+    assert set(cfg["formats"].split(",")) == {"ipynb", "py:percent"}
+    for path in NOTEBOOKS:
+        py = pairing.source_of(path).read_text()
+        assert jupytext.writes(nbformat.read(path, as_version=4), fmt="py:percent",
+                               config=jupytext.config.JupytextConfiguration(**cfg)) == py, path.name
+
+
+def test_sync_takes_an_edit_made_in_the_notebook(tmp_path):
+    """An edit saved to the .ipynb only (the newer file) reaches the .py; the .ipynb is written clean."""
+    import os
+    import shutil
+
+    for name in ("jupytext.toml", "01_annotations.py", "01_annotations.ipynb"):
+        shutil.copy(runner.DEFAULT_NOTEBOOKS / name, tmp_path / name)
+    nb = nbformat.read(tmp_path / "01_annotations.ipynb", as_version=4)
+    nb.cells[0].source += "\n\nAn edit made in the lab."
+    nb.cells[2].outputs = [nbformat.v4.new_output("stream", text="hi")]
+    nbformat.write(nb, tmp_path / "01_annotations.ipynb")
+    t = (tmp_path / "01_annotations.py").stat().st_mtime
+    os.utime(tmp_path / "01_annotations.ipynb", (t + 10, t + 10))
+    pairing.sync(tmp_path)
+    assert "# An edit made in the lab." in (tmp_path / "01_annotations.py").read_text()
+    back = nbformat.read(tmp_path / "01_annotations.ipynb", as_version=4)
+    assert problems(back) == [] and back.cells[0].source.endswith("An edit made in the lab.")
