@@ -21,12 +21,10 @@ tau = 0.07
 dim = 128
 
 # %%
-from pathlib import Path
-
 import numpy as np
 
 from offroadlib import plots
-from offroadlib.study import pipeline, present, write_metrics
+from offroadlib.study import pipeline, present, RunDir, write_metrics
 from offroadlib.train import train
 
 main = pipeline.load_manifests(manifests)[0]
@@ -39,7 +37,7 @@ present.settings(cfg, "Training configuration (sizes in pixels of the source fra
 # The model, a checkpoint per epoch, the loss log and the config go to `run_dir/model/`.
 
 # %%
-result = train(main, cfg, Path(run_dir) / "model", progress=False)
+result = train(main, cfg, RunDir(run_dir).model, progress=False)
 present.note(f"Trained {len(result.history)} steps in {result.log['total_s']:.1f} s on {result.log['device']}, "
              f"from {result.log['n_anchors']} anchors on {result.log['n_frames']} training frames.")
 

@@ -14,18 +14,16 @@ K = 6
 k_sweep = [2, 3, 4, 5, 6, 7, 8, 9, 10]
 
 # %%
-from pathlib import Path
-
 import numpy as np
 
 from offroadlib import plots
 from offroadlib.checkpoint import load_model
 from offroadlib.cluster import save_centres
-from offroadlib.study import pipeline, present, write_metrics
+from offroadlib.study import pipeline, present, RunDir, write_metrics
 
 subsets = pipeline.load_manifests(manifests)
 names = [pipeline.subset_name(m) for m in subsets]
-model, cfg = load_model(Path(run_dir) / "model")
+model, cfg = load_model(RunDir(run_dir).model)
 
 # %% [markdown]
 # ## K-means and anchor scores
@@ -34,7 +32,7 @@ model, cfg = load_model(Path(run_dir) / "model")
 
 # %%
 res = pipeline.fit_and_score(model, cfg, subsets[0], subsets, K, seed, ks=k_sweep)
-save_centres(Path(run_dir) / "clusters" / "centres.npz", res["centres"], {"K": K, "seed": seed})
+save_centres(RunDir(run_dir).centres, res["centres"], {"K": K, "seed": seed})
 present.table({("training anchors" if n == "train" else f"held-out, {n}" + (" (same drive)" if n == names[0] else " (new drive)")):
                {"R": res[n]["accuracy"], "ARI": res[n]["ari"], "NMI": res[n]["nmi"], "frames": res[n]["n_frames"]}
                for n in ["train"] + names}, index="anchors scored", caption=f"Anchor scores, K = {K}")

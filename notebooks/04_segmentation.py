@@ -24,8 +24,6 @@ distill_steps = 300
 n_seg_frames = 6
 
 # %%
-from pathlib import Path
-
 import numpy as np
 
 from offroadlib import plots
@@ -33,11 +31,11 @@ from offroadlib.colors import cluster_palette, colorize
 from offroadlib.checkpoint import load_model
 from offroadlib.cluster import load_centres
 from offroadlib.segment import label_agreement
-from offroadlib.study import pipeline, present, write_metrics
+from offroadlib.study import pipeline, present, RunDir, write_metrics
 
 main = pipeline.load_manifests(manifests)[0]
-model, cfg = load_model(Path(run_dir) / "model")
-centres, _ = load_centres(Path(run_dir) / "clusters" / "centres.npz")
+model, cfg = load_model(RunDir(run_dir).model)
+centres, _ = load_centres(RunDir(run_dir).centres)
 frames = pipeline.eval_frames(main, n_seg_frames)
 methods = {"ours": (pipeline.model_embed_fn(model, cfg), centres), **pipeline.baselines(cfg, main, K, seed)}
 
@@ -46,7 +44,7 @@ methods = {"ours": (pipeline.model_embed_fn(model, cfg), centres), **pipeline.ba
 # Its training frames are the drive's frames outside the test split; no label is used.
 
 # %%
-student, distill_s = (pipeline.distil_student(model, cfg, main, centres, distill_steps, seed, Path(run_dir) / "student")
+student, distill_s = (pipeline.distil_student(model, cfg, main, centres, distill_steps, seed, RunDir(run_dir).student)
                       if segmentation_path == "fast" else (None, 0.0))
 present.note("Student: " + ("none; the fast path is the batched exact encoder." if student is None else
                              f"{distill_steps} distillation steps in {distill_s:.0f} s."))
@@ -61,7 +59,7 @@ segs = {name: pipeline.segment_frames(fn, main, frames, c, stride, segmentation_
                                       student=student if name == "ours" else None) for name, (fn, c) in methods.items()}
 exact = segs["ours"] if student is None else pipeline.segment_frames(methods["ours"][0], main, frames, centres, stride, "exact")
 agreement = label_agreement(segs["ours"], exact)
-pipeline.save_segmentations(Path(run_dir) / "segmentation", frames, segs["ours"])
+pipeline.save_segmentations(RunDir(run_dir).segmentation, frames, segs["ours"])
 present.table({**{name: {"s per frame": sum(x.seconds for x in s) / len(s), "windows per frame": s[0].n_windows}
                   for name, s in segs.items()},
                 "ours, exact path": {"s per frame": float(np.mean([x.seconds for x in exact])),

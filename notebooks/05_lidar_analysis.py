@@ -12,16 +12,14 @@ manifests = ["data/A/manifest.yaml"]
 K = 6
 
 # %%
-from pathlib import Path
-
 import numpy as np
 
 from offroadlib import plots
 from offroadlib.colors import cluster_palette
-from offroadlib.study import pipeline, present, write_metrics
+from offroadlib.study import pipeline, present, RunDir, write_metrics
 
 main = pipeline.load_manifests(manifests)[0]
-saved = pipeline.load_segmentations(Path(run_dir) / "segmentation")
+saved = pipeline.load_segmentations(RunDir(run_dir).segmentation)
 frames = [main.frame(fid) for fid in saved if main.frame(fid).lidar]  # frames without a scan are skipped
 present.note(f"{len(frames)} segmented frames have a LiDAR scan.")
 

@@ -18,19 +18,17 @@ map_cell_m = 0.5
 map_size_m = 60.0
 
 # %%
-from pathlib import Path
-
 import numpy as np
 
 from offroadlib import plots
 from offroadlib.colors import cluster_palette, colorize
 from offroadlib.checkpoint import load_model
 from offroadlib.cluster import load_centres
-from offroadlib.study import pipeline, present, write_metrics
+from offroadlib.study import pipeline, present, RunDir, write_metrics
 
 main = pipeline.load_manifests(manifests)[0]
-model, cfg = load_model(Path(run_dir) / "model")
-centres, _ = load_centres(Path(run_dir) / "clusters" / "centres.npz")
+model, cfg = load_model(RunDir(run_dir).model)
+centres, _ = load_centres(RunDir(run_dir).centres)
 frames, poses, note = pipeline.mapping_frames(main)  # frames with a vehicle pose
 present.note(note)
 student = pipeline.run_student(run_dir) if segmentation_path == "fast" else None  # distilled in 04, if any
@@ -90,7 +88,7 @@ present.figure(fig, run_dir, "06_confidence_camera", "The final map's confidence
                "for where it drops: near class borders, and in the far range that few frames saw.")
 
 # %%
-out = Path(run_dir) / "map"
+out = RunDir(run_dir).map
 paths = {mode: maps[mode].save(out, pal, prefix=f"bev_{mode}") for mode in ("flat", "lidar")}
 if maps["counts"]["lidar"]:
     ply = maps["lidar"].to_ply(out / "bev_lidar_points.ply", pal)

@@ -32,13 +32,11 @@ cross_variants = ["base", "base_DA", "BG192", "BG256", "BG320"]
 cross_seg_frames = 2
 
 # %%
-from pathlib import Path
-
 import numpy as np
 from IPython.display import Markdown, display
 
 from offroadlib import plots
-from offroadlib.study import cross_scene, pipeline, present, write_metrics
+from offroadlib.study import cross_scene, pipeline, present, RunDir, write_metrics
 
 subsets = pipeline.load_manifests(manifests)
 
@@ -47,7 +45,7 @@ subsets = pipeline.load_manifests(manifests)
 
 # %%
 res = cross_scene.run_cross_scene(
-    subsets, cross_variants, Path(run_dir) / "cross_scene", fg_size_1920=fg_size_1920, input_size=input_size,
+    subsets, cross_variants, RunDir(run_dir).cross_scene, fg_size_1920=fg_size_1920, input_size=input_size,
     n_neg=cross_n_neg, batch_size=cross_batch_size, steps=cross_steps, lr=lr, tau=tau,
     dim=dim, K=K, ks=k_sweep, stride=stride, n_seg_frames=cross_seg_frames,
     segmentation_path=segmentation_path, seed=seed, device=device)

@@ -29,15 +29,13 @@ real_test_sequences = ["trail-6", "trail-9", "village", "park-2"]
 real_stride_1920 = 24
 
 # %%
-from pathlib import Path
-
 import numpy as np
 from IPython.display import Markdown, display
 
 from offroadlib import plots
 from offroadlib.colors import cluster_palette, colorize
 from offroadlib.checkpoint import load_model
-from offroadlib.study import pipeline, present, real_data, write_metrics
+from offroadlib.study import pipeline, present, real_data, RunDir, write_metrics
 
 have = real_data.available(real_data_dir)
 present.note("Real sample folders: " + ", ".join(f"{k} {'found' if v else 'absent'}" for k, v in have.items())
@@ -48,7 +46,7 @@ present.note("Real sample folders: " + ", ".join(f"{k} {'found' if v else 'absen
 # (Skipped, and recorded in the metrics, when the folder is absent.)
 
 # %%
-ms = real_data.prepare_real(real_data_dir, Path(run_dir) / "real", real_test_sequences, seed=seed) if have["rugd"] else {}
+ms = real_data.prepare_real(real_data_dir, RunDir(run_dir).real, real_test_sequences, seed=seed) if have["rugd"] else {}
 if ms:
     present.table({name: next(iter(pipeline.annotation_summary([m]).values())) for name, m in ms.items()},
                   index="dataset", digits=1, caption="Frames and simulated anchors per dataset")
@@ -63,7 +61,7 @@ if ms:
     rugd = ms["rugd"]
     cfg = pipeline.train_config(variant, rugd.calibration.width, fg_size_1920, input_size, n_neg, batch_size,
                                 real_steps, lr, tau, dim, seed, device)
-    result = train(rugd, cfg, Path(run_dir) / "real" / "model", progress=False)
+    result = train(rugd, cfg, RunDir(run_dir).real / "model", progress=False)
     fig = plots.loss_figure({"RUGD": [h["loss"] for h in result.history]})
     present.figure(fig, None, None, f"Loss of the RUGD encoder: {len(result.history)} steps in "
                    f"{result.log['total_s']:.0f} s. A curve still falling means the real-data model is under-trained.")
@@ -78,7 +76,7 @@ else:
 # %%
 scores = {}
 if ms:
-    synth_model, synth_cfg = load_model(Path(run_dir) / "model")
+    synth_model, synth_cfg = load_model(RunDir(run_dir).model)
     synth_width = pipeline.load_manifests(manifests)[0].calibration.width
     fns = real_data.embed_fns(result.model, cfg, synth_model, synth_cfg, synth_width, rugd.calibration.width, K,
                               rugd, seed)

@@ -64,6 +64,37 @@ class RunDir:
     def figures(self) -> Path:
         return self.root / "figures"
 
+    # artefacts the notebooks write and later notebooks (and the segment / map commands) read
+    @property
+    def model(self) -> Path:
+        """The main encoder's folder (``checkpoint.load_model`` reads it)."""
+        return self.root / "model"
+
+    @property
+    def centres(self) -> Path:
+        """The K-means centres (``cluster.save_centres`` / ``load_centres``)."""
+        return self.root / "clusters" / "centres.npz"
+
+    @property
+    def student(self) -> Path:
+        return self.root / "student"
+
+    @property
+    def segmentation(self) -> Path:
+        return self.root / "segmentation"
+
+    @property
+    def map(self) -> Path:
+        return self.root / "map"
+
+    @property
+    def cross_scene(self) -> Path:
+        return self.root / "cross_scene"
+
+    @property
+    def real(self) -> Path:
+        return self.root / "real"
+
     def notebook(self, name: str) -> Path:
         """Executed copy of notebook ``name`` (without ``.ipynb``)."""
         return self.root / "notebooks" / f"{name}.ipynb"
