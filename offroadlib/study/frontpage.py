@@ -116,7 +116,8 @@ def real_table(metrics: Mapping[str, Any]) -> str:
     if not m.get("available", 1):
         return "<p class='na'>No real frames in this run: the sample folder (<code>real_data_dir</code>) was absent.</p>"
     scores = real_scores(m)
-    sets = list(dict.fromkeys(s for d in scores.values() for s in d))
+    sets = sorted(dict.fromkeys(s for d in scores.values() for s in d),
+                  key=lambda s: list(REAL_SETS).index(s) if s in REAL_SETS else len(REAL_SETS))
     keys = (("accuracy", "R"), ("ari", "ARI"), ("miou", "mIoU"))
     head1 = "".join(f"<th colspan='{len(keys)}'>{esc(REAL_SETS.get(s, s.replace('_', ' ')))}</th>" for s in sets)
     head2 = "".join(f"<th>{k}</th>" for _ in sets for _, k in keys)

@@ -126,9 +126,9 @@ def build_report(run: RunDir, names: Sequence[str], profile: Mapping[str, Any],
             short = re.sub(r"\s*\(.*?\)", "", title.split(":")[0])
             toc.append(f"<a href='#nb-{html.escape(n[:2])}'>{html.escape(short)}</a>")
     front = front_page(profile, config, metrics, prov, state, timings, names, _thumbs(run), rendered)
-    nav = ("<nav class='toc'><b>Results</b><a href='#headline'>headline</a><a href='#real'>real frames</a>"
-           "<a href='#findings'>what it shows</a><a href='#table2'>Table II</a><a href='#figures'>figures</a>"
-           "<a href='#status'>notebooks</a><br/><b>Notebooks</b>" + "".join(toc) + "</nav>")
+    nav = ("<nav class='toc'><b>Results</b> <a href='#headline'>headline</a> <a href='#real'>real frames</a> "
+           "<a href='#findings'>what it shows</a> <a href='#table2'>Table II</a> <a href='#figures'>figures</a> "
+           "<a href='#status'>notebooks</a><br/><b>Notebooks</b> " + " ".join(toc) + "</nav>")
     name = html.escape(str(profile.get("name", config.get("profile", "?"))))
     head = (f"<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'/><meta name='viewport' "
             f"content='width=device-width, initial-scale=1'/><title>offroadlib study: {name}</title>"
