@@ -153,8 +153,9 @@ def table2(metrics: Mapping[str, Any]) -> str:
     head1 = "".join(f"<th colspan='{len(subsets)}'>trained on {esc(t)}</th>" for t in subsets)
     head2 = "".join(f"<th>{esc(e)}</th>" for _, e in cols)
     body, allv = [], []
-    for row, sc in scores.items():
-        cells = []
+    order = [r for r in res.get("rows") or [] if r in scores] + [r for r in scores if r not in (res.get("rows") or [])]
+    for row in order:
+        sc, cells = scores[row], []
         for t, e in cols:
             v = value(lookup(sc, f"{t}->{e}.accuracy"))
             allv.append(v)
