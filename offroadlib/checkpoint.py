@@ -15,7 +15,6 @@ fields and ``epochs``) still load: their config is read through :func:`offroadli
 from __future__ import annotations
 
 import pickle
-import subprocess
 import warnings
 from pathlib import Path
 from typing import Any, Optional
@@ -27,26 +26,17 @@ from safetensors.torch import load_file, save_file
 from .config import config_from_dict, migrate_config
 from .encoder import build_model
 from .errors import OffroadError, fail
+from .gitinfo import git_commit
 from .io import atomic_path, read_json, write_json
 
 __all__ = ["save_checkpoint", "load_checkpoint", "save_model", "load_model", "rng_state", "set_rng_state",
-           "git_commit", "CHECKPOINT_FORMAT", "MODEL_FORMAT"]
+           "CHECKPOINT_FORMAT", "MODEL_FORMAT"]
 
 CHECKPOINT_FORMAT = "offroadlib-checkpoint-2"
 MODEL_FORMAT = "offroadlib-model-2"
 # earlier formats, read by migrating their config (offroadlib.config.migrate_config)
 OLD_CHECKPOINT_FORMATS = ("offroadlib-checkpoint-1",)
 OLD_MODEL_FORMATS = ("offroadlib-model-1",)
-
-
-def git_commit() -> Optional[str]:
-    """The repository's HEAD commit (``None`` outside a git checkout)."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                             capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() or None if out.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        return None
 
 
 def rng_state(np_rng: np.random.Generator, torch_gen: torch.Generator) -> dict[str, Any]:

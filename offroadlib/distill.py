@@ -39,6 +39,7 @@ from .io import atomic_path, read_json, write_json
 from .manifest import Manifest
 from .patches import to_image_tensor
 from .segment import resolve_roi
+from .schedule import cosine_decay
 
 __all__ = ["DistillConfig", "DistillResult", "train_student", "save_student", "load_student", "target_centers"]
 
@@ -187,7 +188,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
     if init is not None:
         student.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(student.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / cfg.steps)))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: cosine_decay(1.0, s, cfg.steps))
     gen = torch.Generator().manual_seed(cfg.seed)
     history: list[dict[str, float]] = []
     student.train()

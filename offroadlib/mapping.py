@@ -294,15 +294,15 @@ def write_ply(path: str | Path, points: Any, labels: Any, palette: Any) -> Path:
 
 
 def hungarian_mapping(pred: Any, true: Any, n_pred: Optional[int] = None, n_true: Optional[int] = None) -> dict:
-    """``{pred id: true id}`` maximising agreement of paired labels ``(N,)`` (scipy ``linear_sum_assignment``)."""
-    from scipy.optimize import linear_sum_assignment
+    """``{pred id: true id}`` maximising agreement of paired labels ``(N,)``: the matching of
+    :func:`offroadlib.metrics.hungarian_from_confusion`, pairs that share at least one label."""
+    from .metrics import hungarian_from_confusion
 
     a, b = np.asarray(pred, np.int64), np.asarray(true, np.int64)
     kp = int(n_pred or (a.max() + 1 if a.size else 1))
     kt = int(n_true or (b.max() + 1 if b.size else 1))
     conf = np.bincount(a * kt + b, minlength=kp * kt).reshape(kp, kt)
-    rows, cols = linear_sum_assignment(conf, maximize=True)
-    return {int(r): int(c) for r, c in zip(rows, cols) if conf[r, c] > 0}
+    return {r: c for r, c in hungarian_from_confusion(conf)["mapping"].items() if conf[r, c] > 0}
 
 
 def _majority_truth(grid: BevGrid, truth: BevGrid, gt: np.ndarray, ignore: list) -> np.ndarray:

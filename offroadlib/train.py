@@ -16,7 +16,6 @@ import copy
 import csv
 import hashlib
 import io
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -27,15 +26,17 @@ import numpy as np
 import torch
 
 from .augment import apply_params, draw_params
-from .checkpoint import load_checkpoint, rng_state, save_checkpoint, save_model, set_rng_state, git_commit
+from .checkpoint import load_checkpoint, rng_state, save_checkpoint, save_model, set_rng_state
 from .config import TrainConfig
 from .device import resolve_device
 from .encoder import PatchEncoder, build_model
 from .errors import OffroadError
+from .gitinfo import git_commit
 from .io import sha256_file, write_json, write_text
 from .losses import info_nce
 from .manifest import Manifest
 from .patches import ScaledFrames, compose, to_image_tensor
+from .schedule import cosine_decay
 from .sampling import AnchorTable
 
 __all__ = ["lr_at", "ema_momentum", "TrainData", "TrainResult", "prepare", "train", "profile_step",
@@ -59,7 +60,7 @@ def lr_at(cfg: "TrainConfig", step: int) -> float:
         return cfg.lr * (step + 1) / cfg.warmup_steps
     if cfg.lr_schedule == "cosine":
         span = max(1, total - cfg.warmup_steps)
-        return cfg.lr * 0.5 * (1.0 + math.cos(math.pi * min(step - cfg.warmup_steps, span) / span))
+        return cosine_decay(cfg.lr, step - cfg.warmup_steps, span)
     return cfg.lr
 
 

@@ -7,34 +7,18 @@ from __future__ import annotations
 
 import os
 import platform
-import subprocess
 import sys
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable
 
-__all__ = ["PACKAGES", "git_state", "package_versions", "manifest_hashes", "hardware", "collect"]
+from ..gitinfo import git_state
+
+__all__ = ["PACKAGES", "package_versions", "manifest_hashes", "hardware", "collect"]
 
 # distribution names whose versions every run records
 PACKAGES = ("torch", "kornia", "numpy", "scipy", "scikit-learn", "scikit-image", "open3d-cpu", "open3d",
             "matplotlib", "papermill", "nbconvert", "pydantic")
-
-
-def git_state(repo: str | Path) -> dict[str, Any]:
-    """``{"commit": sha or None, "dirty": bool or None}`` of the git work tree at ``repo``.
-
-    ``dirty`` is True when tracked files differ from the commit (untracked files are ignored).
-    Both are None when ``repo`` is not inside a git work tree or git is missing.
-    """
-    def _git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True, check=True,
-                              timeout=30).stdout.strip()
-    try:
-        commit = _git("rev-parse", "HEAD")
-        dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
-    return {"commit": commit, "dirty": dirty}
 
 
 def package_versions(names: Iterable[str] = PACKAGES) -> dict[str, str]:
