@@ -78,7 +78,7 @@ def setting(profile: Mapping[str, Any], config: Mapping[str, Any], prov: Mapping
         ds = "the manifests " + ", ".join(f"<code>{esc(str(m).rsplit('/', 2)[-2] if '/' in str(m) else str(m))}</code>"
                                           for m in p.get("manifests", [])) + " (the first one trains)"
     model = (f"main model {esc(str(p.get('variant', '?')))}: {p.get('input_size', '?')} px encoder input, "
-             f"{p.get('n_neg', '?')} negatives, {p.get('batch_size', '?')} queries a step, "
+             f"{p.get('n_neg', p.get('n_negatives', '?'))} negatives, {p.get('batch_size', '?')} queries a step, "
              f"{p.get('steps', '?')} steps; K = {p.get('K', '?')}")
     secs = sum(float(s.get("seconds", 0) or 0) for s in state.values())
     total = timings.get("total_seconds")
