@@ -123,6 +123,25 @@ def test_headline_reads_the_per_seed_layout_same_drive_new_drive_cross_scene():
     assert not any("one seed" in s for s in not_shows)
 
 
+def test_front_page_reads_baselines_maps_and_table2_intervals_of_the_per_seed_layout():
+    m = json.loads(json.dumps(SEEDS))
+    m["03_clustering"]["random_init"] = {s: {"same_drive": {"accuracy": 0.6}, "new_drive": {"accuracy": 0.55}} for s in "ABC"}
+    m["06_mapping"] = {"drive": "new_drive", "over_seeds": {"lidar": {"accuracy": {"mean": 0.8, "std": 0.02, "n": 3}}}}
+    m["07_cross_scene"] = {"seeds": [0, 1], "intervals": {"BG256": {"accuracy": {"mean": 0.82, "lo": 0.8, "hi": 0.84}},
+                                                          "base_DA": {"accuracy": {"mean": 0.81, "lo": 0.78, "hi": 0.83}}},
+                           "result": {"subsets": ["A", "B", "C"], "rows": ["base_DA", "BG256"], "scores": {
+                               r: {f"{t}->{e}": {"accuracy": 0.8, "accuracy_std": 0.01} for t in "ABC" for e in "ABC"}
+                               for r in ("BG256", "base_DA")}}}
+    rows = {(x.metric, x.on.split("(")[-1]): x for x in readout.headline_rows(m, CONFIG)}
+    assert rows[("anchor accuracy R", "cross-scene)")].values["random_init"].mean == pytest.approx(0.55)
+    lidar = next(x for x in rows.values() if x.metric == "BEV map accuracy")
+    assert lidar.on.startswith("new drive") and lidar.values["ours"].kind == "sd"
+    t2 = frontpage.table2(m)
+    assert t2.index("base_DA") < t2.index("BG256") and "&plusmn; 0.010 sd, 2 seeds" in t2 and "95% CI 0.800-0.840" in t2
+    shows, _ = findings.findings(m, CONFIG)
+    assert any("BG256 0.820 vs base_DA 0.810 (+0.010; the 95% intervals overlap: not a separation)" in s for s in shows)
+
+
 def test_findings_flag_differences_inside_the_seed_spread():
     seeds = {"04_segmentation": {"methods": {"ours": {"miou": {"mean": 0.30, "std": 0.05, "n": 3}},
                                              "handcrafted": {"miou": {"mean": 0.27, "std": 0.02, "n": 3}}}},

@@ -18,7 +18,7 @@ from __future__ import annotations
 import html
 from typing import Any, Mapping, Optional
 
-from .readout import METHODS, Val, context, headline_rows, lookup, separated, value
+from .readout import METHODS, Val, context, first, headline_rows, lookup, separated, value
 
 __all__ = ["compare", "findings"]
 
@@ -26,7 +26,7 @@ __all__ = ["compare", "findings"]
 def compare(a_name: str, a: Val, b_name: str, b: Val) -> str:
     """``a`` vs ``b`` with their difference and whether it stands out of the spread over seeds."""
     sep = separated(a, b)
-    how = {True: f"the intervals over {min(a.n, b.n)} {'seeds' if a.kind != 'ci' else 'draws'} separate",
+    how = {True: f"the intervals over {min(a.n, b.n)} seeds separate" if a.kind != "ci" else "the 95% intervals separate",
            False: "inside the spread over seeds: not a separation" if a.kind != "ci" else
            "the 95% intervals overlap: not a separation",
            None: ""}[sep]
@@ -40,7 +40,7 @@ def _best_baseline(vals: Mapping[str, Optional[Val]]) -> Optional[tuple[str, Val
 
 def _table2(metrics: Mapping[str, Any]) -> list[str]:
     out = []
-    mean = {r: value(lookup(metrics, f"07_cross_scene.mean_other_{r}"))
+    mean = {r: value(first(metrics, [f"07_cross_scene.intervals.{r}.accuracy", f"07_cross_scene.mean_other_{r}"]))
             for r in ("base", "base_DA", "BG192", "BG256", "BG320", "random_init", "handcrafted")}
     mean = {r: v for r, v in mean.items() if v is not None}
     bg = [r for r in ("BG192", "BG256", "BG320") if r in mean]

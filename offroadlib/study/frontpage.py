@@ -12,7 +12,7 @@ import html
 from typing import Any, Mapping, Optional, Sequence
 
 from .findings import findings
-from .readout import METHODS, REAL_MODELS, REAL_SETS, Val, headline_rows, lookup, real_scores, value
+from .readout import METHODS, REAL_MODELS, REAL_SETS, Val, first, headline_rows, lookup, real_scores, value
 
 __all__ = ["cell", "setting", "headline_table", "real_table", "table2", "front_page", "KEY_FIGURES"]
 
@@ -140,6 +140,15 @@ def real_table(metrics: Mapping[str, Any]) -> str:
             f"groups; all 0-1. {esc(note)}. {_spread_note(allv)}</p>")
 
 
+def _pm_std(d: Any, n: int) -> Optional[Val]:
+    """A Table II cell: ``{"accuracy", "accuracy_std"}`` over ``n`` seeds as mean +- sd (or a plain value)."""
+    v = value(lookup(d, "accuracy"))
+    sd = lookup(d, "accuracy_std")
+    if v is None or n < 2 or not isinstance(sd, (int, float)) or sd != sd:
+        return v
+    return Val(v.mean, v.mean - sd, v.mean + sd, n, "sd")
+
+
 def table2(metrics: Mapping[str, Any]) -> str:
     """Table II (anchor R, train on X, test on Y) of this run, each cell with the paper's value under it."""
     from .cross_scene import PAPER_TABLE, columns
@@ -153,11 +162,13 @@ def table2(metrics: Mapping[str, Any]) -> str:
     head1 = "".join(f"<th colspan='{len(subsets)}'>trained on {esc(t)}</th>" for t in subsets)
     head2 = "".join(f"<th>{esc(e)}</th>" for _, e in cols)
     body, allv = [], []
+    seeds = lookup(metrics, "07_cross_scene.seeds")
+    n_seeds = len(seeds) if isinstance(seeds, list) else 1
     order = [r for r in res.get("rows") or [] if r in scores] + [r for r in scores if r not in (res.get("rows") or [])]
     for row in order:
         sc, cells = scores[row], []
         for t, e in cols:
-            v = value(lookup(sc, f"{t}->{e}.accuracy"))
+            v = _pm_std(lookup(sc, f"{t}->{e}"), n_seeds)
             allv.append(v)
             ref = PAPER_TABLE.get(row, {}).get(t) if paper_cols else None
             pv = ref[([t] + [s for s in subsets if s != t]).index(e)] if ref else None
@@ -165,16 +176,19 @@ def table2(metrics: Mapping[str, Any]) -> str:
                          + (f"<span class='p'>paper {pv:.3f}</span>" if pv is not None else "") + "</td>")
         off = [value(lookup(sc, f"{t}->{e}.accuracy")) for t, e in cols if t != e]
         off = [v.mean for v in off if v]
-        mean = lookup(metrics, f"07_cross_scene.mean_other_{row}")
+        mean = first(metrics, [f"07_cross_scene.intervals.{row}.accuracy", f"07_cross_scene.mean_other_{row}"])
         mean = value(mean) or (Val(sum(off) / len(off)) if off else None)
+        allv.append(mean)
         pm = PAPER_TABLE.get(row, {}).get("mean") if paper_cols else None
         cells.append(f"<td class='mean'>{cell(mean, 3)}" + (f"<span class='p'>paper {pm:.3f}</span>" if pm else "") + "</td>")
         body.append(f"<tr><th class='m'>{esc(row)}</th>{''.join(cells)}</tr>")
     steps = lookup(metrics, "07_cross_scene.steps_per_variant")
     return (f"<table class='results t2'><thead><tr><th rowspan='2'>variant</th>{head1}<th rowspan='2'>mean on "
             f"other subsets</th></tr><tr>{head2}</tr></thead><tbody>{''.join(body)}</tbody></table>"
-            f"<p class='caption'>Anchor accuracy R (Rand index of anchor pairs) on held-out frames of the test "
-            f"subset; under each cell the paper's Table II value (their data, 224 px input, full training). "
+            f"<p class='caption'>Anchor accuracy R (Rand index of anchor pairs, 0-1) on held-out frames of the "
+            f"test subset; the last column averages the other-subset cells (with a bootstrap interval over seeds "
+            f"and frames where the run has one). Under each cell the paper's Table II value (their data, 224 px "
+            f"input, full training). "
             f"Here each variant trained {steps if steps is not None else '?'} steps; compare the pattern, "
             f"not the digits. {_spread_note(allv)}</p>")
 

@@ -128,14 +128,15 @@ def context(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> dict[str, 
             "n_test_other": sum(int(v) for k, v in tests.items() if k != train) if tests else "?",
             "n_seg": lookup(metrics, "04_segmentation.n_frames") or params.get("n_seg_frames", "?"),
             "seg_drive": str(lookup(metrics, "04_segmentation.frames_drive") or "held out").replace("_", " "),
+            "map_drive": str(lookup(metrics, "06_mapping.drive") or "").replace("_", " ") or f"drive {train}",
             "seeds": seeds if isinstance(seeds, list) else [seeds]}
 
 
-def _other(nb: str, drive: str, metric: str, old: str = "") -> Callable[[Mapping[str, Any], dict], Any]:
-    """Mean over the other subsets of ``nb.subsets.<subset>.<drive>.<metric>``, per seed when the values
-    are there (so the spread survives); else the old layout's ``old`` key."""
+def _other(base: str, drive: str, metric: str, old: str = "") -> Callable[[Mapping[str, Any], dict], Any]:
+    """Mean over the other subsets of ``<base>.<subset>.<drive>.<metric>``, per seed when the values are
+    there (so the spread survives); else the old layout's ``old`` key."""
     def get(m: Mapping[str, Any], ctx: dict) -> Any:
-        subs = lookup(m, f"{nb}.subsets") or {}
+        subs = lookup(m, base) or {}
         got = [lookup(d, f"{drive}.{metric}") for k, d in subs.items() if k not in ("train", ctx["train"])]
         got = [g for g in got if value(g) is not None]
         if not got:
@@ -147,46 +148,46 @@ def _other(nb: str, drive: str, metric: str, old: str = "") -> Callable[[Mapping
     return get
 
 
+def _old_other(m: Mapping[str, Any], ctx: dict) -> Any:
+    """The one-seed layout: ``03_clustering.scores.<subset>.ari`` averaged over the other subsets."""
+    scores = lookup(m, "03_clustering.scores") or {}
+    xs = [value(lookup(s, "ari")) for k, s in scores.items() if k not in ("train", ctx["train"])]
+    xs = [x.mean for x in xs if x is not None]
+    return sum(xs) / len(xs) if xs else None
+
+
 R_UNIT, ARI_UNIT = "Rand index of anchor pairs, 0-1", "adjusted Rand index, 0 = chance, 1 = perfect"
 MIOU_UNIT = "mean IoU of pixels after Hungarian matching of clusters to classes, 0-1"
 MAP_UNIT = "fraction of voted 0.5 m BEV cells whose label matches the true class map"
 SAME = "held-out frames of the training drive {train} (same drive)"
 NEW = "test drive through another {train} world (new drive)"
-OTHER = "held-out frames of subsets {others} (cross-scene)"
+OTHER = "test drives of subsets {others} (cross-scene)"
 
 
-def _per_method(*paths: str) -> dict[str, list[str]]:
-    return {m: [p.format(m=m, train="{train}") for p in paths] for m, _ in METHODS}
+def _anchor_rows(name: str, key: str, unit: str, old_same: list, old_other: list) -> tuple:
+    """Same drive, new drive and cross-scene rows of one anchor score (``key``: accuracy or ari)."""
+    sub, rnd = "03_clustering.subsets.{train}", "03_clustering.random_init.{train}"
+    return ((name, SAME, unit, {"ours": [f"{sub}.same_drive.{key}", *old_same], "random_init": [f"{rnd}.same_drive.{key}"]}),
+            (name, NEW, unit, {"ours": [f"{sub}.new_drive.{key}"], "random_init": [f"{rnd}.new_drive.{key}"]}),
+            (name, OTHER, unit, {"ours": [_other("03_clustering.subsets", "new_drive", key), *old_other],
+                                 "random_init": [_other("03_clustering.random_init", "new_drive", key)]}))
 
 
 # (metric, measured on, unit, {method: candidate paths or functions}); "{train}" etc. filled by context()
 HEADLINE: tuple[tuple[str, str, str, dict[str, Any]], ...] = (
-    ("anchor accuracy R", SAME, R_UNIT, _per_method("03_clustering.subsets.{train}.same_drive.{m}.accuracy")
-     | {"ours": ["03_clustering.subsets.{train}.same_drive.accuracy", "03_clustering.same_drive.accuracy",
-                 "03_clustering.anchor_accuracy_test"]}),
-    ("anchor accuracy R", NEW, R_UNIT, {"ours": ["03_clustering.subsets.{train}.new_drive.accuracy"]}),
-    ("anchor accuracy R", OTHER, R_UNIT,
-     {"ours": [_other("03_clustering", "new_drive", "accuracy", "03_clustering.anchor_accuracy_other")]}),
-    ("anchor ARI", SAME, ARI_UNIT, {"ours": ["03_clustering.subsets.{train}.same_drive.ari", "03_clustering.scores.{train}.ari"]}),
-    ("anchor ARI", NEW, ARI_UNIT, {"ours": ["03_clustering.subsets.{train}.new_drive.ari"]}),
-    ("anchor ARI", OTHER, ARI_UNIT, {"ours": [_other("03_clustering", "new_drive", "ari"), lambda m, ctx: _old_other(m, ctx)]}),
-    ("pixel mIoU", "{n_seg} test frames of {train} ({seg_drive}), same K, window, stride for all",
-     MIOU_UNIT, _per_method("04_segmentation.methods.{m}.miou", "04_segmentation.miou_{m}")
+    *_anchor_rows("anchor accuracy R", "accuracy", R_UNIT, ["03_clustering.anchor_accuracy_test"],
+                  ["03_clustering.anchor_accuracy_other"]),
+    *_anchor_rows("anchor ARI", "ari", ARI_UNIT, ["03_clustering.scores.{train}.ari"], [_old_other]),
+    ("pixel mIoU", "{n_seg} test frames of {train} ({seg_drive}), same K, window, stride for all", MIOU_UNIT,
+     {m: [f"04_segmentation.methods.{m}.miou", f"04_segmentation.miou_{m}"] for m, _ in METHODS}
      | {"ours": ["04_segmentation.methods.ours.miou", "04_segmentation.miou"]}),
     ("pixel mIoU", SAME, MIOU_UNIT, {"ours": ["04_segmentation.subsets.{train}.same_drive.miou"]}),
     ("pixel mIoU", NEW, MIOU_UNIT, {"ours": ["04_segmentation.subsets.{train}.new_drive.miou"]}),
-    ("BEV map accuracy", "drive {train}, projected through LiDAR", MAP_UNIT, {"ours": ["06_mapping.map_accuracy_lidar"]}),
-    ("BEV map accuracy", "drive {train}, flat-ground projection", MAP_UNIT,
-     {"ours": ["06_mapping.map_accuracy_flat"]}),
+    ("BEV map accuracy", "{map_drive}, projected through LiDAR", MAP_UNIT,
+     {"ours": ["06_mapping.over_seeds.lidar.accuracy", "06_mapping.map_accuracy_lidar"]}),
+    ("BEV map accuracy", "{map_drive}, flat-ground projection", MAP_UNIT,
+     {"ours": ["06_mapping.over_seeds.flat.accuracy", "06_mapping.map_accuracy_flat"]}),
 )
-
-
-def _old_other(m: Mapping[str, Any], ctx: dict) -> Any:
-    """The old layout: ``03_clustering.scores.<subset>.ari`` averaged over the other subsets."""
-    scores = lookup(m, "03_clustering.scores") or {}
-    xs = [value(lookup(s, "ari")) for k, s in scores.items() if k not in ("train", ctx["train"])]
-    xs = [x.mean for x in xs if x is not None]
-    return sum(xs) / len(xs) if xs else None
 
 
 def headline_rows(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> list[Row]:
