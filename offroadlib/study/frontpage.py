@@ -77,9 +77,10 @@ def setting(profile: Mapping[str, Any], config: Mapping[str, Any], prov: Mapping
     else:
         ds = "the manifests " + ", ".join(f"<code>{esc(str(m).rsplit('/', 2)[-2] if '/' in str(m) else str(m))}</code>"
                                           for m in p.get("manifests", [])) + " (the first one trains)"
-    model = (f"main model {esc(str(p.get('variant', '?')))}: {p.get('input_size', '?')} px encoder input, "
-             f"{p.get('n_neg', p.get('n_negatives', '?'))} negatives, {p.get('batch_size', '?')} queries a step, "
-             f"{p.get('steps', '?')} steps; K = {p.get('K', '?')}")
+    rec = {**(config.get("recipe") or {}), **(p.get("recipe") or {}), **p}  # a profile's recipe section, if any
+    g = lambda *keys: esc(str(next((rec[k] for k in keys if rec.get(k) is not None), "?")))  # noqa: E731
+    model = (f"main model {g('variant', 'arch')}: {g('input_size')} px encoder input, {g('n_neg', 'n_negatives')} "
+             f"negatives, {g('batch_size')} queries a step, {g('steps')} steps; K = {g('K')}")
     secs = sum(float(s.get("seconds", 0) or 0) for s in state.values())
     total = timings.get("total_seconds")
     t = (f"{total / 60:.1f} min wall in all" if total else f"{secs / 60:.1f} min of notebook time")
