@@ -12,3 +12,8 @@ box_size: 32
 beams: 32
 azimuths: 1024
 lidar: true
+# Validation and test drives through other worlds of this subset (splits by place, not by frame):
+# every choice reads the val drive, the test drive is scored once ("new_drive" in metrics.json).
+drives:
+  val: {seed: 1001, frames: 20}
+  test: {seed: 2001, frames: 20}

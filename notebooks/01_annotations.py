@@ -20,15 +20,17 @@ import numpy as np
 from offroadlib import plots
 from offroadlib.study import pipeline, present, write_metrics
 
-subsets = pipeline.load_manifests(manifests)
+subsets = pipeline.load_manifests(manifests, log=print)  # prints the split of each manifest
 main = subsets[0]
 cfg = pipeline.train_config(variant, main.calibration.width, fg_size_1920, input_size, n_neg,
                             batch_size=1, steps=1, lr=1e-3, tau=0.07, dim=8, seed=seed)
 
 # %% [markdown]
 # ## The data
-# Frames per subset; *train* frames carry the training anchors, *test* frames the held-out anchors used
-# to score the clustering (notebook 03). Ground-truth masks are used only for evaluation.
+# Frames per subset; *train* frames carry the training anchors, *val* frames (another drive) the
+# anchors every choice reads, *test* frames the anchors scored once: `new_drive` frames lie on a drive
+# without training frames (another place), `same_drive` frames on the training drive (metres from a
+# training frame). Ground-truth masks are used only for evaluation.
 
 # %%
 summary = pipeline.annotation_summary(subsets)

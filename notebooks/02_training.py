@@ -3,12 +3,14 @@
 #
 # The encoder (AlexNet-style, 6-channel input for foreground + background) is trained with InfoNCE:
 # the query must be closer to its positive than to every negative (paper eq. 1). Training uses only
-# the training frames of the first subset.
+# the training frames of the first subset. One encoder is trained per seed of `seeds` (the same data,
+# another initialisation and sampling): every headline number of the study is a mean over them, with
+# its spread. The first seed's model is `run_dir/model/`, the others `run_dir/models/seed<s>/`.
 
 # %% tags=["parameters"]
 run_dir = "runs/dev"
 manifests = ["data/A/manifest.yaml"]
-seed = 0
+seeds = [0, 1, 2]
 device = "auto"
 variant = "BG256"
 fg_size_1920 = 96
@@ -24,22 +26,24 @@ dim = 128
 import numpy as np
 
 from offroadlib import plots
-from offroadlib.study import pipeline, present, RunDir, write_metrics
-from offroadlib.train import train
+from offroadlib.study import pipeline, present, seeds as seed_runs, write_metrics
 
 main = pipeline.load_manifests(manifests)[0]
-cfg = pipeline.train_config(variant, main.calibration.width, fg_size_1920, input_size, n_neg, batch_size,
-                            steps, lr, tau, dim, seed, device)
+hyper = dict(fg_size_1920=fg_size_1920, input_size=input_size, n_neg=n_neg, batch_size=batch_size, steps=steps,
+             lr=lr, tau=tau, dim=dim, device=device)
+cfg = pipeline.train_config(variant, main.calibration.width, seed=seeds[0], **hyper)
 present.settings(cfg, "Training configuration (sizes in pixels of the source frames)")
 
 # %% [markdown]
-# ## Train
-# The model, a checkpoint per epoch, the loss log and the config go to `run_dir/model/`.
+# ## Train, once per seed
+# Each model, a checkpoint per epoch, the loss log and the config go to its folder.
 
 # %%
-result = train(main, cfg, RunDir(run_dir).model, progress=False)
-present.note(f"Trained {len(result.history)} steps in {result.log['total_s']:.1f} s on {result.log['device']}, "
-             f"from {result.log['n_anchors']} anchors on {result.log['n_frames']} training frames.")
+results = seed_runs.train_seeds(main, seeds, run_dir, variant, **hyper)
+result = results[seeds[0]]
+present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)}) of {len(result.history)} steps each "
+             f"in {sum(r.log['total_s'] for r in results.values()):.1f} s on {result.log['device']}, from "
+             f"{result.log['n_anchors']} anchors on {result.log['n_frames']} training frames.")
 
 # %% [markdown]
 # ## Loss curve
@@ -48,30 +52,33 @@ present.note(f"Trained {len(result.history)} steps in {result.log['total_s']:.1f
 
 # %%
 loss = np.array([h["loss"] for h in result.history])
-fig = plots.loss_figure({variant: loss})
+fig = plots.loss_figure({f"{variant} seed {s}": [h["loss"] for h in r.history] for s, r in results.items()})
 present.figure(fig, run_dir, "02_loss", f"InfoNCE loss per step. Chance level log(1 + n) = "
                f"{np.log(1 + n_neg):.3f}; the mean of the last 10 % of steps is "
                f"{loss[-max(1, len(loss) // 10):].mean():.3f}. A curve still falling at the end means more steps would help.")
 
 # %% [markdown]
 # ## Similarity of a query anchor to the other anchors (paper Fig. 6)
-# On a held-out frame, each anchor box is filled with its cosine similarity to the query (white
-# outline). A trained encoder makes anchors of the query's label red and the others blue.
+# On a validation frame (another drive), each anchor box is filled with its cosine similarity to the
+# query (white outline). A trained encoder makes anchors of the query's label red and the others blue.
 
 # %%
-sim = pipeline.anchor_similarity(result.model, main, cfg, split="test")
+sim = pipeline.anchor_similarity(result.model, main, cfg, split="val" if main.frames_with_anchors("val") else "train")
 fig = plots.similarity_figure(sim["image"], sim["boxes"], sim["sims"], sim["query"],
                               f"frame {sim['frame']}: similarity to the query")
 present.figure(fig, run_dir, "02_similarity", f"Cosine similarity of every anchor to the query (white outline) on "
-               f"a held-out frame: mean {sim['same_mean']:.3f} for anchors of the query's label, "
+               f"a {sim['split']} frame: mean {sim['same_mean']:.3f} for anchors of the query's label, "
                f"{sim['diff_mean']:.3f} for the others. Red boxes of another label are the encoder's confusions.")
 
 # %%
 tail = max(1, len(loss) // 10)
 write_metrics(run_dir, "02_training", {
     "first_loss": float(loss[:tail].mean()), "final_loss": float(loss[-tail:].mean()), "steps": len(loss),
-    "train_seconds": float(result.log["total_s"]), "query_pos_sim": sim["same_mean"],
-    "query_neg_sim": sim["diff_mean"], "chance_loss": float(np.log(1 + n_neg)), "variant": variant});
+    "train_seconds": float(sum(r.log["total_s"] for r in results.values())), "query_pos_sim": sim["same_mean"],
+    "query_neg_sim": sim["diff_mean"], "chance_loss": float(np.log(1 + n_neg)), "variant": variant,
+    "seeds": list(seeds), "similarity_split": sim["split"],
+    "final_loss_per_seed": {str(s): float(np.mean([h["loss"] for h in r.history][-tail:])) for s, r in results.items()},
+    "train_seconds_per_seed": {str(s): float(r.log["total_s"]) for s, r in results.items()}});
 
 # %% [markdown]
 # ## Try this
@@ -84,5 +91,5 @@ write_metrics(run_dir, "02_training", {
 #   says nothing about better features: compare notebook 03's scores instead.
 # - `variant=base`: no background context and no augmentation (3-channel input). In the paper the
 #   variants differ little on their own subset (R 0.969-0.999) and more on the others: see notebook 07.
-# - `seed=1`: another initialisation and sample order; the spread between seeds is the yardstick for
-#   every difference this study reports.
+# - `seeds=[0, 1, 2, 3, 4]`: more training seeds; the spread between seeds is the yardstick for every
+#   difference this study reports.

@@ -3,13 +3,21 @@
 #
 # Every training anchor is encoded and K-means (on the training anchors only) gives K centres. A
 # patch takes the label of its most similar centre. The **anchor accuracy** R (paper III-D) of a
-# frame is the Rand index of the clusters against the frame's anchor labels; we report its mean over
-# held-out frames of the same subset and of the other subsets (cross-scene).
+# frame is the Rand index of the clusters against the frame's anchor labels; ARI and NMI are its
+# chance-corrected relatives. Frames are held out **by place**:
+#
+# - `new_drive`: test frames of a drive through another world, never seen in training (the honest score);
+# - `same_drive`: held-out frames of the training drive, 1-2 m from a training frame (the paper's kind
+#   of score: near-duplicates, kept for comparison);
+# - `val`: a third drive, read by every choice (here the K sweep); test frames are read once.
+#
+# Each number is the mean over the training seeds of notebook 02, with its standard deviation.
 
 # %% tags=["parameters"]
 run_dir = "runs/dev"
 manifests = ["data/A/manifest.yaml", "data/B/manifest.yaml", "data/C/manifest.yaml"]
 seed = 0
+seeds = [0, 1, 2]
 K = 6
 k_sweep = [2, 3, 4, 5, 6, 7, 8, 9, 10]
 
@@ -17,44 +25,52 @@ k_sweep = [2, 3, 4, 5, 6, 7, 8, 9, 10]
 import numpy as np
 
 from offroadlib import plots
-from offroadlib.checkpoint import load_model
-from offroadlib.cluster import save_centres
-from offroadlib.study import pipeline, present, RunDir, write_metrics
+from offroadlib.study import pipeline, present, seeds as seed_runs, write_metrics
 
 subsets = pipeline.load_manifests(manifests)
 names = [pipeline.subset_name(m) for m in subsets]
-model, cfg = load_model(RunDir(run_dir).model)
+models = seed_runs.load_seed_models(run_dir, seeds)
 
 # %% [markdown]
-# ## K-means and anchor scores
-# Scores on the training anchors (fit quality), on held-out frames of the training subset, and on
-# held-out frames of the other subsets. ARI and NMI are the chance-corrected relatives of R.
+# ## K-means and anchor scores, per seed
+# Centres of each seed's model are fitted on the training anchors of the first subset; the other
+# subsets are scored with the same centres (cross-scene). The random-init encoder is the floor.
 
 # %%
-res = pipeline.fit_and_score(model, cfg, subsets[0], subsets, K, seed, ks=k_sweep)
-save_centres(RunDir(run_dir).centres, res["centres"], {"K": K, "seed": seed})
-present.table({("training anchors" if n == "train" else f"held-out, {n}" + (" (same drive)" if n == names[0] else " (new drive)")):
-               {"R": res[n]["accuracy"], "ARI": res[n]["ari"], "NMI": res[n]["nmi"], "frames": res[n]["n_frames"]}
-               for n in ["train"] + names}, index="anchors scored", caption=f"Anchor scores, K = {K}")
+res = seed_runs.score_seeds(models, subsets[0], subsets, K, seed, ks=k_sweep, run_dir=run_dir)
+S, rnd = res["subsets"], res["random_init"]
+present.table({f"{n}, {es}": {"R": S[n][es]["accuracy"]["mean"], "R sd": S[n][es]["accuracy"]["std"],
+                              "ARI": S[n][es]["ari"]["mean"], "ARI sd": S[n][es]["ari"]["std"],
+                              "NMI": S[n][es]["nmi"]["mean"], "random-init R": rnd[n][es]["accuracy"],
+                              "frames": res["per_seed"][seeds[0]][n][es]["n_frames"]}
+               for n in names for es in seed_runs.EVAL_SETS}, index="subset, frames",
+              caption=f"Anchor scores, K = {K}: mean and sd over training seeds {list(seeds)}. new_drive: another "
+                      "world (the honest held-out score); same_drive: frames of the training drive (near-duplicates, "
+                      "the paper's kind); val: the drive choices read.")
 
 # %% [markdown]
-# ## Choice of K (paper Fig. 7)
-# Mean anchor accuracy on held-out frames against the number of clusters. The paper finds the score
-# stable for K >= 4 and uses K = 6.
+# ## Choice of K (paper Fig. 7), on validation drives only
+# Mean anchor accuracy on the validation drives against the number of clusters (mean over seeds).
+# The paper finds the score stable for K >= 4 and uses K = 6.
 
 # %%
-fig = plots.k_sweep_figure(k_sweep, res["sweep"], title="anchor accuracy on held-out frames vs K")
-present.figure(fig, run_dir, "03_k_sweep", "Held-out anchor accuracy R against K, per subset. R rewards pairs "
-               "kept apart, so it rises with K until clusters split one terrain; a flat stretch means K is not "
-               "critical there (the paper: stable from K = 4).")
+fig = plots.k_sweep_figure(k_sweep, res["sweep"], title="anchor accuracy on validation drives vs K")
+present.figure(fig, run_dir, "03_k_sweep", "Validation anchor accuracy R against K, per subset (mean over seeds; "
+               "test drives are not read here). R rewards pairs kept apart, so it rises with K until clusters split "
+               f"one terrain (the paper: stable from K = 4). Best K on {names[0]}'s validation drive: "
+               f"{res['k_best_val']}; the study uses K = {K}.")
 
 # %%
-other = [res[n]["accuracy"] for n in names[1:]]
+mean = lambda n, es, k="accuracy": S[n][es][k]["mean"]  # noqa: E731
 write_metrics(run_dir, "03_clustering", {
-    "K": K, "anchor_accuracy_train": res["train"]["accuracy"], "anchor_accuracy_test": res[names[0]]["accuracy"],
-    "anchor_accuracy_other": float(np.mean(other)) if other else float("nan"),
-    "scores": {n: {k: res[n][k] for k in ("accuracy", "ari", "nmi")} for n in ["train"] + names},
-    "k_sweep": {"ks": list(k_sweep), **res["sweep"]}});
+    "K": K, "seeds": list(seeds), "k_best_val": res["k_best_val"],
+    "anchor_accuracy_train": S["train"]["train"]["accuracy"]["mean"],
+    "anchor_accuracy_test": mean(names[0], "new_drive"), "anchor_accuracy_same_drive": mean(names[0], "same_drive"),
+    "anchor_accuracy_other": float(np.mean([mean(n, "new_drive") for n in names[1:]])) if names[1:] else float("nan"),
+    "subsets": {n: S[n] for n in names}, "train": S["train"]["train"], "random_init": {n: rnd[n] for n in names},
+    "new_drive_world_seeds": {n: seed_runs.world_seeds(m) for n, m in zip(names, subsets)},
+    "val_world_seeds": {n: seed_runs.world_seeds(m, "val") for n, m in zip(names, subsets)},
+    "k_sweep": {"ks": list(k_sweep), "split": "val", **res["sweep"]}});
 
 # %% [markdown]
 # ## Try this
@@ -64,5 +80,5 @@ write_metrics(run_dir, "03_clustering", {
 # - `K=4`: coarser clusters; R on held-out frames usually changes little (see the K sweep above), while
 #   notebook 04's mIoU can drop when two classes share a cluster.
 # - `K=10`: finer clusters split terrain the anchors call one label, so R and ARI on held-out frames fall.
-# - `seed=1`: another K-means initialisation (and, from notebook 02 on, another encoder); compare the
-#   change with the differences between subsets in the table above.
+# - `seeds=[0]`: one training seed; the table then has no spread, and no difference in it can be told
+#   from seed noise.

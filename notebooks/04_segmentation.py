@@ -4,8 +4,10 @@
 # A window slides over the bottom half of the image (paper III-C); each window is composed like a
 # training sample, encoded, and labelled with its most similar centre (argmax cosine similarity; the
 # paper's argmin is a typo). The label fills the stride x stride block at the window centre.
-# The synthetic data has pixel ground truth, so we score clusters against classes after Hungarian
-# matching (mIoU, accuracy) and with ARI / NMI, and compare two baselines through the same pipeline:
+# The frames scored are test frames of a **new drive** (another world, never seen in training); the
+# last section repeats the pixel scores for every training seed, subset and drive. The synthetic data
+# has pixel ground truth, so we score clusters against classes after Hungarian matching (mIoU,
+# accuracy) and with ARI / NMI, and compare two baselines through the same pipeline:
 # the **same encoder with random weights**, and **hand-made** colour (Lab) and texture (LBP) features.
 #
 # Exact sliding windows cost one encoder pass per window. The fast path (issue 7) first **distils**
@@ -17,6 +19,7 @@
 run_dir = "runs/dev"
 manifests = ["data/A/manifest.yaml"]
 seed = 0
+seeds = [0, 1, 2]
 K = 6
 stride = 6
 segmentation_path = "fast"
@@ -26,22 +29,26 @@ n_seg_frames = 6
 # %%
 import numpy as np
 
-from offroadlib import plots
+from offroadlib import evaluate, plots
 from offroadlib.colors import cluster_palette, colorize
 from offroadlib.checkpoint import load_model
 from offroadlib.cluster import load_centres
 from offroadlib.segment import label_agreement
-from offroadlib.study import pipeline, present, RunDir, write_metrics
+from offroadlib.splits import drive_kind
+from offroadlib.study import pipeline, present, seeds as seed_runs, RunDir, write_metrics
 
-main = pipeline.load_manifests(manifests)[0]
+subsets = pipeline.load_manifests(manifests)
+main = subsets[0]
 model, cfg = load_model(RunDir(run_dir).model)
 centres, _ = load_centres(RunDir(run_dir).centres)
-frames = pipeline.eval_frames(main, n_seg_frames)
-methods = {"ours": (pipeline.model_embed_fn(model, cfg), centres), **pipeline.baselines(cfg, main, K, seed)}
+frames = evaluate.eval_frames(main, n_seg_frames, "test", "new_drive") or evaluate.eval_frames(main, n_seg_frames)
+drive = drive_kind(main, frames[0]) if frames else "none"
+methods = {"ours": (evaluate.encoder_embed_fn(model, cfg), centres), **evaluate.fitted_baselines(cfg, main, K, seed)}
 
 # %% [markdown]
 # ## Distil the dense student
-# Its training frames are the drive's frames outside the test split; no label is used.
+# Its training frames are the training drive's frames outside the test split (never a validation or
+# test drive); no label is used.
 
 # %%
 student, distill_s = (pipeline.distil_student(model, cfg, main, centres, distill_steps, seed, RunDir(run_dir).student)
@@ -55,16 +62,16 @@ present.note("Student: " + ("none; the fast path is the batched exact encoder." 
 # exact sliding window, the reference the fast path is compared with.
 
 # %%
-segs = {name: pipeline.segment_frames(fn, main, frames, c, stride, segmentation_path,
+segs = {name: evaluate.segment_frames(fn, main, frames, c, stride, segmentation_path,
                                       student=student if name == "ours" else None) for name, (fn, c) in methods.items()}
-exact = segs["ours"] if student is None else pipeline.segment_frames(methods["ours"][0], main, frames, centres, stride, "exact")
+exact = segs["ours"] if student is None else evaluate.segment_frames(methods["ours"][0], main, frames, centres, stride, "exact")
 agreement = label_agreement(segs["ours"], exact)
 pipeline.save_segmentations(RunDir(run_dir).segmentation, frames, segs["ours"])
 present.table({**{name: {"s per frame": sum(x.seconds for x in s) / len(s), "windows per frame": s[0].n_windows}
                   for name, s in segs.items()},
                 "ours, exact path": {"s per frame": float(np.mean([x.seconds for x in exact])),
                                      "windows per frame": exact[0].n_windows}},
-              index="method", caption=f"Segmentation time on {len(frames)} held-out frames")
+              index="method", caption=f"Segmentation time on {len(frames)} {drive} frames")
 present.note(f"Pixel labels of the fast path agree with the exact sliding window on {agreement:.1%} of the pixels.")
 
 # %% [markdown]
@@ -72,7 +79,7 @@ present.note(f"Pixel labels of the fast path agree with the exact sliding window
 # Cluster colours are arbitrary (a cluster is not a class); the truth uses the class palette.
 
 # %%
-masks = pipeline.masks_of(main, frames)
+masks = evaluate.masks_of(main, frames)
 pal, gt_pal = cluster_palette(K), main.class_colors()
 rows = [[main.load_image(f)] + [colorize(segs[n][i].labels, pal) for n in methods]
         + [colorize(masks[i] if masks[i] is not None else np.full(segs["ours"][i].labels.shape, -1), gt_pal)]
@@ -88,13 +95,28 @@ present.figure(fig, run_dir, "04_segmentations", "Held-out frames, bottom half s
 # pixel accuracy; ARI and NMI need no matching.
 
 # %%
-scores = {name: pipeline.pixel_scores(segs[name], masks, main.ignore_ids, n_pred=K, seed=seed) for name in methods}
-exact_scores = pipeline.pixel_scores(exact, masks, main.ignore_ids, n_pred=K, seed=seed)
+scores = {name: evaluate.pixel_scores(segs[name], masks, main.ignore_ids, n_pred=K, seed=seed) for name in methods}
+exact_scores = evaluate.pixel_scores(exact, masks, main.ignore_ids, n_pred=K, seed=seed)
 present.table({**scores, "ours, exact path": exact_scores}, index="method",
-              caption=f"Pixel scores on {len(frames)} held-out frames (0-1; mIoU and accuracy after Hungarian matching)")
-fig = plots.scores_figure(scores, f"{len(frames)} held-out frames, K = {K}")
+              caption=f"Pixel scores on {len(frames)} {drive} test frames (0-1; mIoU and accuracy after Hungarian matching)")
+fig = plots.scores_figure(scores, f"{len(frames)} {drive} frames, K = {K}")
 present.figure(fig, run_dir, "04_scores", "The same scores as bars: the gap between ours and the two baselines "
                "is what training on anchors buys; all three use the same K, window and stride.")
+
+# %% [markdown]
+# ## Over seeds, subsets and drives
+# Every seed's model with its own centres (notebook 03) segments `n_seg_frames` test frames of each
+# subset's new drive and of its training drive (same drive: near-duplicates of training frames), by the
+# batched exact path (the same for every seed).
+
+# %%
+px = seed_runs.pixel_seeds(seed_runs.load_seed_models(run_dir, seeds), seed_runs.load_seed_centres(run_dir, seeds),
+                           subsets, K, stride, n_seg_frames, seed)
+present.table({f"{n}, {es}": {"mIoU": v["miou"]["mean"], "mIoU sd": v["miou"]["std"],
+                              "accuracy": v["pixel_accuracy"]["mean"], "accuracy sd": v["pixel_accuracy"]["std"]}
+               for n, d in px["subsets"].items() for es, v in d.items()}, index="subset, frames",
+              caption=f"Pixel scores of every training seed ({list(seeds)}): mean and sd; new_drive: another world, "
+                      "same_drive: frames of the training drive.")
 
 # %%
 write_metrics(run_dir, "04_segmentation", dict(
@@ -102,7 +124,9 @@ write_metrics(run_dir, "04_segmentation", dict(
     methods=scores, n_frames=len(frames), seconds_per_frame={n: float(np.mean([x.seconds for x in s])) for n, s in segs.items()},
     path="student" if student is not None else "batched_exact", distill_steps=distill_steps if student is not None else 0,
     distill_seconds=distill_s, exact=exact_scores, exact_seconds_per_frame=float(np.mean([x.seconds for x in exact])),
-    fast_exact_agreement=agreement));
+    fast_exact_agreement=agreement, frames_drive=drive, seeds=list(seeds), subsets=px["subsets"],
+    miou_new_drive=px["subsets"][pipeline.subset_name(main)]["new_drive"]["miou"]["mean"],
+    miou_same_drive=px["subsets"][pipeline.subset_name(main)]["same_drive"]["miou"]["mean"]));
 
 # %% [markdown]
 # ## Try this

@@ -16,7 +16,7 @@ import numpy as np
 
 from offroadlib import plots
 from offroadlib.colors import cluster_palette
-from offroadlib.study import pipeline, present, RunDir, write_metrics
+from offroadlib.study import mapping_steps, pipeline, present, RunDir, write_metrics
 
 main = pipeline.load_manifests(manifests)[0]
 saved = pipeline.load_segmentations(RunDir(run_dir).segmentation)
@@ -29,7 +29,7 @@ present.note(f"{len(frames)} segmented frames have a LiDAR scan.")
 # pixel, or labelled), so the counts add up to the number of points.
 
 # %%
-res = pipeline.lidar_heights(main, frames, [saved[f.id] for f in frames])
+res = mapping_steps.lidar_heights(main, frames, [saved[f.id] for f in frames])
 present.table({"points": res["counts"]}, index="", caption="Where each LiDAR point went")
 present.table({"labelled points": res["point_scores"]}, index="",
               caption="Point clusters vs the points' true classes, after Hungarian matching (0-1)")

@@ -57,9 +57,9 @@ def random_encoder(cfg=None, seed: int = 0):
 
 def random_init_embed_fn(cfg=None, seed: int = 0, batch: int = 4096):
     """Baseline (a) as an :data:`~offroadlib.segment.EmbedFn`: :func:`random_encoder` wrapped by
-    :func:`offroadlib.evaluate.encoder_embed_fn` (same window composition as the trained model)."""
+    :func:`offroadlib.embed.encoder_embed_fn` (same window composition as the trained model)."""
     from .config import EncoderConfig
-    from .evaluate import encoder_embed_fn
+    from .embed import encoder_embed_fn
 
     cfg = EncoderConfig() if cfg is None else cfg
     return encoder_embed_fn(random_encoder(cfg, seed), cfg, batch)

@@ -117,11 +117,10 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
         ``pixel_accuracy``), ``targets`` and their pass/fail.
     """
     from .dense import dense_embed_fn, exact_embed_fn, segment_fast
-    from .evaluate import evaluate_anchors
-    from .metrics import hungarian_scores
+    from .evaluate import eval_frames, evaluate_anchors, pixel_scores
     from .segment import label_agreement, segment_exact
 
-    evalf = [f for f in m.frames if f.split == "test"] or [f for f in m.frames if f.split is None] or m.frames
+    evalf = eval_frames(m) or m.frames  # timing only: any frame will do when none is held out
     evalf = evalf[:max(1, int(frames))]
     exact_fn = exact_embed_fn(teacher, tcfg, batch=exact_batch, bf16=bf16)
     rows, segs_e, segs_f, masks = [], [], [], []
@@ -156,14 +155,13 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
         "cpu_ratio": float(np.median([r["cpu_ratio"] for r in rows])),
         "agreement": label_agreement(segs_e, segs_f),
     }
-    n_gt = max([c.id for c in m.classes or []] + [0]) + 1
     for name, fn, segs in (("exact", exact_fn, segs_e), ("fast", dense_embed_fn(student, roi, bf16), segs_f)):
         sc: dict[str, Any] = {"anchor_accuracy": None, "miou": None, "pixel_accuracy": None}
         if m.frames_with_anchors("test"):
             sc["anchor_accuracy"] = float(evaluate_anchors(fn, centres, manifest=m, split="test")["accuracy"])
         if len(masks) == len(segs):
-            h = hungarian_scores([x.labels for x in segs], masks, ignore_ids=m.ignore_ids, n_pred=len(centres), n_gt=n_gt)
-            sc["miou"], sc["pixel_accuracy"] = float(h["miou"]), float(h["accuracy"])
+            h = pixel_scores(segs, masks, m.ignore_ids, n_pred=len(centres))
+            sc["miou"], sc["pixel_accuracy"] = h["miou"], h["pixel_accuracy"]
         out[name] = sc
     out["targets"] = {"ratio>=50": out["ratio"] >= 50, "fast_s<0.25": out["fast_s"] < 0.25,
                       "agreement>=0.90": out["agreement"] >= 0.90}

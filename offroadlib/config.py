@@ -282,6 +282,7 @@ class StudyParameters(_Config):
 
     _what = "study"
     seed: int = TrainConfig.seed
+    seeds: tuple = (0, 1, 2)  # training seeds of the main model (headline numbers: mean and spread over them)
     device: str = TrainConfig.device
     variant: str = "BG256"
     fg_size_1920: float = EncoderConfig.fg_size * REFERENCE_WIDTH / 640  # 96: the 640 px default
@@ -302,6 +303,7 @@ class StudyParameters(_Config):
     map_size_m: float = 60.0
     cross_variants: tuple = ("base", "base_DA", "BG192", "BG256", "BG320")
     cross_steps: int = 120
+    cross_seeds: tuple = (0, 1)  # training seeds per cross-scene variant (bootstrap intervals over frames and seeds)
     cross_n_neg: int = TrainConfig.n_neg
     cross_batch_size: int = 16
     cross_seg_frames: int = 2

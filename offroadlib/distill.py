@@ -49,7 +49,8 @@ FORMAT = "offroadlib-dense-student-1"
 @dataclass
 class DistillConfig:
     """Distillation settings. ``widths``/``out_stride``/``margin``: the student (:class:`DenseConfig`);
-    ``max_frames``: frames used (evenly spaced); ``exclude_split``: frames of this split are never used."""
+    ``max_frames``: frames used (evenly spaced); ``exclude_split``: frames of this split are never used
+    (nor validation frames, nor frames of drives without training frames)."""
 
     steps: int = 300
     batch: int = 2
@@ -114,7 +115,11 @@ def target_centers(height: int, width: int, n: int, window: float, roi: Any, rng
 
 
 def _frames(ms: Sequence[Manifest], cfg: DistillConfig) -> list[tuple[Manifest, Any]]:
-    pool = [(m, f) for m in ms for f in m.frames if cfg.exclude_split is None or f.split != cfg.exclude_split]
+    # never a validation frame, nor a frame of a drive that has no training frame (another place)
+    seqs = [{f.sequence for f in m.frames if f.split == "train"} for m in ms]
+    pool = [(m, f) for m, s in zip(ms, seqs) for f in m.frames
+            if (cfg.exclude_split is None or f.split != cfg.exclude_split) and f.split != "val"
+            and (not s or f.sequence in s)]
     if not pool:
         raise OffroadError(f"no frames to distil on (all are in split '{cfg.exclude_split}')")
     pick = np.unique(np.linspace(0, len(pool) - 1, min(cfg.max_frames, len(pool))).round().astype(int))

@@ -1,18 +1,14 @@
-"""Encoding boxes and anchors with a trained encoder (used by clustering, segmentation, notebooks)."""
+"""Encoding windows of one image with a trained encoder (anchor sets: :mod:`offroadlib.evaluate`)."""
 from __future__ import annotations
-
-from dataclasses import dataclass
-from typing import Optional, Sequence
 
 import numpy as np
 import torch
 
 from .checks import check_shape
 from .errors import OffroadError
-from .manifest import Manifest
-from .patches import box_centers, compose, to_image_tensor
+from .patches import compose, to_image_tensor
 
-__all__ = ["embed_boxes", "embed_anchors", "AnchorSet"]
+__all__ = ["embed_boxes", "EncoderEmbed", "encoder_embed_fn"]
 
 
 @torch.no_grad()
@@ -44,41 +40,27 @@ def embed_boxes(model: torch.nn.Module, image: np.ndarray | torch.Tensor, center
     return out
 
 
-@dataclass
-class AnchorSet:
-    """Encoded anchors. ``features`` ``(N, D)`` float32, ``labels`` ``(N,)`` int64 (per-frame ids),
-    ``frame_ids`` ``(N,)`` str, ``frame_index`` ``(N,)`` int (a running index over the frames used),
-    ``centers`` ``(N, 2)`` float32, ``manifest_index`` ``(N,)`` int into ``manifests``."""
+class EncoderEmbed:
+    """:data:`EmbedFn` of a trained (or random) encoder: ``(image (H, W, 3), centers (N, 2)) -> (N, D)``."""
 
-    features: np.ndarray
-    labels: np.ndarray
-    frame_ids: np.ndarray
-    frame_index: np.ndarray
-    centers: np.ndarray
-    manifest_index: np.ndarray
-    manifests: list[Manifest]
+    def __init__(self, model, cfg, batch: int = 4096) -> None:
+        self.model, self.cfg, self.batch = model, cfg, int(batch)
+        self.fg_size = int(round(cfg.fg_size))
 
-    def __len__(self) -> int:
-        return int(self.labels.shape[0])
+    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        return embed_boxes(self.model, image, centers, self.cfg, self.batch)
 
 
-def embed_anchors(model: torch.nn.Module, manifest_or_list: Manifest | Sequence[Manifest], cfg,
-                  split: Optional[str] = "train", batch: int = 4096) -> AnchorSet:
-    """Encode every anchor of the frames of ``split`` (``None``: every annotated frame) at its box centre."""
-    ms = [manifest_or_list] if isinstance(manifest_or_list, Manifest) else list(manifest_or_list)
-    feats, labs, fids, fidx, cens, midx = [], [], [], [], [], []
-    k = 0
-    for mi, m in enumerate(ms):
-        for f in m.frames_with_anchors(split):  # one pass per frame; the frame's anchors in one batch
-            c = box_centers(f.anchor_boxes())
-            feats.append(embed_boxes(model, m.load_image(f), c, cfg, batch))
-            labs.append(f.anchor_labels())
-            fids.append(np.full(len(c), f.id, dtype=object))
-            fidx.append(np.full(len(c), k))
-            cens.append(c)
-            midx.append(np.full(len(c), mi))
-            k += 1
-    if not feats:
-        raise OffroadError(f"no annotated frames with split '{split}' in {[str(m.path) for m in ms]}")
-    return AnchorSet(np.concatenate(feats), np.concatenate(labs), np.concatenate(fids).astype(str),
-                     np.concatenate(fidx), np.concatenate(cens), np.concatenate(midx), ms)
+def encoder_embed_fn(model, cfg, batch: int = 4096) -> EncoderEmbed:
+    """Wrap a :class:`~offroadlib.encoder.PatchEncoder` and its ``TrainConfig`` as an :data:`EmbedFn`.
+
+    Examples:
+        >>> from offroadlib.baselines import random_encoder
+        >>> from offroadlib.config import TrainConfig
+        >>> cfg = TrainConfig(fg_size=8, input_size=32, width=0.25, dim=8)
+        >>> fn = encoder_embed_fn(random_encoder(cfg, seed=0), cfg)
+        >>> z = fn(np.zeros((40, 40, 3), np.uint8), np.array([[10.0, 10.0], [30.0, 20.0]]))
+        >>> z.shape, fn.fg_size
+        ((2, 8), 8)
+    """
+    return EncoderEmbed(model, cfg, batch)

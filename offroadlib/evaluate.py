@@ -1,183 +1,268 @@
-"""Glue used by the notebooks: embed anchors, fit centres, score anchors and segmentations.
+"""The one evaluation API: embed anchors, fit centres, score anchors, segment frames, score pixels.
 
-Every scorer takes an :data:`~offroadlib.segment.EmbedFn`, so the trained encoder
-(:func:`encoder_embed_fn`), the random-init encoder and the hand-made features
-(:mod:`offroadlib.baselines`) go through exactly the same K-means + argmax-cosine pipeline.
-Centres are fitted on the anchors of the TRAINING frames; scores are computed on test frames.
-Pixel scores: one confusion matrix over all evaluated frames, one Hungarian matching
-(:func:`offroadlib.metrics.hungarian_scores`), inside the segmented ROI, ignoring ``ignore_ids``.
+Every scorer takes an :data:`EmbedFn` ``(image (H, W, 3) uint8, centers (N, 2) [x, y]) -> (N, D)``,
+so the trained encoder (:func:`encoder_embed_fn`), the random-init encoder and the hand-made
+features (:mod:`offroadlib.baselines`) go through exactly the same K-means + argmax-cosine pipeline.
+An embed function may carry ``fg_size`` (its window side, the segmentation window) and ``fit(images,
+centers)`` (fitted on the training anchors before use, never on evaluation frames).
+
+- :class:`AnchorSet` / :func:`embed_anchors`: the anchors of some frames of some manifests, embedded.
+- :func:`train_centres`: K-means on the TRAINING anchors only.
+- :func:`anchor_scores`: R (Rand index, the paper's anchor accuracy), ARI, NMI per frame and means.
+- :func:`k_sweep`: anchor accuracy per K (paper Fig. 7).
+- :func:`eval_frames`: the one rule for which frames are scored.
+- :func:`segment_frames` / :func:`pixel_scores`: segmentation (exact, batched exact or distilled
+  student) and Hungarian mIoU over all frames pooled, inside the segmented ROI, ignoring ``ignore_ids``.
+- :func:`fitted_baselines` / :func:`score_models`: several models through one scoring loop.
 """
 from __future__ import annotations
 
-import time
-import warnings
-from dataclasses import dataclass
-from typing import Any, Optional, Sequence
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
-from .cluster import assign, fit_centres
+from .embed import EncoderEmbed, encoder_embed_fn
 from .errors import fail
 from .manifest import Frame, Manifest
-from .metrics import hungarian_scores, per_frame_anchor_scores
-from .segment import EmbedFn, Roi, segment_exact
+from .pixel_eval import evaluate_segmentation, masks_of, pixel_scores, segment_frames
+from .segment import EmbedFn
+from .splits import frames_of
 
-__all__ = ["EncoderEmbed", "encoder_embed_fn", "AnchorFeatures", "anchor_features", "train_centres",
-           "evaluate_anchors", "evaluate_segmentation"]
+__all__ = ["EmbedFn", "EncoderEmbed", "encoder_embed_fn", "AnchorSet", "embed_anchors", "train_centres",
+           "anchor_scores", "evaluate_anchors", "k_sweep", "eval_frames", "segment_frames", "pixel_scores",
+           "masks_of", "evaluate_segmentation", "fitted_baselines", "score_models", "embed_at_width",
+           "scaled_stride"]
 
-
-class EncoderEmbed:
-    """:data:`EmbedFn` of a trained (or random) encoder: ``(image (H, W, 3), centers (N, 2)) -> (N, D)``."""
-
-    def __init__(self, model, cfg, batch: int = 4096) -> None:
-        self.model, self.cfg, self.batch = model, cfg, int(batch)
-        self.fg_size = int(round(cfg.fg_size))
-
-    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
-        from .embed import embed_boxes
-
-        return embed_boxes(self.model, image, centers, self.cfg, self.batch)
-
-
-def encoder_embed_fn(model, cfg, batch: int = 4096) -> EncoderEmbed:
-    """Wrap a :class:`~offroadlib.encoder.PatchEncoder` and its ``TrainConfig`` as an :data:`EmbedFn`.
-
-    Examples:
-        >>> from offroadlib.baselines import random_encoder
-        >>> from offroadlib.config import TrainConfig
-        >>> cfg = TrainConfig(fg_size=8, input_size=32, width=0.25, dim=8)
-        >>> fn = encoder_embed_fn(random_encoder(cfg, seed=0), cfg)
-        >>> z = fn(np.zeros((40, 40, 3), np.uint8), np.array([[10.0, 10.0], [30.0, 20.0]]))
-        >>> z.shape, fn.fg_size
-        ((2, 8), 8)
-    """
-    return EncoderEmbed(model, cfg, batch)
+SCORE_KEYS = ("accuracy", "ari", "nmi", "n_frames")
 
 
 @dataclass
-class AnchorFeatures:
-    """Anchors of some frames: ``features (N, D)``, ``labels (N,)``, ``frame_ids (N,)`` str,
-    ``frame_index (N,)`` int, ``centers (N, 2)`` (AnchorSet-like)."""
+class AnchorSet:
+    """Embedded anchors. ``features (N, D)`` float32, ``labels (N,)`` int64 (per-frame ids),
+    ``frame_ids (N,)`` str, ``frame_index (N,)`` int (running index over ``frames``), ``centers (N, 2)``,
+    ``manifest_index (N,)`` int into ``manifests``; ``frames`` are the frames used, in index order."""
 
     features: np.ndarray
     labels: np.ndarray
     frame_ids: np.ndarray
     frame_index: np.ndarray
     centers: np.ndarray
+    manifest_index: np.ndarray
+    manifests: list[Manifest] = field(default_factory=list)
+    frames: list[Frame] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.labels.shape[0])
 
 
-def anchor_features(embed_fn: EmbedFn, manifest: Manifest, split: Optional[str] = "train") -> AnchorFeatures:
-    """Embed every anchor (at its box centre) of the annotated frames of ``split`` (None: all)."""
+def _as_list(manifests: Manifest | Sequence[Manifest]) -> list[Manifest]:
+    return [manifests] if isinstance(manifests, Manifest) else list(manifests)
+
+
+def embed_anchors(embed_fn: EmbedFn, manifests: Manifest | Sequence[Manifest], split: Optional[str] = "train",
+                  frames: Optional[Sequence[Frame]] = None, drive: Optional[str] = None) -> AnchorSet:
+    """Embed every anchor (at its box centre) of the annotated frames of ``split`` (None: all), only
+    those of ``drive`` (``same_drive`` / ``new_drive``, :mod:`offroadlib.splits`) when given, or of
+    ``frames`` (one manifest), one embed call per frame.
+
+    Raises:
+        OffroadError: no annotated frame to embed.
+    """
     from .patches import box_centers
 
-    frames = manifest.frames_with_anchors(split)
-    if not frames:
-        raise fail(f"no annotated frames with split '{split}'", manifest.path)
-    feats, labs, ids, idx, cens = [], [], [], [], []
-    for k, f in enumerate(frames):  # one embed call per frame
-        c = box_centers(f.anchor_boxes())
-        feats.append(np.asarray(embed_fn(manifest.load_image(f), c), np.float32))
-        labs.append(f.anchor_labels())
-        ids.append(np.full(len(c), f.id))
-        idx.append(np.full(len(c), k))
-        cens.append(c)
-    return AnchorFeatures(np.concatenate(feats), np.concatenate(labs), np.concatenate(ids).astype(str),
-                          np.concatenate(idx), np.concatenate(cens))
+    ms = _as_list(manifests)
+    feats, labs, fids, fidx, cens, midx, used = [], [], [], [], [], [], []
+    for mi, m in enumerate(ms):
+        chosen = [f for f in frames if f.anchors] if frames is not None else frames_of(m, split, drive, annotated=True)
+        for f in chosen:  # one pass per frame; the frame's anchors in one batch
+            c = box_centers(f.anchor_boxes())
+            feats.append(np.asarray(embed_fn(m.load_image(f), c), np.float32))
+            labs.append(f.anchor_labels())
+            fids.append(np.full(len(c), f.id, dtype=object))
+            fidx.append(np.full(len(c), len(used)))
+            cens.append(c)
+            midx.append(np.full(len(c), mi))
+            used.append(f)
+    if not feats:
+        raise fail(f"no annotated frames with split '{split}'{f' ({drive})' if drive else ''} in "
+                   f"{[str(m.path) for m in ms]}")
+    return AnchorSet(np.concatenate(feats), np.concatenate(labs), np.concatenate(fids).astype(str),
+                     np.concatenate(fidx), np.concatenate(cens), np.concatenate(midx), ms, used)
 
 
-def train_centres(embed_fn: EmbedFn, manifest: Manifest, k: int = 6, seed: int = 0, n_init: int = 10,
-                  split: Optional[str] = "train") -> tuple[np.ndarray, AnchorFeatures]:
-    """Fit K-means centres ``(K, D)`` on the anchors of the ``split`` frames; returns them and the anchors.
+def train_centres(embed_fn: EmbedFn, manifests: Manifest | Sequence[Manifest], k: int = 6, seed: int = 0,
+                  n_init: int = 10, split: Optional[str] = "train") -> tuple[np.ndarray, AnchorSet]:
+    """K-means centres ``(K, D)`` on the anchors of the ``split`` frames; returns them and the anchors.
 
     An embed function with a ``fit(images, centers)`` method (the hand-made features) is fitted on
-    the same training anchors first, so its standardisation never sees test data.
+    the same training anchors first, so its standardisation never sees evaluation data.
     """
-    if hasattr(embed_fn, "fit"):
-        from .patches import box_centers
+    from .cluster import fit_centres
+    from .patches import box_centers
 
-        frames = manifest.frames_with_anchors(split)
+    if hasattr(embed_fn, "fit"):
+        frames = [(m, f) for m in _as_list(manifests) for f in m.frames_with_anchors(split)]
         if not frames:
-            raise fail(f"no annotated frames with split '{split}'", manifest.path)
-        embed_fn.fit([manifest.load_image(f) for f in frames], [box_centers(f.anchor_boxes()) for f in frames])
-    anchors = anchor_features(embed_fn, manifest, split)
+            raise fail(f"no annotated frames with split '{split}'", _as_list(manifests)[0].path)
+        embed_fn.fit([m.load_image(f) for m, f in frames], [box_centers(f.anchor_boxes()) for _, f in frames])
+    anchors = embed_anchors(embed_fn, manifests, split)
     return fit_centres(anchors.features, k=k, seed=seed, n_init=n_init), anchors
 
 
-def evaluate_anchors(source: Any, centres: np.ndarray, labels: Optional[np.ndarray] = None,
-                     frame_index: Optional[np.ndarray] = None, *, manifest: Optional[Manifest] = None,
-                     split: Optional[str] = "test") -> dict:
-    """Anchor accuracy R (paper), ARI and NMI, per frame and averaged over frames.
-
-    Args:
-        source: an AnchorSet-like object (``features``, ``labels``, ``frame_index``), a feature
-            array ``(N, D)`` (then give ``labels`` and ``frame_index``), or an :data:`EmbedFn`
-            (then give ``manifest``; anchors of ``split`` frames are embedded).
-        centres: ``(K, D)``.
+def anchor_scores(anchors: AnchorSet, centres: np.ndarray) -> dict[str, Any]:
+    """Assign ``anchors`` to ``centres (K, D)`` (argmax cosine) and score them per frame.
 
     Returns:
-        :func:`~offroadlib.metrics.per_frame_anchor_scores`'s dict plus ``clusters (N,)``.
+        :func:`~offroadlib.metrics.per_frame_anchor_scores`'s dict (``accuracy``, ``ari``, ``nmi`` means,
+        ``n_frames``, per-frame arrays) plus ``clusters (N,)``.
     """
-    if callable(source) and not isinstance(source, np.ndarray):
-        if manifest is None:
-            raise fail("evaluate_anchors with an embed function needs manifest=")
-        source = anchor_features(source, manifest, split)
-    if hasattr(source, "features"):
-        feats, labels, frame_index = source.features, source.labels, source.frame_index
-    else:
-        feats = np.asarray(source)
-        if labels is None or frame_index is None:
-            raise fail("evaluate_anchors with a feature array needs labels= and frame_index=")
-    clusters, _, _ = assign(np.asarray(feats, np.float32), centres)
-    out = per_frame_anchor_scores(labels, clusters, frame_index)
-    out["clusters"] = clusters
+    from .cluster import assign
+    from .metrics import per_frame_anchor_scores
+
+    clusters, _, _ = assign(np.asarray(anchors.features, np.float32), centres)
+    out = per_frame_anchor_scores(anchors.labels, np.asarray(clusters), anchors.frame_index)
+    out["clusters"] = np.asarray(clusters)
     return out
 
 
-def evaluate_segmentation(embed_fn: EmbedFn, manifest: Manifest, frames: Optional[Sequence[Frame | str]],
-                          centres: np.ndarray, roi: Roi = "bottom_half", stride: int = 3,
-                          ignore_ids: Optional[Sequence[int]] = None, keep: bool = True,
-                          batch: int = 2048, fg_size: Optional[int] = None) -> dict:
-    """Segment frames with masks and score them against the ground truth (Hungarian, all frames pooled).
+def evaluate_anchors(embed_fn: EmbedFn, centres: np.ndarray, manifest: Manifest | Sequence[Manifest],
+                     split: Optional[str] = "test") -> dict[str, Any]:
+    """:func:`anchor_scores` of the anchors of ``manifest``'s ``split`` frames embedded by ``embed_fn``."""
+    return anchor_scores(embed_anchors(embed_fn, manifest, split), centres)
+
+
+def k_sweep(train_features: np.ndarray, sets: Mapping[str, AnchorSet], ks: Sequence[int], seed: int
+            ) -> dict[str, list[float]]:
+    """Anchor accuracy of each anchor set in ``sets`` for K-means (on ``train_features (N, D)``) with each
+    k of ``ks`` (paper Fig. 7): ``{name: [accuracy per k]}``."""
+    from .cluster import fit_centres
+
+    out: dict[str, list[float]] = {n: [] for n in sets}
+    for k in ks:  # one K-means per k
+        c = fit_centres(train_features, int(k), seed)
+        for n, s in sets.items():
+            out[n].append(anchor_scores(s, c)["accuracy"])
+    return out
+
+
+def eval_frames(m: Manifest, n: Optional[int] = None, split: Optional[str] = "test",
+                drive: Optional[str] = None) -> list[Frame]:
+    """The one rule for the frames to score: those of ``split`` (None: every frame, for a manifest that
+    trained nothing), of ``drive`` when given (:func:`offroadlib.splits.frames_of`), ``n`` of them
+    evenly spread over the drive. A manifest without ``split`` frames gives none: frames that
+    trained the encoder, the clusters or the student are never scored (split user manifests first,
+    :func:`offroadlib.splits.auto_split`)."""
+    frames = frames_of(m, split, drive)
+    if n is not None and len(frames) > n:
+        frames = [frames[i] for i in np.linspace(0, len(frames) - 1, n).round().astype(int)]
+    return frames
+
+
+def fitted_baselines(cfg, m: Manifest | Sequence[Manifest], K: int, seed: int) -> dict[str, tuple[Any, np.ndarray]]:
+    """The two baselines, each as ``(embed_fn, centres (K, D))`` fitted on ``m``'s training anchors:
+    ``random_init`` (the same encoder, untrained) and ``handcrafted`` (Lab + LBP window statistics)."""
+    from .baselines import handcrafted_embed_fn, random_encoder
+
+    rnd = encoder_embed_fn(random_encoder(cfg, seed), cfg)
+    hand = handcrafted_embed_fn(cfg.fg_size, cfg.bg_scale)
+    out = {}
+    for name, fn in (("random_init", rnd), ("handcrafted", hand)):
+        out[name] = (fn, train_centres(fn, m, K, seed)[0])
+    hand.fg_size = int(round(cfg.fg_size))
+    return out
+
+
+def score_models(models: Mapping[str, tuple[EmbedFn, np.ndarray]],
+                 evals: Mapping[str, tuple[Manifest, Optional[str]]], K: int, *, n_seg: Optional[int] = 0,
+                 stride: int | Mapping[str, int] = 6, path: str = "fast", seed: int = 0,
+                 students: Optional[Mapping[str, Any]] = None, keep: bool = False,
+                 train_width: Optional[int] = None) -> dict[str, dict[str, dict]]:
+    """Score every model on every evaluation set: anchors, then pixels on up to ``n_seg`` frames.
 
     Args:
-        frames: frames or frame ids; None = every test frame with a mask (every frame with a mask
-            when the manifest has no split).
-        ignore_ids: class ids never scored (default ``manifest.ignore_ids``).
-        keep: return the :class:`~offroadlib.segment.Segmentation` of every frame.
+        models: ``{name: (embed_fn, centres (K, D))}`` (centres fitted on training anchors).
+        evals: ``{set name: (manifest, split)}`` or ``(manifest, split, drive)`` (``same_drive`` /
+            ``new_drive``, :mod:`offroadlib.splits`).
+        n_seg: frames segmented per set (:func:`eval_frames` of ``split``); 0: no pixel scores; None: all.
+        stride: one stride, or one per set name.
+        students: ``{model name: distilled student}`` for the fast path.
+        keep: also return ``per_frame`` anchor scores, ``segs``, ``frames`` and ``anchors`` (the
+            :class:`AnchorSet` or None) per cell.
+        train_width: image width the models were trained at: on a manifest of another width, clip,
+            background and window scale with it (:func:`embed_at_width`); give ``stride`` per set, scaled too.
 
     Returns:
-        dict ``accuracy, miou, per_class_iou, mapping, confusion, n_pixels`` (see
-        :func:`~offroadlib.metrics.hungarian_scores`), ``seconds_per_frame``, ``n_frames``,
-        ``frame_ids`` and ``segmentations`` (list, empty when ``keep`` is False).
-
-    Raises:
-        OffroadError: no frame with a mask to evaluate.
+        ``{model: {set: {accuracy, ari, nmi, n_frames, miou, pixel_accuracy}}}`` (NaN scores for a set
+        without anchors of ``split``, pixel scores NaN without masks or with ``n_seg == 0``).
     """
-    if frames is None:
-        frames = [f for f in manifest.frames if f.mask and f.split == "test"] or \
-                 [f for f in manifest.frames if f.mask and f.split is None]
-    frames = [manifest.frame(f) if isinstance(f, str) else f for f in frames]
-    no_mask = [f.id for f in frames if not f.mask]
-    if no_mask:
-        warnings.warn(f"{len(no_mask)} frame(s) without a mask not scored: {no_mask[:5]}", RuntimeWarning, stacklevel=2)
-    frames = [f for f in frames if f.mask]
-    if not frames:
-        raise fail("no frame with a ground-truth mask to evaluate", manifest.path)
-    ignore = list(manifest.ignore_ids if ignore_ids is None else ignore_ids)
-    centres = np.asarray(centres, np.float32)
-    preds, gts, segs, secs = [], [], [], []
-    t0 = time.perf_counter()
-    for f in frames:  # one segmentation per frame
-        seg = segment_exact(embed_fn, manifest.load_image(f), centres, roi=roi, stride=stride, batch=batch,
-                            fg_size=fg_size)
-        preds.append(seg.labels)
-        gts.append(manifest.load_mask(f))
-        secs.append(seg.seconds)
-        if keep:
-            segs.append(seg)
-    n_gt = max([c.id for c in manifest.classes or []] + [int(g.max()) for g in gts]) + 1
-    n_gt = max(n_gt, max(ignore, default=-1) + 1)
-    out = hungarian_scores(preds, gts, ignore_ids=ignore, n_pred=len(centres), n_gt=n_gt)
-    out.update(seconds_per_frame=float(np.mean(secs)), seconds_total=time.perf_counter() - t0,
-               n_frames=len(frames), frame_ids=[f.id for f in frames], segmentations=segs)
+    out: dict[str, dict[str, dict]] = {}
+    for name, (fn, centres) in models.items():
+        out[name], fns = {}, {}
+        # every set's anchors first, then the segmentations: the batched exact path converts the model
+        # to channels-last in place, which moves later eager anchor embeddings by float rounding
+        for ename, spec in evals.items():
+            m, split, drive = (tuple(spec) + (None,))[:3]
+            fns[ename] = fn_m = embed_at_width(fn, m.calibration.width, train_width)
+            anchors = embed_anchors(fn_m, m, split, drive=drive) if frames_of(m, split, drive, True) else None
+            full = anchor_scores(anchors, centres) if anchors is not None else None
+            r: dict[str, Any] = ({k: v for k, v in full.items() if k in SCORE_KEYS} if full is not None else
+                                 {"accuracy": math.nan, "ari": math.nan, "nmi": math.nan, "n_frames": 0})
+            if keep:
+                r.update(per_frame=full["per_frame"] if full is not None else [], anchors=anchors)
+            out[name][ename] = r
+        for ename, spec in evals.items():
+            m, split, drive = (tuple(spec) + (None,))[:3]
+            r = out[name][ename]
+            frames = [] if n_seg == 0 else eval_frames(m, n_seg, split, drive)
+            st = stride[ename] if isinstance(stride, Mapping) else stride
+            segs = (segment_frames(fns[ename], m, frames, centres, st, path, student=(students or {}).get(name))
+                    if frames else [])
+            px = pixel_scores(segs, masks_of(m, frames), m.ignore_ids, n_pred=K, seed=seed)
+            r.update(miou=px["miou"], pixel_accuracy=px["pixel_accuracy"])
+            if keep:
+                r.update(segs=segs, frames=frames)
     return out
+
+
+def scaled_stride(stride: int, width: int, train_width: Optional[int]) -> int:
+    """A stride of ``stride`` px at ``train_width`` for images ``width`` px wide (at least 1).
+
+    Examples:
+        >>> scaled_stride(6, 1920, 320), scaled_stride(6, 320, 320), scaled_stride(3, 100, 640)
+        (36, 6, 1)
+    """
+    if train_width is None:
+        return int(stride)
+    return max(1, int(round(int(stride) * float(width) / float(train_width))))
+
+
+def embed_at_width(fn: EmbedFn, width: int, train_width: Optional[int]) -> EmbedFn:
+    """``fn`` with its clip (and so its background, a multiple of it) scaled from ``train_width`` to
+    ``width`` px of image width, so a window covers the same share of every manifest's images; ``fn``
+    itself when the widths agree or ``train_width`` is None. Encoders and hand-made features scale;
+    other embed functions are returned as they are.
+
+    Examples:
+        >>> from offroadlib.baselines import random_encoder
+        >>> from offroadlib.config import TrainConfig
+        >>> cfg = TrainConfig(fg_size=16, input_size=32, width=0.25, dim=8)
+        >>> fn = encoder_embed_fn(random_encoder(cfg, seed=0), cfg)
+        >>> embed_at_width(fn, 1920, 640).fg_size, embed_at_width(fn, 640, 640) is fn
+        (48, True)
+    """
+    import copy
+    import dataclasses
+
+    if train_width is None or int(width) == int(train_width):
+        return fn
+    scale = float(width) / float(train_width)
+    if isinstance(fn, EncoderEmbed):
+        return EncoderEmbed(fn.model, dataclasses.replace(fn.cfg, fg_size=fn.cfg.fg_size * scale), fn.batch)
+    if hasattr(fn, "bg_size") and hasattr(fn, "fit"):  # hand-made features: same statistics, larger windows
+        out = copy.copy(fn)
+        out.fg_size = int(round(fn.fg_size * scale))
+        out.bg_size = None if fn.bg_size is None else int(round(fn.bg_size * scale))
+        return out
+    return fn

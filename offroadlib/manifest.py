@@ -27,7 +27,7 @@ Schema (version 1)::
         image: images/000000.png
         timestamp: 0.0            # optional, seconds
         sequence: seq0            # optional (splits by sequence, never by frame)
-        split: train              # optional: train | test
+        split: train              # optional: train | val | test (choices read val, scores read test)
         pose: {matrix: 4x4}       # optional world_from_vehicle, or {position: [x,y,z], quaternion: [w,x,y,z]}
         lidar: lidar/000000.bin   # optional: .bin (float32 x y z i), .npy (N,3+), .ply, .pcd; LiDAR frame
         lidar_labels: lidar/000000.label   # optional: .label (uint32, low 16 bits) or .npy (N,)
@@ -202,7 +202,7 @@ class Frame(_Model):
     image: str
     timestamp: Optional[float] = Field(default=None, allow_inf_nan=False)
     sequence: Optional[str] = None
-    split: Optional[Literal["train", "test"]] = None
+    split: Optional[Literal["train", "val", "test"]] = None
     pose: Optional[Pose] = None
     lidar: Optional[str] = None
     lidar_labels: Optional[str] = None

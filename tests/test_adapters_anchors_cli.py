@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("offroadlib.annotate", reason="the simulated annotator (offroadlib/annotate.py) is absent")
+import offroadlib.annotate  # noqa: E402,F401  a project module: a failing import fails, never skips
 
 from offroadlib.adapters.simulate import frame_seed  # noqa: E402
 from offroadlib.adapters.groups import load_groups  # noqa: E402

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from offroadlib.embed import embed_anchors, embed_boxes
+from offroadlib.embed import embed_boxes
+from offroadlib.evaluate import embed_anchors, encoder_embed_fn
 from offroadlib.errors import OffroadError
 from offroadlib.patches import box_centers, compose, to_image_tensor
 from offroadlib.config import TrainConfig
@@ -46,12 +47,12 @@ def test_embed_boxes_matches_forward_and_batching(setup):
 
 def test_embed_anchors(setup):
     model, m = setup
-    tr = embed_anchors(model, m, CFG, split="train")
+    tr = embed_anchors(encoder_embed_fn(model, CFG), m, split="train")
     assert len(tr) == 24 and tr.features.shape == (24, 8)
     assert list(np.unique(tr.frame_ids)) == ["000", "001"] and list(np.unique(tr.frame_index)) == [0, 1]
     np.testing.assert_array_equal(tr.labels[:12], m.frames[0].anchor_labels())
     np.testing.assert_allclose(tr.centers[:12], box_centers(m.frames[0].anchor_boxes()))
-    te = embed_anchors(model, [m, m], CFG, split="test")
+    te = embed_anchors(encoder_embed_fn(model, CFG), [m, m], split="test")
     assert len(te) == 24 and list(np.unique(te.manifest_index)) == [0, 1] and len(te.manifests) == 2
     np.testing.assert_allclose(te.features[:12], te.features[12:])
-    assert len(embed_anchors(model, m, CFG, split=None)) == 36
+    assert len(embed_anchors(encoder_embed_fn(model, CFG), m, split=None)) == 36

@@ -5,8 +5,8 @@ import pytest
 from offroadlib.baselines import handcrafted_embed_fn, random_init_embed_fn
 from offroadlib.cluster import assign
 from offroadlib.errors import OffroadError
-from offroadlib.evaluate import (anchor_features, encoder_embed_fn, evaluate_anchors, evaluate_segmentation,
-                                 train_centres)
+from offroadlib.evaluate import (anchor_scores, embed_anchors, eval_frames, evaluate_anchors,
+                                 evaluate_segmentation, train_centres)
 from offroadlib.io import write_png
 from offroadlib.manifest import Anchor, Calibration, ClassInfo, Frame, Manifest, load_manifest, save_manifest
 
@@ -66,14 +66,22 @@ def test_handcrafted_pipeline_scores_clean_scene(manifest):
 def test_shuffled_centres_give_worse_anchor_scores_than_fitted(manifest):
     fn = handcrafted_embed_fn(fg_size=8, bg_scale=None)
     centres, _ = train_centres(fn, manifest, k=3, seed=0)
-    test = anchor_features(fn, manifest, "test")
+    test = embed_anchors(fn, manifest, "test")
+    assert [f.id for f in test.frames] == ["f2", "f3"] and list(np.unique(test.frame_index)) == [0, 1]
     rng = np.random.default_rng(0)
     bad = rng.normal(size=centres.shape)
-    good = evaluate_anchors(test, centres)
-    worse = evaluate_anchors(test.features, bad, test.labels, test.frame_index)
+    good = anchor_scores(test, centres)
+    worse = anchor_scores(test, bad)
     assert worse["accuracy"] < good["accuracy"]
-    with pytest.raises(OffroadError, match="labels="):
-        evaluate_anchors(test.features, centres)
+    assert good["clusters"].shape == (len(test),)
+    with pytest.raises(OffroadError, match="no annotated frames"):
+        embed_anchors(fn, manifest, "val")
+
+
+def test_eval_frames_never_returns_training_frames(manifest):
+    assert [f.id for f in eval_frames(manifest)] == ["f2", "f3"]
+    assert [f.id for f in eval_frames(manifest, 1)] == ["f2"]
+    assert not {f.split for f in eval_frames(manifest)} & {"train"}
 
 
 def test_evaluate_segmentation_errors(manifest):
@@ -130,3 +138,41 @@ def test_real_rugd_handcrafted_beats_chance(tmp_path, shared):
     chance = hungarian_scores(rand, [g.load_mask(g.frame(i)) for i in test_ids], ignore_ids=[255], n_pred=6)
     assert chance["n_pixels"] == res["n_pixels"]
     assert res["accuracy"] > 1.5 * chance["accuracy"] and res["miou"] > 1.5 * chance["miou"]
+
+
+def test_clip_background_window_and_stride_scale_with_each_manifests_width(manifest, tmp_path):
+    """Two manifests of one scene at 96 and 192 px width: the model fitted at 96 px embeds the wide one
+    with twice the clip and background and segments it with twice the window and stride."""
+    from offroadlib.evaluate import embed_at_width, scaled_stride, score_models
+    from offroadlib.baselines import HandcraftedEmbed
+
+    calls: list[tuple[int, int, int]] = []
+
+    class Spy(HandcraftedEmbed):
+        def __call__(self, image, centers):
+            calls.append((image.shape[1], self.fg_size, self.bg_size))
+            return super().__call__(image, centers)
+
+    frames = []
+    for f in manifest.frames:  # the same frames, nearest-upscaled x2, boxes x2
+        img = np.repeat(np.repeat(manifest.load_image(f), 2, 0), 2, 1)
+        mask = np.repeat(np.repeat(manifest.load_mask(f), 2, 0), 2, 1)
+        write_png(tmp_path / f"images/{f.id}.png", img)
+        write_png(tmp_path / f"masks/{f.id}.png", mask.astype(np.uint8))
+        frames.append(f.model_copy(update={"image": f"images/{f.id}.png", "mask": f"masks/{f.id}.png", "anchors": [
+            Anchor(box=tuple(2 * v for v in a.box), label=a.label) for a in f.anchors]}))
+    big = manifest.model_copy(update={"frames": frames, "calibration": Calibration(image_size=(2 * W, 2 * H))})
+    save_manifest(big, tmp_path / "manifest.yaml")
+    big = load_manifest(tmp_path / "manifest.yaml")
+    fn = Spy(fg_size=8, bg_scale=2.0)
+    centres, _ = train_centres(fn, manifest, k=3, seed=0)
+    calls.clear()
+    evals = {"small": (manifest, "test"), "big": (big, "test")}
+    strides = {n: scaled_stride(4, m.calibration.width, W) for n, (m, _) in evals.items()}
+    assert strides == {"small": 4, "big": 8}
+    res = score_models({"hand": (fn, centres)}, evals, 3, n_seg=None, stride=strides, path="exact", keep=True,
+                       train_width=W)["hand"]
+    assert {(2 * W, 16, 32), (W, 8, 16)} == set(calls)          # anchors and windows: clip and background x2
+    assert res["big"]["segs"][0].stride == 8 and res["small"]["segs"][0].stride == 4
+    assert res["small"]["accuracy"] == 1.0 and res["big"]["n_frames"] == 2
+    assert embed_at_width(fn, W, W) is fn and fn.fg_size == 8             # the fitted model itself is unchanged

@@ -116,7 +116,7 @@ def test_grouped_manifest_rewrites_masks_and_keeps_images_in_place(tmp_path: Pat
 
 
 def test_synthetic_world_classes_are_all_grouped():
-    styles = pytest.importorskip("offroadlib.synth.styles", reason="the synthetic world generator is absent")
+    from offroadlib.synth import styles  # a project module: a failing import fails the test, never skips it
     cls = [ClassInfo(id=c, name=n, color=col) for c, n, col in styles.CLASSES]
     gm = load_groups().map_for(cls)
     names = {c.id: c.name for c in cls}

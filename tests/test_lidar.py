@@ -150,11 +150,8 @@ def test_plot_height_boxes_colours_and_labels():
 
 @pytest.fixture(scope="module")
 def synth_b(tmp_path_factory):
-    try:
-        from offroadlib.synth import generate
-    except ImportError as exc:  # the synthetic generator is another engineer's module
-        pytest.skip(f"offroadlib.synth.generate not available ({exc})")
     from offroadlib.manifest import load_manifest
+    from offroadlib.synth import generate  # a project module: a failing import fails the test, never skips it
     return load_manifest(generate("B", 3, 0, tmp_path_factory.mktemp("synB"), 160, 90, progress=False))
 
 

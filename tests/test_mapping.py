@@ -333,11 +333,8 @@ def test_add_frame_depth_equals_flat_on_flat_ground(worlds):
 # --- synthetic subsets ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def synth(tmp_path_factory):
-    try:
-        from offroadlib.synth import generate
-    except ImportError as exc:  # another engineer's module
-        pytest.skip(f"offroadlib.synth.generate not available ({exc})")
     from offroadlib.manifest import load_manifest
+    from offroadlib.synth import generate  # a project module: a failing import fails the test, never skips it
     return {s: load_manifest(generate(s, 5, 0, tmp_path_factory.mktemp(f"syn{s}"), 160, 90, progress=False))
             for s in ("A", "C")}
 

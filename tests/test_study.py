@@ -201,9 +201,33 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     assert set(merged) == set(names)
     assert runner.check_metrics(merged, names) == []
     m = merged
-    assert m["01_annotations"]["n_train_frames"] == 3 and m["01_annotations"]["n_test_frames"] == 2
-    assert m["02_training"]["steps"] == runner.load_profile("tiny")["parameters"]["steps"]
-    assert 0.0 <= m["03_clustering"]["anchor_accuracy_test"] <= 1.0
+    a = m["01_annotations"]
+    assert a["n_train_frames"] == 3 and a["n_same_drive_frames"] == 2 and a["n_new_drive_frames"] >= 2
+    assert a["n_val_frames"] >= 2
+    prof = runner.load_profile("tiny")["parameters"]
+    tr = m["02_training"]
+    assert tr["steps"] == prof["steps"] and tr["seeds"] == prof["seeds"] and len(tr["final_loss_per_seed"]) == 2
+    for s in prof["seeds"][1:]:
+        assert (run.root / "models" / f"seed{s}" / "model.safetensors").is_file()
+        assert (run.root / "clusters" / f"seed{s}.npz").is_file()
+    # orderings training must produce (they fail for an encoder that does not learn)
+    assert tr["final_loss"] < min(tr["first_loss"], tr["chance_loss"])
+    assert tr["query_pos_sim"] > tr["query_neg_sim"]
+    c3 = m["03_clustering"]
+    new = c3["subsets"]["A"]["new_drive"]
+    assert new["accuracy"]["n"] == 2 and len(new["accuracy"]["values"]) == 2 and new["accuracy"]["std"] >= 0
+    assert new["ari"]["mean"] > c3["random_init"]["A"]["new_drive"]["ari"] + 0.03
+    assert c3["anchor_accuracy_train"] > c3["random_init"]["A"]["new_drive"]["accuracy"]
+    assert set(c3["subsets"]["B"]) == {"val", "same_drive", "new_drive"} and c3["k_sweep"]["split"] == "val"
+    assert c3["new_drive_world_seeds"] == {"A": [2], "B": [2], "C": [2]} and c3["val_world_seeds"]["A"] == [1]
+    assert 0.0 <= c3["anchor_accuracy_test"] <= 1.0
+    px = m["04_segmentation"]["subsets"]
+    assert set(px) == {"A", "B", "C"} and 0.0 <= px["A"]["new_drive"]["miou"]["mean"] <= 1.0
+    assert m["04_segmentation"]["frames_drive"] == "new_drive"
+    x = m["07_cross_scene"]
+    assert x["seeds"] == runner.load_profile("tiny")["parameters"]["cross_seeds"]
+    for r, iv in x["intervals"].items():
+        assert iv["accuracy"]["lo"] <= iv["accuracy"]["mean"] <= iv["accuracy"]["hi"], r
     assert 0.0 <= m["04_segmentation"]["miou"] <= 1.0 and 0.0 <= m["06_mapping"]["map_accuracy_lidar"] <= 1.0
     seg = m["04_segmentation"]  # the fast path is a distilled student, compared with the exact path
     assert seg["path"] == "student" and seg["distill_steps"] == runner.load_profile("tiny")["parameters"]["distill_steps"]
@@ -299,7 +323,7 @@ def test_tiny_rerun_is_deterministic_and_a_failing_notebook_is_named(tiny_run):
 
 def test_paper_profile_starts_on_cpu(tmp_path, tiny_run):
     _, base, _ = tiny_run
-    prof = runner.apply_overrides(runner.load_profile("paper"), ["steps=2", "batch_size=2"])
+    prof = runner.apply_overrides(runner.load_profile("paper"), ["steps=2", "batch_size=2", "seeds=[0]"])
     manifests = sorted((base / "data").glob("*/manifest.yaml"))
     logs: list[str] = []
     rc = runner.run_study(prof, tmp_path / "paper", manifests=manifests, only=["01", "02"], log=logs.append,
@@ -311,14 +335,44 @@ def test_paper_profile_starts_on_cpu(tmp_path, tiny_run):
     assert model_json["config"]["input_size"] == 224 and model_json["config"]["n_neg"] == 16
 
 
+def test_user_manifest_without_splits_is_split_or_refused_in_one_sentence(tmp_path, tiny_run, capsys):
+    """A user's manifest without splits: split by time with a gap (printed); one annotated frame: one
+    error line, no traceback, nothing scored."""
+    from offroadlib.manifest import load_manifest, save_manifest
+    from offroadlib.study import pipeline
+
+    _, base, _ = tiny_run
+    m = load_manifest(base / "data" / "A" / "manifest.yaml")
+    train_drive = [f.model_copy(update={"split": None}) for f in m.frames if f.sequence == m.frames[0].sequence]
+    save_manifest(m.model_copy(update={"frames": train_drive}), base / "data" / "A" / "nosplit.yaml")
+    logs: list[str] = []
+    (split,) = pipeline.load_manifests([base / "data" / "A" / "nosplit.yaml"], log=logs.append)
+    assert "split by time" in logs[0]
+    order = sorted(split.frames, key=lambda f: f.timestamp)
+    kinds = [f.split for f in order]
+    assert set(kinds) == {"train", "val", "test"} and kinds == sorted(kinds, key=["train", "val", "test"].index)
+    t_train = max(f.timestamp for f in order if f.split == "train")
+    t_test = min(f.timestamp for f in order if f.split == "test")
+    assert len(split.frames) < len(train_drive) and t_test > t_train  # gap frames dropped, test after train
+    one = [f if f.id == next(g.id for g in train_drive if g.anchors) else f.model_copy(update={"anchors": []})
+           for f in train_drive]
+    save_manifest(m.model_copy(update={"frames": one}), base / "data" / "A" / "one.yaml")
+    rc = main(["study", "--profile", "tiny", "--manifest", str(base / "data" / "A" / "one.yaml"),
+               "--out", str(tmp_path / "one")])
+    err = capsys.readouterr().err
+    assert rc != 0 and "too few to split" in err and "Traceback" not in err and err.count("error:") == 1
+    assert not (tmp_path / "one" / "metrics.json").exists()
+
+
 # --- cross-scene table and its summary (no training) ---------------------------------------------
-def _fake_result(mean_other: dict[str, float]):
+def _fake_result(mean_other: dict[str, float], half_width: float = 0.005):
     from offroadlib.study import cross_scene as cs
 
     res = cs.CrossSceneResult(["A", "B", "C"], list(mean_other), [2, 3])
     for r, v in mean_other.items():
         res.scores[r] = {(t, e): {"accuracy": 0.99 if t == e else v, "ari": 0.5, "nmi": 0.5, "miou": 0.3}
                          for t, e in cs.columns(["A", "B", "C"])}
+        res.intervals[r] = {"accuracy": {"mean": v, "lo": v - half_width, "hi": v + half_width}}
     return res
 
 
@@ -336,12 +390,20 @@ def test_cross_scene_table_layout_and_paper_means():
     assert "| BG256 | 0.9900 | 0.9000" in cs.markdown_table(rows, cols, v)
 
 
-def test_cross_scene_summary_reads_the_numbers():
+def test_cross_scene_summary_reads_the_intervals_not_the_means():
     from offroadlib.study import cross_scene as cs
 
-    good = cs.summary(_fake_result({"base": 0.80, "base_DA": 0.82, "BG192": 0.85, "BG256": 0.86, "BG320": 0.84,
-                                    "random_init": 0.7, "handcrafted": 0.75}))
-    assert "3 of 3 BG variants beat base_DA" in good and "as in the paper" in good
-    assert "by +0.0200" in good and "Best trained model on other subsets: BG256 (0.8600)" in good
+    means = {"base": 0.80, "base_DA": 0.82, "BG192": 0.85, "BG256": 0.86, "BG320": 0.84, "random_init": 0.7,
+             "handcrafted": 0.75}
+    good = cs.summary(_fake_result(means))
+    assert "BG192 0.8500 (higher)" in good and "as in the paper" in good
+    assert "by +0.0200 (higher" in good and "above random_init (0.7000) with separated intervals: base, base_DA" in good
+    wide = cs.summary(_fake_result(means, half_width=0.05))  # same means, overlapping intervals: no claim
+    assert "as in the paper" not in wide and "(no separable difference)" in wide and "(higher)" not in wide
     bad = cs.summary(_fake_result({"base": 0.80, "base_DA": 0.90, "BG192": 0.85, "BG256": 0.86, "BG320": 0.84}))
-    assert "0 of 3 BG variants beat base_DA" in bad and "none is" in bad and "as in the paper" not in bad
+    assert "BG256 0.8600 (lower)" in bad and "as in the paper" not in bad
+    res = _fake_result(means)
+    res.seeds = [0, 1]
+    text = cs.ranking_text(res)
+    assert "BG256 > BG320" in text and "BG256 > base" in text and "seeds [0, 1]" in text
+    assert "BG256 > BG192" not in text  # 0.86 vs 0.85 with +-0.005: the intervals touch, no order

@@ -191,8 +191,9 @@ def test_recipes_and_errors(tmp_path):
     for s, seed in zip("ABC", (0, 1, 2)):
         r = read_yaml(root / f"synthetic_{s}.yaml")
         assert r["subset"] == s and r["seed"] == seed and r["frames"] == 100 and r["width"] == 640
+        assert set(r["drives"]) == {"val", "test"} and len({seed, r["drives"]["val"]["seed"], r["drives"]["test"]["seed"]}) == 3
     p = generate_from_recipe(root / "synthetic_B.yaml", tmp_path / "b", frames=2, width=64, height=36, beams=8,
-                             azimuths=64, progress=False)
+                             azimuths=64, progress=False, drives=None)
     m = load_manifest(p)
     assert m.subset == "B" and len(m.frames) == 2 and m.calibration.image_size == (64, 36)
     from offroadlib.errors import OffroadError
@@ -201,6 +202,35 @@ def test_recipes_and_errors(tmp_path):
     (tmp_path / "bad.yaml").write_text("subset: A\nfrmes: 3\n")
     with pytest.raises(OffroadError, match="frmes"):
         generate_from_recipe(tmp_path / "bad.yaml", tmp_path / "x")
+
+
+def test_drives_are_other_worlds_with_their_own_splits(tmp_path):
+    """Splits by place: the val and test drives are other worlds; the manifest records split and drive."""
+    from offroadlib.errors import OffroadError
+    from offroadlib.splits import frames_of, split_counts
+    from offroadlib.synth import generate_drives
+
+    p = generate_drives("A", 6, 0, tmp_path / "a", {"val": {"seed": 1, "frames": 2}, "test": {"seed": 2, "frames": 3}},
+                        width=64, height=36, annotated_fraction=2 / 6, test_fraction=2 / 6, lidar=False, progress=False)
+    m = load_manifest(p)
+    assert len(m.frames) == 6 + 2 + 3 and len({f.id for f in m.frames}) == len(m.frames)
+    assert {f.sequence for f in m.frames} == {"A0", "A1", "A2"}
+    assert {f.sequence for f in frames_of(m, "train")} == {"A0"} and {f.sequence for f in frames_of(m, "val")} == {"A1"}
+    assert {f.sequence for f in frames_of(m, "test", "new_drive")} == {"A2"}
+    assert {f.sequence for f in frames_of(m, "test", "same_drive")} == {"A0"}
+    c = split_counts(m)
+    assert c["train"] == 2 and c["same_drive"] == 2 and c["val"] >= 1 and c["new_drive"] >= 1
+    single = load_manifest(tmp_path / "a" / "test" / "manifest.yaml")   # the test drive alone, with its own map
+    assert single.ground_truth_map is not None and len(single.frames) == 3
+    a = m.load_image(m.frame("test-000000"))
+    np.testing.assert_array_equal(a, single.load_image(single.frames[0]))
+    # another world: the test drive's first frame is not the training drive's first frame
+    assert np.abs(a.astype(int) - m.load_image(m.frames[0]).astype(int)).mean() > 5
+    with pytest.raises(OffroadError, match="another world"):
+        generate_drives("A", 2, 0, tmp_path / "x", {"test": {"seed": 0, "frames": 2}}, width=32, height=32, lidar=False,
+                        progress=False)
+    with pytest.raises(OffroadError, match="unknown drive"):
+        generate_drives("A", 2, 0, tmp_path / "x", {"train2": {"seed": 3, "frames": 2}}, width=32, height=32)
 
 
 def test_subsets_differ_in_appearance(data_a, data_c):

@@ -1,30 +1,23 @@
-"""Held-out anchor accuracy of one training setting (the sweep behind issue 3's table in the README).
+"""Validation anchor accuracy of one training setting (the sweep behind issue 3's table in the README).
 
 Trains BG256 on subset A of the quick study's data with the quick profile's sizes, overrides given as
-JSON, fits KMeans(6) on the training anchors and prints the mean per-frame Rand index on the test
-frames of A, B and C as one JSON line.
+JSON, fits K-means (K = 6) on the training anchors and prints, as one JSON line, the mean per-frame
+Rand index (and ARI) on the **validation drives** of A, B and C only: a sweep chooses, so it never
+reads test frames (issue 13). The README says which earlier choices were made on test frames.
 
     .venv/bin/python docs/experiments/anchor_sweep.py TAG '{"batch_size": 32, "n_neg": 16, "seed": 2}' [DATA]
 
-DATA defaults to ``data`` (``make data``). The run folder goes to ``/tmp/anchor_sweep/TAG``.
+DATA defaults to ``data`` (``make data``; the quick profile's subsets carry validation drives). The run
+folder goes to ``/tmp/anchor_sweep/TAG``.
 """
 import json
 import sys
 import time
 
-import numpy as np
-from sklearn.cluster import KMeans
-from sklearn.metrics import rand_score
-
-from offroadlib.embed import embed_anchors
+from offroadlib import evaluate as ev
 from offroadlib.manifest import load_manifest
 from offroadlib.study.pipeline import train_config
 from offroadlib.train import train
-
-
-def mean_rand(s, pred) -> float:
-    return float(np.mean([rand_score(s.labels[s.frame_index == k], pred[s.frame_index == k])
-                          for k in np.unique(s.frame_index)]))
 
 
 def main() -> None:
@@ -37,13 +30,13 @@ def main() -> None:
     cfg = train_config(**p)
     t = time.time()
     res = train(ms["A"], cfg, f"/tmp/anchor_sweep/{tag}", progress=False)
-    out = {"tag": tag, **over, "time_s": round(time.time() - t, 1)}
-    tr = embed_anchors(res.model, ms["A"], cfg, "train")
-    km = KMeans(6, n_init=10, random_state=0).fit(tr.features)
-    out["R_train"] = round(mean_rand(tr, km.labels_), 3)
+    out = {"tag": tag, **over, "time_s": round(time.time() - t, 1), "split": "val"}
+    fn = ev.encoder_embed_fn(res.model, cfg)
+    centres, tr = ev.train_centres(fn, ms["A"], 6, 0)
+    out["R_train"] = round(ev.anchor_scores(tr, centres)["accuracy"], 3)
     for s in "ABC":
-        te = embed_anchors(res.model, ms[s], cfg, "test")
-        out["R_" + s] = round(mean_rand(te, km.predict(te.features)), 3)
+        r = ev.evaluate_anchors(fn, centres, ms[s], "val")
+        out["R_val_" + s], out["ARI_val_" + s] = round(r["accuracy"], 3), round(r["ari"], 3)
     print(json.dumps(out), flush=True)
 
 

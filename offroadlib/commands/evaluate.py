@@ -30,9 +30,8 @@ def evaluate_run(run, m, split: str = "test", stride=None, max_frames=None) -> d
     """Anchor and pixel scores of a loaded run on manifest ``m`` (see the module docstring)."""
     from ..dense import exact_embed_fn
     from ..errors import fail
-    from ..evaluate import evaluate_anchors
+    from ..evaluate import evaluate_anchors, pixel_scores
     from ..run_model import default_stride
-    from ..study.pipeline import pixel_scores
     from ..segment import segment_exact
 
     sp = None if split == "all" else split

@@ -11,8 +11,12 @@ data:
   subsets: {A: 300, B: 400, C: 360}
   train_frames: {A: 50, B: 100, C: 80}
   test_frames: {A: 30, B: 30, C: 30}
+  drives:                   # validation and test drives through other worlds (splits by place)
+    val: {seed: 1, frames: 60}
+    test: {seed: 2, frames: 60}
 parameters:                 # names and defaults: offroadlib/config.py, StudyParameters
   seed: 0
+  seeds: [0, 1, 2]          # training seeds of the main model: headline numbers are mean ± std over them
   device: auto
   variant: BG256
   fg_size_1920: 64         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
@@ -33,6 +37,7 @@ parameters:                 # names and defaults: offroadlib/config.py, StudyPar
   map_size_m: 80.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
   cross_steps: 20000
+  cross_seeds: [0, 1, 2]      # training seeds per cross-scene variant (bootstrap intervals over frames and seeds)
   cross_n_neg: 16
   cross_batch_size: 16
   cross_seg_frames: 10        # held-out frames per subset segmented for the pixel mIoU table

@@ -2,7 +2,7 @@
 # <= 15 minutes on 2 CPU cores. Smaller images, encoder input and fewer steps than the paper; the
 # cross-scene variants train shorter than the main model (the report shows each training's length).
 name: quick
-description: "make study: 320x180 synthetic frames, 32 px encoder input, 16 negatives (8 for the cross-scene variants), 32 queries a step, CPU training of 1500 steps (cosine lr, weight average) for the main model and 200 steps per cross-scene variant, a distilled dense student for the fast path; the whole study in about 15 min on 2 cores."
+description: "make study: 320x180 synthetic frames in separate train / validation / test drives, 32 px encoder input, 16 negatives (8 for the cross-scene variants), 32 queries a step, CPU training of 500 steps (cosine lr, weight average) for each of 3 seeds of the main model and 120 steps for each of 2 seeds per cross-scene variant, a distilled dense student for the fast path; the whole study in about 15 min on 2 cores."
 data:
   seed: 0
   width: 320
@@ -10,15 +10,19 @@ data:
   subsets: {A: 30, B: 30, C: 30}
   train_frames: {A: 8, B: 10, C: 10}   # ~ the paper's 50/100/80 scaled down
   test_frames: {A: 6, B: 6, C: 6}
+  drives:                   # validation and test drives through other worlds (splits by place)
+    val: {seed: 1, frames: 8}
+    test: {seed: 2, frames: 10}
 parameters:                 # names and defaults: offroadlib/config.py, StudyParameters
   seed: 0
+  seeds: [0, 1, 2]          # training seeds of the main model: headline numbers are mean ± std over them
   device: auto
   variant: BG256
   fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 32
-  n_neg: 16           # paper 16; held-out R on A, seeds 0/1/2: 8 -> 0.981/0.972/0.946, 16 -> 0.987/0.954/0.974
-  batch_size: 32            # queries per step; held-out R on A, seed 0, 8 negatives: 16 -> 0.948, 32 -> 0.981
-  steps: 1500
+  n_neg: 16           # paper 16; chosen on A's old same-drive test frames (README), seeds 0/1/2: 8 -> 0.981/0.972/0.946, 16 -> 0.987/0.954/0.974
+  batch_size: 32            # queries per step; chosen on A's old same-drive test frames (README), seed 0, 8 negatives: 16 -> 0.948, 32 -> 0.981
+  steps: 500               # per seed (was 1500 with one seed: three seeds fit the 15 minutes only shorter)
   lr: 0.001                 # Adam (the library's optimiser; the paper names none)
   tau: 0.07                 # InfoNCE temperature
   dim: 64                   # embedding dimension of the encoder
@@ -31,7 +35,8 @@ parameters:                 # names and defaults: offroadlib/config.py, StudyPar
   map_cell_m: 0.5
   map_size_m: 60.0
   cross_variants: [base, base_DA, BG192, BG256, BG320]
-  cross_steps: 200
+  cross_steps: 120          # per seed and variant (was 200 with one seed)
+  cross_seeds: [0, 1]      # training seeds per cross-scene variant (bootstrap intervals over frames and seeds)
   cross_n_neg: 8       # negatives per query for the cross-scene variants
   cross_batch_size: 8
   cross_seg_frames: 2        # held-out frames per subset segmented for the pixel mIoU table

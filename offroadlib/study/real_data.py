@@ -14,10 +14,7 @@ import math
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-import numpy as np
-
 from ..manifest import Manifest, load_manifest, save_manifest
-from . import pipeline
 
 __all__ = ["available", "prepare_real", "embed_fns", "score_real"]
 
@@ -62,53 +59,38 @@ def embed_fns(rugd_model, rugd_cfg, synth_model, synth_cfg, synth_width: int, wi
               train: Manifest, seed: int) -> dict[str, tuple[Any, Any]]:
     """``{name: (embed_fn, cfg)}``: RUGD-trained, synthetic-trained (clip rescaled to ``width`` so it covers
     the same share of the image), random-init and hand-made features."""
+    from .. import evaluate as ev
+
     scfg = dataclasses.replace(synth_cfg, fg_size=synth_cfg.fg_size * width / synth_width)
-    base = pipeline.baselines(rugd_cfg, train, K, seed)
-    return {"rugd_trained": (pipeline.model_embed_fn(rugd_model, rugd_cfg), rugd_cfg),
-            "synthetic_trained": (pipeline.model_embed_fn(synth_model, scfg), scfg),
+    base = ev.fitted_baselines(rugd_cfg, train, K, seed)
+    return {"rugd_trained": (ev.encoder_embed_fn(rugd_model, rugd_cfg), rugd_cfg),
+            "synthetic_trained": (ev.encoder_embed_fn(synth_model, scfg), scfg),
             "random_init": (base["random_init"][0], rugd_cfg), "handcrafted": (base["handcrafted"][0], rugd_cfg)}
-
-
-def _anchor_set(fn, m: Manifest, split: Optional[str]):
-    from ..patches import box_centers
-
-    frames = m.frames_with_anchors(split)
-    if not frames:
-        return None
-    z = np.concatenate([fn(m.load_image(f), box_centers(f.anchor_boxes())) for f in frames])
-    lab = np.concatenate([f.anchor_labels() for f in frames])
-    fi = np.concatenate([np.full(len(f.anchor_labels()), i) for i, f in enumerate(frames)])
-    return z, lab, fi, frames
 
 
 def score_real(fns: dict[str, tuple[Any, Any]], train: Manifest, evals: dict[str, tuple[Manifest, Optional[str]]],
                K: int, seed: int, stride_1920: int = 24, segmentation_path: str = "fast") -> dict[str, dict]:
     """Per model and eval set: K-means on ``train``'s training anchors, then R / ARI / NMI of the eval
-    anchors and Hungarian pixel mIoU / accuracy of the eval frames' segmentations.
+    anchors and Hungarian pixel mIoU / accuracy of the eval frames' segmentations
+    (:func:`offroadlib.evaluate.score_models`).
 
     Args:
         evals: ``{name: (manifest, split)}`` (split None: every annotated frame).
-        stride_1920: segmentation stride at 1920 px width, scaled to each image.
+        stride_1920: segmentation stride at 1920 px width, scaled to each image; clip, background and
+            window scale from ``train``'s width to each eval manifest's (the RELLIS frame is 1920 px wide).
     Returns:
-        ``{model: {eval set: {accuracy, ari, nmi, n_frames, miou, pixel_accuracy}}}``.
+        ``{model: {eval set: {accuracy, ari, nmi, n_frames, miou, pixel_accuracy, segs, frames}}}``.
     """
-    from ..cluster import fit_centres
+    from .. import evaluate as ev
 
-    out: dict[str, dict] = {}
-    for name, (fn, _cfg) in fns.items():
-        tr = _anchor_set(fn, train, "train")
-        centres = fit_centres(tr[0], K, seed)
-        out[name] = {}
-        for ename, (m, split) in evals.items():
-            s = _anchor_set(fn, m, split)
-            if s is None:
-                continue
-            r = pipeline.anchor_scores(s[0], s[1], s[2], centres)
-            stride = max(1, int(round(stride_1920 * m.calibration.width / 1920)))
-            segs = pipeline.segment_frames(fn, m, s[3], centres, stride, segmentation_path)
-            px = pipeline.pixel_scores(segs, [m.load_mask(f) for f in s[3]], m.ignore_ids, n_pred=K, seed=seed)
-            r.update(miou=px["miou"], pixel_accuracy=px["pixel_accuracy"], segs=segs, frames=s[3])
-            out[name][ename] = r
+    models = {name: (fn, ev.train_centres(fn, train, K, seed)[0]) for name, (fn, _cfg) in fns.items()}
+    strides = {e: max(1, int(round(stride_1920 * m.calibration.width / 1920))) for e, (m, _s) in evals.items()}
+    evals = {e: (m, s) for e, (m, s) in evals.items() if m.frames_with_anchors(s)}
+    out = ev.score_models(models, evals, K, n_seg=None, stride=strides, path=segmentation_path, seed=seed, keep=True,
+                          train_width=train.calibration.width)  # clip, background, window scale per manifest
+    for d in out.values():
+        for r in d.values():
+            r.pop("anchors", None)
     return out
 
 

@@ -187,7 +187,9 @@ def prepare_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Callable[[
     """Generate the synthetic subsets the profile names into ``data_dir/<subset>/`` (when absent).
 
     ``data_cfg``: ``{"seed", "width", "height", "subsets": {"A": frames, ...}, "train_frames": {"A": n},
-    "test_frames": {"A": n}}`` (frames carrying training / evaluation anchors; default 10 % each). A subset folder that
+    "test_frames": {"A": n}, "drives": {"val": {"seed", "frames"}, "test": {...}}}`` (frames carrying
+    training / same-drive evaluation anchors, default 10 % each; validation and test drives through
+    other worlds, see :func:`offroadlib.synth.generate_drives`). A subset folder that
     was generated with other settings (recorded in ``study_generation.json``) is regenerated; a
     manifest without that record (the user's own data) is used as it is.
 
@@ -207,18 +209,21 @@ def prepare_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Callable[[
         want = {"subset": subset, "frames": int(frames), "seed": int(data_cfg.get("seed", 0)),
                 "width": int(data_cfg.get("width", 640)), "height": int(data_cfg.get("height", 360)),
                 "train_frames": n_train, "test_frames": n_test}
+        if data_cfg.get("drives"):  # validation / test drives in other worlds (synth.generate_drives)
+            want["drives"] = {k: dict(v) for k, v in data_cfg["drives"].items()}
         if n_train + n_test > want["frames"]:
             raise fail(f"data: subset {subset} has {frames} frames, fewer than {n_train} train + {n_test} test")
         if manifest.is_file() and (not record.is_file() or read_json(record) == want):
             log(f"data {subset}: using {manifest}")
         else:
-            from ..synth import generate
+            from ..synth import generate_drives
 
             t0 = time.perf_counter()
             log(f"data {subset}: generating {frames} frames at {want['width']}x{want['height']} ...")
-            manifest = Path(generate(subset, want["frames"], want["seed"], folder, width=want["width"],
-                                     height=want["height"], annotated_fraction=n_train / want["frames"],
-                                     test_fraction=n_test / want["frames"], progress=False))
+            manifest = Path(generate_drives(subset, want["frames"], want["seed"], folder, want.get("drives"),
+                                            width=want["width"], height=want["height"],
+                                            annotated_fraction=n_train / want["frames"],
+                                            test_fraction=n_test / want["frames"], progress=False))
             write_json(record, want)
             log(f"data {subset}: done in {time.perf_counter() - t0:.1f} s -> {manifest}")
         out.append(manifest)
@@ -262,6 +267,10 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
     run.root.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     mpaths = [Path(m).resolve() for m in manifests] or [m.resolve() for m in prepare_data(profile["data"], data_dir, log)]
+    if manifests:  # the user's own data: the split every notebook will use, or one sentence why none can be made
+        from .pipeline import load_manifests
+
+        load_manifests(mpaths, log=log)
     data_seconds = time.perf_counter() - t_start
     paths = discover_notebooks(notebooks_dir)
     selected = _select(paths, only)

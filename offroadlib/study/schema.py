@@ -24,7 +24,7 @@ from typing import Any, Iterable, Mapping
 
 __all__ = ["FIELDS", "json_schema", "check", "undocumented", "markdown", "write_docs"]
 
-N, I, S, O = "number", "integer", "string", "object"
+N, I, S, O, A = "number", "integer", "string", "object", "array"
 FRAC = "fraction 0-1"
 # notebook -> [(key, or a regex starting with "^"), type, unit, meaning]
 FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
@@ -38,6 +38,9 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("subsets", O, "", "the same counts for every manifest, keyed by subset name"),
         ("fg_size_px", N, "px", "foreground clip side in the training drive's pixels"),
         ("bg_size_px", N, "px", "background window side in the training drive's pixels"),
+        ("n_val_frames", I, "frames", "frames carrying validation anchors (the drive every choice reads)"),
+        ("n_same_drive_frames", I, "frames", "annotated test frames on the training drive (near-duplicates)"),
+        ("n_new_drive_frames", I, "frames", "annotated test frames on drives without training frames (other places)"),
     ],
     "02_training": [
         ("first_loss", N, "nats", "InfoNCE loss, mean of the first 10 % of steps"),
@@ -48,14 +51,25 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("query_pos_sim", N, "cosine", "mean similarity of a held-out query anchor to anchors of its label"),
         ("query_neg_sim", N, "cosine", "mean similarity of the query to anchors of other labels"),
         ("variant", S, "", "the main model's variant (base, base_DA, BG192, BG256, BG320)"),
+        ("seeds", A, "", "[seed]: training seeds of the main model (the first one's model is model/)"),
+        ("similarity_split", S, "", "split of the frame the similarity figure and query_*_sim use (val)"),
+        ("final_loss_per_seed", O, "nats", "{seed: final_loss}"),
+        ("train_seconds_per_seed", O, "s", "{seed: wall time of that seed's training}"),
     ],
     "03_clustering": [
         ("K", I, "clusters", "number of K-means clusters"),
         ("anchor_accuracy_train", N, FRAC, "anchor accuracy R (Rand index) on the training anchors"),
-        ("anchor_accuracy_test", N, FRAC, "R on held-out frames of the training drive (same drive)"),
-        ("anchor_accuracy_other", N, FRAC, "R on held-out frames of the other drives, mean (new drive)"),
-        ("scores", O, FRAC, "{train | subset: {accuracy, ari, nmi}}: R, ARI, NMI per anchor set"),
-        ("k_sweep", O, FRAC, "{ks: [K...], subset: [R per K]}: held-out R against K"),
+        ("anchor_accuracy_test", N, FRAC, "R on the first subset's new test drive (another world), mean over seeds"),
+        ("anchor_accuracy_same_drive", N, FRAC, "R on held-out frames of the training drive (near-duplicates), mean over seeds"),
+        ("anchor_accuracy_other", N, FRAC, "R on the other subsets' new test drives, mean over subsets and seeds"),
+        ("subsets", O, FRAC, "{subset: {val | same_drive | new_drive: {accuracy | ari | nmi: {mean, std, min, max, n, values} over training seeds}}}"),
+        ("train", O, FRAC, "{accuracy | ari | nmi: {mean, std, min, max, n, values} over training seeds}: on the training anchors"),
+        ("random_init", O, FRAC, "{subset: {set: {accuracy, ari, nmi, n_frames}}}: the untrained encoder (the floor)"),
+        ("seeds", A, "", "[seed]: training seeds scored"),
+        ("k_best_val", I, "clusters", "K with the best mean validation R on the first subset (the study keeps K)"),
+        ("new_drive_world_seeds", O, "", "{subset: [world seed]}: synthetic worlds of the new test drives"),
+        ("val_world_seeds", O, "", "{subset: [world seed]}: synthetic worlds of the validation drives"),
+        ("k_sweep", O, FRAC, "{ks: [K...], split: val, subset: [validation R per K, mean over seeds]}"),
     ],
     "04_segmentation": [
         ("miou", N, FRAC, "ours: pixel mIoU on held-out frames after Hungarian matching of clusters to classes"),
@@ -73,6 +87,11 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("exact", O, FRAC, "ours through the exact sliding window: {miou, pixel_accuracy, ari, nmi}"),
         ("exact_seconds_per_frame", N, "s", "exact sliding window, mean time per frame"),
         ("fast_exact_agreement", N, FRAC, "share of pixels where the fast and exact paths give the same label"),
+        ("frames_drive", S, "", "new_drive or same_drive: where the frames scored above lie"),
+        ("seeds", A, "", "[seed]: training seeds of the per-seed table"),
+        ("subsets", O, FRAC, "{subset: {same_drive | new_drive: {miou | pixel_accuracy: {mean, std, min, max, n, values} over training seeds}}}: batched exact path"),
+        ("miou_new_drive", N, FRAC, "first subset, new drive, mean mIoU over seeds"),
+        ("miou_same_drive", N, FRAC, "first subset, same drive, mean mIoU over seeds"),
     ],
     "05_lidar_analysis": [
         ("n_points_labelled", I, "points", "LiDAR points that took a pixel's label"),
@@ -93,6 +112,11 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("n_cells_lidar", I, "cells", "voted cells scored, LiDAR"),
         ("counts", O, "pixels / points", "{flat | lidar: {n_in, invalid, behind, outside, unsegmented, labelled}}"),
         ("n_frames", I, "frames", "frames accumulated into the maps"),
+        ("drive", S, "", "sequence mapped (a synthetic subset's new test drive)"),
+        ("seeds", A, "", "[seed]: training seeds mapped"),
+        ("over_seeds", O, FRAC, "{flat | lidar: {accuracy | conf_right | conf_wrong: {mean, std, min, max, n, values} over training seeds}}"),
+        ("map_accuracy_flat_mean", N, FRAC, "flat-ground map accuracy, mean over seeds"),
+        ("map_accuracy_lidar_mean", N, FRAC, "LiDAR map accuracy, mean over seeds"),
     ],
     "07_cross_scene": [
         ("^mean_other_(base|base_DA|BG192|BG256|BG320|random_init|handcrafted)$", N, FRAC,
@@ -101,9 +125,14 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("train_seconds_total", N, "s", "wall time of all cross-scene trainings"),
         ("mean_other_ari", O, FRAC, "{variant: mean ARI over other-subset pairs}"),
         ("mean_other_miou", O, FRAC, "{variant: mean pixel mIoU over other-subset pairs}"),
-        ("summary", S, "", "the sentences notebook 07 computed from the table"),
-        ("result", O, "", "{subsets, rows, ks, sweep, train_seconds, steps, scores: {variant: {'X->Y': {accuracy, "
-                          "ari, nmi, miou}}}}: the whole table"),
+        ("summary", S, "", "the sentences notebook 07 computed from the table and the intervals"),
+        ("ranking", S, "", "the orderings the bootstrap intervals support"),
+        ("seeds", A, "", "[seed]: training seeds per variant"),
+        ("intervals", O, FRAC, "{variant: {accuracy | ari: {mean, lo, hi}}}: 95 % bootstrap over frames and seeds of "
+                               "the mean over other-subset new drives"),
+        ("result", O, "", "{subsets, rows, ks, seeds, sweep (validation), same_drive, intervals, train_seconds, steps, "
+                          "scores: {variant: {'X->Y': {accuracy, ari, nmi, miou, <metric>_std}}}}: the whole table, "
+                          "new drives"),
     ],
     "08_real_data": [
         ("available", I, "0/1", "1 when real frames were found and scored"),

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from ..annotate import simulate_anchors
-from ..errors import OffroadError, fail
-from ..io import read_yaml, write_bytes, write_png
+from ..errors import fail
+from ..io import write_bytes, write_png
 from ..manifest import (Anchor, Calibration, ClassInfo, Depth, Frame, GroundTruthMap, Manifest, Pose,
                         load_manifest, save_manifest)
 from . import rig
@@ -25,13 +25,11 @@ from .render import pixel_rays, render_frame, world_from_sensor
 from .styles import CLASSES, SKY_ID, get_style
 from .world import build_world
 
-__all__ = ["generate", "generate_from_recipe", "choose_splits", "horizon_row", "RECIPE_KEYS"]
+__all__ = ["generate", "choose_splits", "horizon_row"]
 
 FRAME_STEP = 1.0        # metres per frame
 SPEED = 3.0             # metres per second (timestamps)
 DEPTH_SCALE = 256.0     # depth PNG: metres = value / 256
-RECIPE_KEYS = {"subset", "frames", "seed", "width", "height", "annotated_fraction", "test_fraction",
-               "anchors_per_frame", "box_size", "beams", "azimuths", "lidar", "depth", "description"}
 
 
 def choose_splits(eligible: np.ndarray, seed: int, train_fraction: float, test_fraction: float
@@ -162,30 +160,3 @@ def generate(subset: str, frames: int, seed: int, out_dir: str | Path, width: in
     path = save_manifest(man, out / "manifest.yaml")
     load_manifest(path)  # re-validate what was written (files exist, boxes inside the image)
     return path
-
-
-def generate_from_recipe(recipe_path: str | Path, out_dir: str | Path, **overrides: Any) -> Path:
-    """Generate the dataset a recipe YAML describes (see ``data_manifests/synthetic_*.yaml``) into ``out_dir``.
-
-    ``overrides`` replace recipe values (e.g. ``frames=6`` for a test). Returns the manifest path.
-    """
-    recipe = read_yaml(recipe_path)
-    if not isinstance(recipe, dict) or "subset" not in recipe:
-        raise fail("a synthetic recipe is a mapping with at least 'subset'", recipe_path)
-    bad = set(recipe) - RECIPE_KEYS
-    if bad:
-        raise fail(f"unknown recipe keys {sorted(bad)} (known: {sorted(RECIPE_KEYS)})", recipe_path)
-    args = {k: v for k, v in recipe.items() if k != "description"}
-    for k, v in args.items():  # recipe values are user input: check their types before use
-        want = (str,) if k == "subset" else (bool,) if k == "lidar" else (int, float) if k.endswith("fraction") else (int,)
-        if v is None and k == "box_size":
-            continue
-        if not isinstance(v, want) or (isinstance(v, bool) and bool not in want):
-            raise fail(f"expected {' or '.join(t.__name__ for t in want)}, got {v!r}", recipe_path, None, k)
-    args.update(overrides)
-    args.setdefault("frames", 100)
-    args.setdefault("seed", 0)
-    try:
-        return generate(out_dir=out_dir, **args)
-    except OffroadError as exc:
-        raise fail(str(exc), recipe_path) from None

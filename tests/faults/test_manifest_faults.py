@@ -67,7 +67,7 @@ SCHEMA_CASES = [
     ("box three numbers", f"{F0}.anchors.0.box", [0, 0, 4], ["anchors[0].box"]),
     ("label a word", f"{F0}.anchors.0.label", "grass", ["anchors[0].label"]),
     ("label a float", f"{F0}.anchors.0.label", 0.5, ["anchors[0].label"]),
-    ("unknown split", f"{F0}.split", "val", ["frame '000000'", "split"]),
+    ("unknown split", f"{F0}.split", "holdout", ["frame '000000'", "split"]),
     ("version a word", "version", "one", ["version"]),
     ("version 2", "version", 2, ["version"]),
     ("colour out of range", "classes.0.color", [300, 0, 0], ["classes[0].color"]),
