@@ -87,7 +87,9 @@ def findings(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> tuple[lis
     rows = headline_rows(metrics, config)
     ctx, p = context(metrics, config), config.get("parameters") or {}
     shows: list[str] = []
-    for r in rows:
+    for r in rows:  # ours vs the best baseline; same-drive rows left out (near-duplicates of training frames)
+        if r.on.endswith("(same drive)") and any(x.on.endswith("(new drive)") for x in rows):
+            continue
         ours, best = r.values.get("ours"), _best_baseline(r.values)
         if ours is not None and best is not None:
             shows.append(f"{r.metric[0].upper()}{r.metric[1:]}, {r.on}: " + compare("ours", ours, best[0], best[1]) + ".")
