@@ -12,7 +12,7 @@ Regenerate the docs after a change::
 Examples:
     >>> errors = check({"02_training": {"final_loss": "low", "lr_note": 1}}, ["02_training", "03_clustering"])
     >>> errors[0], [e for e in errors if "final_loss" in e or "lr_note" in e]
-    ('03_clustering: missing', ["02_training.final_loss: 'low' is not of type 'number'", '02_training.lr_note: not in the schema (describe it in offroadlib/study/schema.py)'])
+    ('03_clustering: missing', ["02_training.final_loss: 'low' is not of type 'number', 'null'", '02_training.lr_note: not in the schema (describe it in offroadlib/study/schema.py)'])
 """
 from __future__ import annotations
 
@@ -158,7 +158,7 @@ def json_schema() -> dict[str, Any]:
     for nb, fields in FIELDS.items():
         p = {"type": "object", "properties": {}, "patternProperties": {}, "required": list(required.get(nb, ()))}
         for key, kind, unit, what in fields:
-            spec = {"type": kind, "description": what + (f" [{unit}]" if unit else "")}
+            spec = {"type": [kind, "null"] if kind == N else kind, "description": what + (f" [{unit}]" if unit else "")}
             (p["patternProperties"] if key.startswith("^") else p["properties"])[key] = spec
         if not p["patternProperties"]:
             del p["patternProperties"]
@@ -195,8 +195,9 @@ def markdown() -> str:
              "Generated from `offroadlib/study/schema.py` (`python -m offroadlib.study.schema`); the machine-",
              "readable form is `docs/metrics.schema.json` (JSON Schema 2020-12). The file is",
              "`{notebook: {key: value}}`, the merge of the run folder's `metrics/<notebook>.json`. Required keys",
-             "(**bold**) are finite numbers every finished notebook writes; NaN marks a score the data could not",
-             "give (no masks, no LiDAR, no poses). `tests/test_study.py` checks a tiny run against this schema.", ""]
+             "(**bold**) are finite numbers every finished notebook writes; `null` (NaN, which strict JSON cannot",
+             "hold) marks a number the data could not give (no masks, no LiDAR, no poses). `tests/test_study.py`",
+             "checks a tiny run against this schema, undocumented keys included.", ""]
     for nb, fields in FIELDS.items():
         lines += [f"## `{nb}`", "", "| key | type | unit | meaning |", "|---|---|---|---|"]
         for key, kind, unit, what in fields:
