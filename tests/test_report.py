@@ -118,6 +118,10 @@ def test_headline_reads_the_per_seed_layout_same_drive_new_drive_cross_scene():
     assert got[("pixel mIoU", "new drive)")].kind == "sd"
     seg = next(x for x in rows if x.metric == "pixel mIoU" and "for all" in x.on)
     assert "new drive" in seg.on and seg.values["handcrafted"].mean == 0.3
+    own = {"03_clustering": {"anchor_accuracy_test": 0.5, "subsets": {"gd": SEEDS["03_clustering"]["subsets"]["A"]}}}
+    rows = readout.headline_rows(own, CONFIG)  # a user's manifest: subsets named from the metrics, not the profile
+    assert [x.values["ours"].mean for x in rows if x.on.endswith("(same drive)")] == [0.97]
+    assert all(x.values["ours"].mean != 0.5 for x in rows)  # the one-seed key means another set in this layout
     shows, not_shows = findings.findings(SEEDS, CONFIG)
     assert any("same drive 0.970 vs a new drive 0.900 (+0.070; the intervals over 3 seeds separate)" in s for s in shows)
     assert not any("one seed" in s for s in not_shows)
@@ -137,7 +141,8 @@ def test_front_page_reads_baselines_maps_and_table2_intervals_of_the_per_seed_la
     lidar = next(x for x in rows.values() if x.metric == "BEV map accuracy")
     assert lidar.on.startswith("new drive") and lidar.values["ours"].kind == "sd"
     t2 = frontpage.table2(m)
-    assert t2.index("base_DA") < t2.index("BG256") and "&plusmn; 0.010 sd, 2 seeds" in t2 and "95% CI 0.800-0.840" in t2
+    assert t2.index("base_DA") < t2.index("BG256") and "&plusmn;0.010" in t2 and "[0.800, 0.840]" in t2
+    assert "standard deviation over 2 seeds" in t2 and "95% bootstrap interval" in t2
     shows, _ = findings.findings(m, CONFIG)
     assert any("BG256 0.820 vs base_DA 0.810 (+0.010; the 95% intervals overlap: not a separation)" in s for s in shows)
 
@@ -169,7 +174,8 @@ def test_front_page_tables_carry_units_spread_and_the_papers_values():
     assert "RUGD, held-out sequences" in html and "RELLIS-3D" in html
     assert "setting" in html and "320 &times; 180 px" in html and "200 steps" in html
     summary = {**ONE_SEED, "03_clustering": {"anchor_accuracy_test": {"mean": 0.95, "std": 0.01, "n": 3}}}
-    assert "&plusmn; 0.010 sd, 3 seeds" in frontpage.headline_table(summary, CONFIG)
+    table = frontpage.headline_table(summary, CONFIG)
+    assert "&plusmn;0.010" in table and "&plusmn; standard deviation over 3 seeds" in table
     assert "did not run" in frontpage.real_table({}) and "absent" in frontpage.real_table({"08_real_data": {"available": 0}})
 
 

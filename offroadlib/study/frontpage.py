@@ -27,19 +27,17 @@ esc = html.escape
 
 
 def cell(v: Optional[Val], digits: int = 3) -> str:
-    """A table cell's content: the mean, and under it the spread and the number of seeds (nothing for one
-    seed: the table's caption says so once)."""
+    """A table cell's content on one line: the mean, then its spread in small type (nothing for one seed;
+    the table's caption names the kind of spread and the number of seeds once)."""
     if v is None:
         return "<span class='na'>not measured</span>"
     if v.lo is None:
-        sub = "" if v.n <= 1 else f"{v.n} seeds"
-    elif v.kind == "ci":
-        sub = f"95% CI {v.lo:.{digits}f}-{v.hi:.{digits}f}"
+        sub = ""
     elif v.kind == "sd":
-        sub = f"&plusmn; {(v.hi - v.lo) / 2:.{digits}f} sd, {v.n} seeds"
-    else:
-        sub = f"range {v.lo:.{digits}f}-{v.hi:.{digits}f}, {v.n} seeds"
-    return f"<span class='v'>{v.mean:.{digits}f}</span>" + (f"<span class='s'>{sub}</span>" if sub else "")
+        sub = f"&plusmn;{(v.hi - v.lo) / 2:.{digits}f}"
+    else:  # a 95% interval or a min-max range
+        sub = f"[{v.lo:.{digits}f}, {v.hi:.{digits}f}]"
+    return f"<span class='v'>{v.mean:.{digits}f}</span>" + (f" <span class='s'>{sub}</span>" if sub else "")
 
 
 def _spread_note(vals: Sequence[Optional[Val]]) -> str:
@@ -47,9 +45,12 @@ def _spread_note(vals: Sequence[Optional[Val]]) -> str:
     vals = [v for v in vals if v is not None]
     if not vals or all(v.lo is None and v.n <= 1 for v in vals):
         return "One seed: no spread over seeds is measured, so small differences may be noise."
+    ns = sorted({v.n for v in vals if v.lo is not None and v.kind != "ci"})
+    seeds = f" over {' or '.join(str(n) for n in ns)} seeds" if ns else ""
     kinds = {v.kind for v in vals if v.lo is not None}
-    return ("Under each value: " + " / ".join(sorted({"sd": "mean &plusmn; sd over seeds", "ci": "95% bootstrap interval",
-                                                       "range": "min-max over seeds"}[k] for k in kinds)) + ".")
+    words = {"sd": f"&plusmn; standard deviation{seeds}", "ci": "[95% bootstrap interval over seeds and frames]",
+             "range": f"[min, max]{seeds}"}
+    return "Small type: " + "; ".join(words[k] for k in sorted(kinds)) + "; a value without one is a single model."
 
 
 def _hardware(prov: Mapping[str, Any]) -> str:

@@ -119,7 +119,8 @@ class Row:
 def context(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> dict[str, Any]:
     """Names the rows' texts use: training subset, other subsets, frame counts, seeds."""
     data = config.get("data") or {}
-    subsets = list((data.get("subsets") or {}) or (lookup(metrics, "01_annotations.subsets") or {}))
+    subsets = [k for k in (lookup(metrics, "01_annotations.subsets") or lookup(metrics, "03_clustering.subsets")
+                           or data.get("subsets") or {}) if k != "train"]
     train = subsets[0] if subsets else "the training drive"
     tests = data.get("test_frames") or {}
     params = config.get("parameters") or {}
@@ -128,7 +129,8 @@ def context(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> dict[str, 
             "n_test_other": sum(int(v) for k, v in tests.items() if k != train) if tests else "?",
             "n_seg": lookup(metrics, "04_segmentation.n_frames") or params.get("n_seg_frames", "?"),
             "seg_drive": str(lookup(metrics, "04_segmentation.frames_drive") or "held out").replace("_", " "),
-            "map_drive": str(lookup(metrics, "06_mapping.drive") or "").replace("_", " ") or f"drive {train}",
+            "map_drive": (lambda d: d if "drive" in d else f"drive {d}")(
+                str(lookup(metrics, "06_mapping.drive") or train).replace("_", " ")),
             "seeds": seeds if isinstance(seeds, list) else [seeds]}
 
 
@@ -146,6 +148,12 @@ def _other(base: str, drive: str, metric: str, old: str = "") -> Callable[[Mappi
             return {"values": [sum(x) / len(x) for x in zip(*per_seed)]}
         return sum(value(g).mean for g in got) / len(got)
     return get
+
+
+def _old(path: str) -> Callable[[Mapping[str, Any], dict], Any]:
+    """A key of the one-seed layout, read only where the per-seed layout (``03_clustering.subsets``) is absent:
+    there ``anchor_accuracy_test`` meant the training drive's held-out frames, since then a new drive's."""
+    return lambda m, ctx: None if lookup(m, "03_clustering.subsets") else lookup(m, path.format(**ctx))
 
 
 def _old_other(m: Mapping[str, Any], ctx: dict) -> Any:
@@ -175,9 +183,9 @@ def _anchor_rows(name: str, key: str, unit: str, old_same: list, old_other: list
 
 # (metric, measured on, unit, {method: candidate paths or functions}); "{train}" etc. filled by context()
 HEADLINE: tuple[tuple[str, str, str, dict[str, Any]], ...] = (
-    *_anchor_rows("anchor accuracy R", "accuracy", R_UNIT, ["03_clustering.anchor_accuracy_test"],
-                  ["03_clustering.anchor_accuracy_other"]),
-    *_anchor_rows("anchor ARI", "ari", ARI_UNIT, ["03_clustering.scores.{train}.ari"], [_old_other]),
+    *_anchor_rows("anchor accuracy R", "accuracy", R_UNIT, [_old("03_clustering.anchor_accuracy_test")],
+                  [_old("03_clustering.anchor_accuracy_other")]),
+    *_anchor_rows("anchor ARI", "ari", ARI_UNIT, [_old("03_clustering.scores.{train}.ari")], [_old_other]),
     ("pixel mIoU", "{n_seg} test frames of {train} ({seg_drive}), same K, window, stride for all", MIOU_UNIT,
      {m: [f"04_segmentation.methods.{m}.miou", f"04_segmentation.miou_{m}"] for m, _ in METHODS}
      | {"ours": ["04_segmentation.methods.ours.miou", "04_segmentation.miou"]}),
