@@ -1,7 +1,7 @@
 """Simulated annotator: anchor boxes placed on a ground-truth class mask the way a person clicks them.
 
 The authors' tool records a click as a box of the foreground patch size centred on it (64 px at
-1920 wide, i.e. 32 px at 640 wide). The simulated annotator clicks only where one class (or one group of
+1920 wide in the paper; here 32 px at 640 wide by default, i.e. 96 px at 1920). The simulated annotator clicks only where one class (or one group of
 classes) covers at least ``purity`` of the box and no ignored pixel (sky), spreads its clicks over the
 visible classes (at least two per class where there is room, the rest weighted by the square root of each
 class's pure area), avoids heavy overlap between the boxes of one frame, prefers the bottom half of the

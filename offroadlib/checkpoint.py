@@ -10,12 +10,13 @@
   everything :func:`load_model` needs.
 
 Files of the first formats (``offroadlib-checkpoint-1``, ``offroadlib-model-1``: flat augmentation
-fields and ``epochs``) still load: their config is read through :func:`offroadlib.config.migrate_config`.
+fields and ``epochs``) still load: their config is read through :func:`migrate_config`.
 """
 from __future__ import annotations
 
 import pickle
 import warnings
+from dataclasses import fields
 from pathlib import Path
 from typing import Any, Optional
 
@@ -23,20 +24,48 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
-from .config import config_from_dict, migrate_config
+from .config import AugmentConfig, TrainConfig, config_from_dict
 from .encoder import build_model
 from .errors import OffroadError, fail
 from .gitinfo import git_commit
 from .io import atomic_path, read_json, write_json
 
 __all__ = ["save_checkpoint", "load_checkpoint", "save_model", "load_model", "rng_state", "set_rng_state",
-           "CHECKPOINT_FORMAT", "MODEL_FORMAT"]
+           "CHECKPOINT_FORMAT", "MODEL_FORMAT", "migrate_config"]
 
 CHECKPOINT_FORMAT = "offroadlib-checkpoint-2"
 MODEL_FORMAT = "offroadlib-model-2"
-# earlier formats, read by migrating their config (offroadlib.config.migrate_config)
+# earlier formats, read by migrating their config (migrate_config)
 OLD_CHECKPOINT_FORMATS = ("offroadlib-checkpoint-1",)
 OLD_MODEL_FORMATS = ("offroadlib-model-1",)
+
+
+def migrate_config(d: dict[str, Any]) -> dict[str, Any]:
+    """A config dict of the first file formats (``offroadlib-model-1`` / ``-checkpoint-1``) in today's
+    vocabulary: ``epochs`` x ``steps_per_epoch`` -> ``steps``; the seven flat augmentation fields and
+    ``augment: bool`` -> ``augment: {...}`` or ``None``. Other keys pass through unchanged.
+
+    Examples:
+        >>> migrate_config({"epochs": 2, "steps_per_epoch": 3, "augment": True, "hue": 0.1})
+        {'steps_per_epoch': 3, 'steps': 6, 'augment': {'hue': 0.1}}
+        >>> migrate_config({"augment": False, "grey": 0.3})["augment"] is None
+        True
+    """
+    if not isinstance(d, dict):
+        return d
+    out = dict(d)
+    if "epochs" in out:
+        epochs = out.pop("epochs")
+        spe = out.get("steps_per_epoch", TrainConfig.steps_per_epoch)
+        try:
+            out["steps"] = int(epochs) * int(spe)
+        except (TypeError, ValueError):
+            out["steps"] = epochs  # left for TrainConfig.from_dict to refuse, naming the field
+    flat = {k: out.pop(k) for k in [f.name for f in fields(AugmentConfig)] if k in out}
+    if flat or isinstance(out.get("augment"), bool):
+        on = out.pop("augment", True)
+        out["augment"] = flat if on is True else None if on is False else on
+    return out
 
 
 def rng_state(np_rng: np.random.Generator, torch_gen: torch.Generator) -> dict[str, Any]:

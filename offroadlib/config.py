@@ -16,7 +16,8 @@ Adding a setting: add a field (with a type annotation and a default) to the clas
 :class:`StudyParameters`, the profiles and the notebook cells that use it.
 
 Files written before this vocabulary (``offroadlib-model-1`` / ``offroadlib-checkpoint-1``: flat
-augmentation fields, ``augment: bool``, ``epochs``) are read through :func:`migrate_config`.
+augmentation fields, ``augment: bool``, ``epochs``) are read through
+:func:`offroadlib.checkpoint.migrate_config`.
 """
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ from .checks import check_config_keys
 from .errors import OffroadError
 
 __all__ = ["EncoderConfig", "AugmentConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS", "LR_SCHEDULES",
-           "MIN_TAU", "at_width", "config_from_dict", "migrate_config", "REFERENCE_WIDTH"]
+           "MIN_TAU", "at_width", "config_from_dict", "REFERENCE_WIDTH"]
 
 AUGMENT_IMPLS = ("fused", "kornia")
 LR_SCHEDULES = ("constant", "cosine")
@@ -239,34 +240,6 @@ def config_from_dict(d: dict[str, Any]) -> EncoderConfig:
     a :class:`TrainConfig` (unknown keys and bad values raise :class:`OffroadError` naming them)."""
     enc = {f.name for f in fields(EncoderConfig)}
     return EncoderConfig.from_dict(d) if isinstance(d, dict) and set(d) <= enc else TrainConfig.from_dict(d)
-
-
-def migrate_config(d: dict[str, Any]) -> dict[str, Any]:
-    """A config dict of the first file formats (``offroadlib-model-1`` / ``-checkpoint-1``) in today's
-    vocabulary: ``epochs`` x ``steps_per_epoch`` -> ``steps``; the seven flat augmentation fields and
-    ``augment: bool`` -> ``augment: {...}`` or ``None``. Other keys pass through unchanged.
-
-    Examples:
-        >>> migrate_config({"epochs": 2, "steps_per_epoch": 3, "augment": True, "hue": 0.1})
-        {'steps_per_epoch': 3, 'steps': 6, 'augment': {'hue': 0.1}}
-        >>> migrate_config({"augment": False, "grey": 0.3})["augment"] is None
-        True
-    """
-    if not isinstance(d, dict):
-        return d
-    out = dict(d)
-    if "epochs" in out:
-        epochs = out.pop("epochs")
-        spe = out.get("steps_per_epoch", TrainConfig.steps_per_epoch)
-        try:
-            out["steps"] = int(epochs) * int(spe)
-        except (TypeError, ValueError):
-            out["steps"] = epochs  # left for TrainConfig.from_dict to refuse, naming the field
-    flat = {k: out.pop(k) for k in [f.name for f in fields(AugmentConfig)] if k in out}
-    if flat or isinstance(out.get("augment"), bool):
-        on = out.pop("augment", True)
-        out["augment"] = flat if on is True else None if on is False else on
-    return out
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from offroadlib.config import (AugmentConfig, EncoderConfig, StudyParameters, TrainConfig, at_width,
-                               config_from_dict, migrate_config)
+from offroadlib.checkpoint import migrate_config
+from offroadlib.config import AugmentConfig, EncoderConfig, StudyParameters, TrainConfig, at_width, config_from_dict
 from offroadlib.errors import OffroadError
 from offroadlib.study import runner
 

@@ -1,7 +1,8 @@
 """Matplotlib helpers the study notebooks use (one figure per call; no logic the library lacks).
 
 Every helper returns the ``Figure`` so a notebook can show it and :func:`save_figure` can put it in
-the run folder's ``figures/`` (the report's front page). Colours: cluster ids use
+the run folder's ``figures/`` (the report's front page). The LiDAR height figures (paper Fig. 9)
+are :mod:`offroadlib.plots.heights`. Colours: cluster ids use
 :func:`offroadlib.colors.cluster_palette`, true classes the manifest's palette; label maps are
 coloured by :func:`offroadlib.colors.colorize`.
 """
@@ -14,7 +15,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Rectangle
 
-from .colors import cluster_palette
+from ..colors import cluster_palette
+from .heights import plot_height_boxes, plot_height_figure
 
 __all__ = ["save_figure", "write_figure", "anchors_figure", "label_counts_figure",
            "composition_figure", "patches_figure", "loss_figure", "similarity_figure", "k_sweep_figure",
@@ -28,7 +30,7 @@ def save_figure(fig: Any, run_dir: str | Path, name: str, dpi: int = 110) -> Pat
 
 def write_figure(fig: Any, dest: str | Path, dpi: int = 110) -> Path:
     """Save ``fig`` as the PNG ``dest`` (atomically) and return the path."""
-    from .io import atomic_path
+    from ..io import atomic_path
 
     with atomic_path(dest) as tmp:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png")
@@ -247,66 +249,4 @@ def table_figure(values: np.ndarray, row_names: Sequence[str], col_names: Sequen
     ax.set_xticks(np.arange(v.shape[1]), col_names, fontsize=7, rotation=30)
     ax.set_yticks(np.arange(v.shape[0]), row_names, fontsize=8)
     ax.set_title(title, fontsize=9)
-    return fig
-
-
-# --- LiDAR height statistics (paper Fig. 9; numbers from offroadlib.lidar.height_stats) -------------
-def _lookup(table: Any, i: int, default: Any) -> Any:
-    if table is None:
-        return default
-    if isinstance(table, Mapping):
-        return table.get(i, default)
-    return table[i] if 0 <= i < len(table) else default
-
-
-def plot_height_boxes(stats: Mapping[int, Any], colors: Any, names: Any, ax: Any = None, key: str = "cell_mean",
-                      title: Optional[str] = None, ylabel: Optional[str] = None, log: bool = False) -> Any:
-    """Box plots of one statistic per label, boxes filled in the label colours (paper Fig. 9).
-
-    Args:
-        stats: ``{id: dict from height_stats}`` or ``{id: (n,) array}``; key: ``"height"``,
-            ``"cell_mean"`` or ``"cell_var"``; colors: ``(L, 3)`` uint8/float palette or ``{id: rgb}``;
-            names: list or ``{id: name}``; ax: matplotlib axes (a new figure when None);
-            log: logarithmic y axis (variances span decades).
-
-    Returns:
-        the matplotlib ``Figure``.
-    """
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(1.0 + 0.7 * max(len(stats), 1), 3.2))
-    else:
-        fig = ax.figure
-    ids = list(stats)
-    data = [np.asarray(stats[i][key] if isinstance(stats[i], Mapping) else stats[i], dtype=float) for i in ids]
-    data = [d if d.size else np.array([np.nan]) for d in data]
-    bp = ax.boxplot(data, patch_artist=True, showfliers=False, widths=0.6)
-    for patch, i in zip(bp["boxes"], ids):
-        c = np.asarray(_lookup(colors, i, (128, 128, 128)), dtype=float)
-        patch.set_facecolor(c / 255.0 if c.max() > 1.0 else c)
-        patch.set_edgecolor("black")
-    for med in bp["medians"]:
-        med.set_color("black")
-    ax.set_xticks(range(1, len(ids) + 1), [str(_lookup(names, i, i)) for i in ids], rotation=30, ha="right")
-    default_y = {"height": "point height (m)", "cell_mean": "cell mean height (m)", "cell_var": "cell height variance (m²)"}
-    ax.set_ylabel(ylabel or default_y.get(key, key))
-    if title:
-        ax.set_title(title)
-    if log:
-        ax.set_yscale("log")
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    return fig
-
-
-def plot_height_figure(stats: Mapping[int, Any], colors: Any, names: Any, truth: Optional[Mapping[int, Any]] = None,
-                       truth_colors: Any = None, truth_names: Any = None, log_var: bool = False) -> Any:
-    """Fig. 9 layout: cell mean height (top) and cell height variance (bottom, log axis with ``log_var``)
-    per cluster, and per true class in a second column when ``truth`` stats are given. Returns the ``Figure``."""
-    ncol = 1 if truth is None else 2
-    fig, axes = plt.subplots(2, ncol, figsize=(4.2 * ncol, 6.0), squeeze=False)
-    for c, (st, col, nm, who) in enumerate([(stats, colors, names, "clusters"),
-                                             (truth, truth_colors, truth_names, "true classes")][:ncol]):
-        plot_height_boxes(st, col, nm, ax=axes[0, c], key="cell_mean", title=f"height, {who}")
-        plot_height_boxes(st, col, nm, ax=axes[1, c], key="cell_var", title=f"height variance, {who}", log=log_var)
-    fig.tight_layout()
     return fig
