@@ -65,7 +65,7 @@ class _Memory:
 def bench_segment(run, m, n_frames: int = 5000, exact_frames: int = 3, stride: Optional[int] = None,
                   warm: int = 100, distill_steps: int = 300, seed: int = 0, work: Optional[Path] = None) -> dict:
     """Fast path over ``n_frames`` cycled frames (rate, memory) and the exact path on ``exact_frames``."""
-    from .commands.segment import build_segmenter
+    from .run_model import build_segmenter
     from .colors import cluster_palette
     from .segment_drive import segment_drive
 
@@ -102,7 +102,7 @@ def bench_segment(run, m, n_frames: int = 5000, exact_frames: int = 3, stride: O
 def bench_map(run, m, n_frames: int = 5000, warm: int = 100, mode: str = "flat", cell: float = 0.2,
               distill_steps: int = 300, seed: int = 0, work: Optional[Path] = None) -> dict:
     """``map`` over ``n_frames`` cycled frames of ``m`` (segmented once, fast path): rate and memory."""
-    from .commands.segment import build_segmenter
+    from .run_model import build_segmenter
     from .drive_map import map_drive
     from .colors import cluster_palette
     from .segment_drive import segment_drive

@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import fail
 
-__all__ = ["RunModel", "load_run", "default_stride", "scaled_config", "student_for"]
+__all__ = ["RunModel", "load_run", "default_stride", "scaled_config", "student_for", "build_segmenter"]
 
 
 def default_stride(width: int) -> int:
@@ -163,3 +163,43 @@ def student_for(run: RunModel, manifest, width: int, steps: int = 300, seed: int
     res = train_student(run.model, manifest, DistillConfig(steps=int(steps), seed=int(seed)), folder, teacher_cfg=cfg,
                         centres=run.centres, progress=progress)
     return res.student, folder, True
+
+
+def build_segmenter(run, m, frames, exact: bool, stride, roi: str, distill_steps: int, seed: int,
+                    progress: bool = True):
+    """``(segment_fn(image) -> Segmentation, settings dict)`` for a loaded run on manifest ``m``."""
+    from .dense import exact_embed_fn, segment_fast
+    from .errors import fail
+    from .io import sha256_file
+    from .segment import segment_exact
+
+    width = m.calibration.width
+    cfg = run.config_for(width)
+    stride = default_stride(width) if stride is None else int(stride)
+    if stride < 1:
+        raise fail(f"--stride must be >= 1, got {stride}", None, None, "--stride")
+    window = int(round(cfg.fg_size))
+    if window > m.calibration.height // (2 if roi == "bottom_half" else 1):
+        raise fail(f"the model's {window} px clip does not fit the {roi} region of {width}x{m.calibration.height} "
+                   "frames", m.path, None, "calibration.image_size")
+    if run.train_width is None:
+        print(f"note: {run.path} does not record its training image width; its {window} px clip is used as is",
+              file=sys.stderr)
+    mfile = run.path / "model" / "model.safetensors"
+    settings = {"model": sha256_file(mfile) if mfile.is_file() else str(run.path),
+                "centres_sha256": sha256_file(run.path / "clusters" / "centres.npz"),
+                "path": "exact" if exact else "fast", "stride": stride, "roi": roi, "window": window, "k": run.k}
+    centres = run.centres
+    if exact:
+        fn = exact_embed_fn(run.model, cfg)
+        return (lambda img: segment_exact(fn, img, centres, roi=roi, stride=stride, fg_size=window, batch=4096)), settings
+
+    pool = [f for f in m.frames if f.split != "test"]
+    src = m if pool else m.model_copy(update={"frames": [f.model_copy(update={"split": None}) for f in m.frames]})
+    if not pool:
+        src._path = m._path
+        print("note: every frame is a test frame; the student learns the teacher's embeddings on them "
+              "(no label is used)", file=sys.stderr)
+    student, folder, _ = student_for(run, src, width, steps=distill_steps, seed=seed, progress=progress)
+    settings["student"] = sha256_file(folder / "student.safetensors")
+    return (lambda img: segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=window)), settings

@@ -11,9 +11,8 @@ window. Clip and stride scale with the manifest's image width. Rerunning resumes
 from __future__ import annotations
 
 import argparse
-import sys
 
-__all__ = ["add_arguments", "run", "build_segmenter"]
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,53 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def build_segmenter(run, m, frames, exact: bool, stride, roi: str, distill_steps: int, seed: int,
-                    progress: bool = True):
-    """``(segment_fn(image) -> Segmentation, settings dict)`` for a loaded run on manifest ``m``."""
-    from ..dense import exact_embed_fn, segment_fast
-    from ..errors import fail
-    from ..io import sha256_file
-    from ..run_model import default_stride
-    from ..segment import segment_exact
-
-    width = m.calibration.width
-    cfg = run.config_for(width)
-    stride = default_stride(width) if stride is None else int(stride)
-    if stride < 1:
-        raise fail(f"--stride must be >= 1, got {stride}", None, None, "--stride")
-    window = int(round(cfg.fg_size))
-    if window > m.calibration.height // (2 if roi == "bottom_half" else 1):
-        raise fail(f"the model's {window} px clip does not fit the {roi} region of {width}x{m.calibration.height} "
-                   "frames", m.path, None, "calibration.image_size")
-    if run.train_width is None:
-        print(f"note: {run.path} does not record its training image width; its {window} px clip is used as is",
-              file=sys.stderr)
-    mfile = run.path / "model" / "model.safetensors"
-    settings = {"model": sha256_file(mfile) if mfile.is_file() else str(run.path),
-                "centres_sha256": sha256_file(run.path / "clusters" / "centres.npz"),
-                "path": "exact" if exact else "fast", "stride": stride, "roi": roi, "window": window, "k": run.k}
-    centres = run.centres
-    if exact:
-        fn = exact_embed_fn(run.model, cfg)
-        return (lambda img: segment_exact(fn, img, centres, roi=roi, stride=stride, fg_size=window, batch=4096)), settings
-    from ..run_model import student_for
-
-    pool = [f for f in m.frames if f.split != "test"]
-    src = m if pool else m.model_copy(update={"frames": [f.model_copy(update={"split": None}) for f in m.frames]})
-    if not pool:
-        src._path = m._path
-        print("note: every frame is a test frame; the student learns the teacher's embeddings on them "
-              "(no label is used)", file=sys.stderr)
-    student, folder, _ = student_for(run, src, width, steps=distill_steps, seed=seed, progress=progress)
-    settings["student"] = sha256_file(folder / "student.safetensors")
-    return (lambda img: segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=window)), settings
-
-
 def run(args: argparse.Namespace) -> int:
     import torch
 
     from ..manifest import load_manifest
-    from ..run_model import load_run
+    from ..run_model import build_segmenter, load_run
     from ..colors import cluster_palette
     from ..segment_drive import segment_drive, select_frames
 
