@@ -39,7 +39,7 @@ PKG = "offroadlib"
 MOVES: dict[str, str] = {
     # data: what the method reads
     "manifest": "data.manifest", "transforms": "data.transforms", "annotate": "data.annotate",
-    "adapters": "data.adapters", "synth": "data.synth",
+    "adapters": "data.adapters", "synth": "data.synth", "splits": "data.splits",
     # method: the contrastive encoder and its training (paper III-B), clustering
     "patches": "method.patches", "sampling": "method.sampling", "augment": "method.augment",
     "encoder": "method.encoder", "losses": "method.losses", "train": "method.train",
@@ -51,6 +51,7 @@ MOVES: dict[str, str] = {
     "preview": "inference.preview",
     # evaluation: scores and baselines
     "metrics": "evaluation.metrics", "evaluate": "evaluation.evaluate", "baselines": "evaluation.baselines",
+    "pixel_eval": "evaluation.pixel_eval", "intervals": "evaluation.intervals",
     # mapping: cameras, LiDAR, BEV maps
     "geometry": "mapping.geometry", "lidar": "mapping.lidar", "mapping": "mapping.bev",
     "grid_layers": "mapping.grid_layers", "drive_map": "mapping.drive_map",
