@@ -169,7 +169,7 @@ MIOU_UNIT = "mean IoU of pixels after Hungarian matching of clusters to classes,
 MAP_UNIT = "fraction of voted 0.5 m BEV cells whose label matches the true class map"
 SAME = "held-out frames of the training drive {train} (same drive)"
 NEW = "test drive through another {train} world (new drive)"
-OTHER = "test drives of subsets {others} (cross-scene)"
+OTHER = "held-out frames of subsets {others} (cross-scene)"
 
 
 def _anchor_rows(name: str, key: str, unit: str, old_same: list, old_other: list) -> tuple:
