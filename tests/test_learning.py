@@ -15,7 +15,8 @@ from offroadlib import evaluate as ev
 from offroadlib.baselines import random_encoder
 from offroadlib.manifest import load_manifest
 from offroadlib.synth import generate_drives
-from offroadlib.train import TrainConfig, train
+from offroadlib.config import TrainConfig
+from offroadlib.train import train
 
 R_MARGIN, ARI_MARGIN = 0.08, 0.2
 
@@ -35,7 +36,7 @@ def _new_drive_scores(model, cfg, m):
 
 
 def test_trained_encoder_beats_random_init_on_a_new_drive(drives, tmp_path):
-    cfg = TrainConfig(fg_size=16, bg_scale=4.0, input_size=32, n_neg=8, batch_size=8, steps_per_epoch=10, epochs=2,
+    cfg = TrainConfig(fg_size=16, bg_scale=4.0, input_size=32, n_neg=8, batch_size=8, steps_per_epoch=10, steps=20,
                       dim=32, width=0.25, jitter=8.0, seed=0, device="cpu")
     res = train(drives, cfg, tmp_path / "run", progress=False)
     loss = np.array([h["loss"] for h in res.history])
