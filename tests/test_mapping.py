@@ -11,7 +11,8 @@ import pytest
 from offroadlib import geometry as g
 from offroadlib import transforms as tf
 from offroadlib.io import read_mask
-from offroadlib.mapping import BevGrid, SemanticMap, hungarian_mapping, score_map, write_ply
+from offroadlib.map_scores import hungarian_mapping, score_map
+from offroadlib.mapping import BevGrid, SemanticMap, write_ply
 
 W, H = 160, 90
 RES = 0.1

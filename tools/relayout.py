@@ -54,7 +54,7 @@ MOVES: dict[str, str] = {
     "pixel_eval": "evaluation.pixel_eval", "intervals": "evaluation.intervals",
     # mapping: cameras, LiDAR, BEV maps
     "geometry": "mapping.geometry", "lidar": "mapping.lidar", "mapping": "mapping.bev",
-    "grid_layers": "mapping.grid_layers", "drive_map": "mapping.drive_map",
+    "grid_layers": "mapping.grid_layers", "drive_map": "mapping.drive_map", "map_scores": "mapping.scores",
     # benches: timings of the whole pipeline
     "bench": "benches.suite", "bev_bench": "benches.bev", "bench_drive": "benches.drive",
 }

@@ -109,7 +109,7 @@ def map_scores(maps: dict[str, Any], m: Manifest) -> dict[str, dict[str, Any]]:
     """Score the flat and LiDAR maps against the manifest's ground-truth class map (Hungarian matching);
     NaN scores when the manifest has no ground-truth map."""
     from ..io import read_mask
-    from ..mapping import score_map
+    from ..map_scores import score_map
 
     if m.ground_truth_map is None:
         return {mode: {"accuracy": math.nan, "n_cells": 0, "conf_right": math.nan, "conf_wrong": math.nan}

@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from offroadlib.cluster import assign, fit_centres
-from offroadlib.mapping import BevGrid, SemanticMap, score_map
+from offroadlib.map_scores import score_map
+from offroadlib.mapping import BevGrid, SemanticMap
 from offroadlib.metrics import confusion, hungarian_scores
 from offroadlib.segment import segment_exact, window_centers
 
