@@ -19,7 +19,7 @@ __all__ = ["add_arguments", "run", "evaluate_run"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", required=True, metavar="RUN", help="run folder with model/ and clusters/centres.npz")
     p.add_argument("--manifest", required=True, help="manifest with anchors (and optionally masks)")
-    p.add_argument("--split", default="test", help="test (default), train, or all")
+    p.add_argument("--split", default="test", help="test (default), val, train, or all")
     p.add_argument("--stride", type=int, default=None, help="pixel scores: block size (default 3 px per 640 px)")
     p.add_argument("--max-frames", type=int, default=None, help="pixel scores on at most this many frames")
     p.add_argument("--json", action="store_true", help="print the scores as JSON")
@@ -35,8 +35,8 @@ def evaluate_run(run, m, split: str = "test", stride=None, max_frames=None) -> d
     from ..segment import segment_exact
 
     sp = None if split == "all" else split
-    if sp not in (None, "train", "test"):
-        raise fail(f"--split must be train, test or all, got '{split}'", None, None, "--split")
+    if sp not in (None, "train", "val", "test"):
+        raise fail(f"--split must be train, val, test or all, got '{split}'", None, None, "--split")
     width = m.calibration.width
     cfg = run.config_for(width)
     fn = exact_embed_fn(run.model, cfg)

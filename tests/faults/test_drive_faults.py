@@ -210,7 +210,7 @@ def test_evaluate_refused(tiny_drive, fault, tmp_path):
     bare = _variant(man, tmp_path, "bare", lambda d: [f.pop(k, None) for f in d["frames"] for k in ("anchors", "mask")])
     fault.cli_refuses(["evaluate", "--model", run, "--manifest", bare], ["bare.yaml", "--split", "nothing to score"],
                       watch=[tmp_path], name="evaluate: nothing to score")
-    fault.cli_refuses(["evaluate", "--model", run, "--manifest", man, "--split", "val"], ["--split"],
+    fault.cli_refuses(["evaluate", "--model", run, "--manifest", man, "--split", "nope"], ["--split"],
                       watch=[tmp_path], name="evaluate: unknown split")
     fault.cli_refuses(["evaluate", "--model", tmp_path / "none", "--manifest", man], ["none", "--model"],
                       watch=[tmp_path], name="evaluate: run folder missing")
