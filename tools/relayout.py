@@ -14,10 +14,11 @@ What it does, on a clean git work tree at the repository root:
 1. Reads every module of ``offroadlib/``; each top-level module or package must be in :data:`MOVES`
    (it moves) or :data:`KEEP` (it stays). Anything else stops the run, naming the module and the
    table to add it to (so a module added after this table was written is never left behind).
-2. Rewrites the relative imports of every moved or staying module for its new place (``ast``
-   finds them, deferred ones included), and ``from offroadlib import <moved module>``.
-3. Rewrites every dotted reference ``offroadlib.<old>`` and path ``offroadlib/<old>`` in the tracked
-   text files (library, tests, notebook sources, docs, README, Makefile, configs).
+2. Rewrites every dotted reference ``offroadlib.<old>`` and path ``offroadlib/<old>`` in the tracked
+   text files (library, tests, notebook sources, docs, README, Makefile, configs), then the relative
+   imports of every module for its new place (``ast`` finds them, deferred ones included) and
+   ``from offroadlib import <moved module>`` (in that order: the new ``offroadlib.mapping`` package
+   has the old ``mapping`` module's name, so no rewrite may run over another's output).
 4. ``git mv``-s the files, writes each new stage package's ``__init__.py`` docstring, and writes
    the notebooks again from their sources (``python -m offroadlib.study.pairing``).
 
@@ -229,21 +230,17 @@ def apply(check: bool) -> None:
     if git("status", "--porcelain", "--untracked-files=no").strip():
         raise RelayoutError("the work tree has uncommitted changes: commit or stash them first")
     known = set(mods)
+    by_path = {path: mod for mod, path in mods.items()}
     new_text: dict[Path, str] = {}
-    for mod, path in mods.items():  # imports, on the old tree
-        new_text[path] = rewrite_imports(path.read_text(encoding="utf-8"), mod, path, known)
-    for rel in git("ls-files").splitlines():  # references, in every tracked text file
+    for rel in git("ls-files").splitlines():  # every tracked text file: references first, then imports
         p = ROOT / rel
         if p.suffix not in TEXT_SUFFIXES and p.name != "Makefile" or rel.startswith(SKIP_DIRS) or not p.is_file():
             continue
-        if p.suffix == ".ipynb":
-            continue
-        text = new_text.get(p, p.read_text(encoding="utf-8"))
-        if p.suffix == ".py" and p not in new_text:  # outside the package: `from offroadlib import m`
-            text = rewrite_imports(text, "outside", p, known)
-        out = rewrite_text(text)
-        if out != p.read_text(encoding="utf-8"):
-            new_text[p] = out
+        text = rewrite_text(p.read_text(encoding="utf-8"))  # dotted names `offroadlib.<old>` and paths
+        if p.suffix == ".py":  # relative imports (package modules) and `from offroadlib import <module>`
+            text = rewrite_imports(text, by_path.get(p, "outside"), p, known)
+        if text != p.read_text(encoding="utf-8"):
+            new_text[p] = text
     for p, text in new_text.items():
         if text != p.read_text(encoding="utf-8"):
             p.write_text(text, encoding="utf-8")
