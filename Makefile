@@ -7,6 +7,9 @@ DATA ?= data
 PROFILE ?= quick
 OUT ?= runs/$(PROFILE)
 STAMP := $(VENV)/.installed
+# TORCH_INDEX: a PyTorch wheel index with the CUDA build of the SAME torch version as environment.txt pins,
+# e.g. make venv TORCH_INDEX=https://download.pytorch.org/whl/cu126 (default: the pinned CPU wheel).
+TORCH_INDEX ?=
 
 .PHONY: venv sysdeps data study test test-fast lab notebooks bench clean
 
@@ -26,6 +29,13 @@ $(STAMP): environment.txt pyproject.toml
 	touch $(STAMP)
 
 venv: $(STAMP)
+	@if [ -n "$(TORCH_INDEX)" ] && [ "$$(cat $(VENV)/.torch_index 2>/dev/null)" != "$(TORCH_INDEX)" ]; then \
+	  v=$$(sed -n 's/^torch==//p' environment.txt); \
+	  echo "installing torch $$v from $(TORCH_INDEX) (the CUDA build of the pinned version)"; \
+	  $(VPY) -m pip install -q --force-reinstall --index-url "$(TORCH_INDEX)" "torch==$$v" \
+	    && echo "$(TORCH_INDEX)" > $(VENV)/.torch_index; \
+	fi
+	@$(VPY) -c "from offroadlib.device import gpu_warning; w = gpu_warning(); w and print(w)"
 
 # Synthetic subsets A, B, C at the sizes the quick profile uses (generated once, never committed).
 data: $(STAMP)

@@ -21,7 +21,12 @@ import torch.nn.functional as F
 from .config import EncoderConfig
 from .errors import OffroadError
 
-__all__ = ["PatchEncoder", "build_model"]
+__all__ = ["PatchEncoder", "build_model", "ARCHS"]
+
+# conv1 stride per architecture: "alexnet" is the paper's (11x11 / 4; at 32 px input conv3-conv5 run
+# on 1x1 maps, at 64 px on 3x3); "alexnet_s2" strides conv1 by 2 so that at 32 px input conv3-conv5
+# run on 3x3 maps (the map sizes of the paper's AlexNet at 64 px, a quarter of the pixels to crop)
+ARCHS = {"alexnet": 4, "alexnet_s2": 2}
 
 
 def _conv(cin: int, cout: int, k: int, s: int, p: int) -> list[nn.Module]:
@@ -36,6 +41,7 @@ class PatchEncoder(nn.Module):
         dim: output dimension D.
         width: channel multiplier (0.5 = half AlexNet).
         input_size: S the model is built for (>= 32; 64 CPU default, 224 paper).
+        arch: ``"alexnet"`` (the paper's, the reference) or ``"alexnet_s2"`` (conv1 stride 2, see ``ARCHS``).
     Raises:
         OffroadError: bad arguments.
 
@@ -47,15 +53,18 @@ class PatchEncoder(nn.Module):
         ((2, 8), True)
     """
 
-    def __init__(self, in_channels: int = 6, dim: int = 128, width: float = 0.5, input_size: int = 64) -> None:
+    def __init__(self, in_channels: int = 6, dim: int = 128, width: float = 0.5, input_size: int = 64,
+                 arch: str = "alexnet") -> None:
         super().__init__()
+        if arch not in ARCHS:
+            raise OffroadError(f"PatchEncoder arch must be one of {sorted(ARCHS)}, got {arch!r}")
         if in_channels not in (3, 6) or dim < 1 or not width > 0 or input_size < 32:
             raise OffroadError(f"PatchEncoder needs in_channels 3 or 6, dim >= 1, width > 0, input_size >= 32; "
                                f"got {in_channels}, {dim}, {width}, {input_size}")
-        self.in_channels, self.dim, self.width, self.input_size = in_channels, dim, width, input_size
+        self.in_channels, self.dim, self.width, self.input_size, self.arch = in_channels, dim, width, input_size, arch
         c = [max(8, int(round(n * width))) for n in (96, 256, 384, 384, 256)]
         hidden = max(16, int(round(4096 * width)))
-        layers = [*_conv(in_channels, c[0], 11, 4, 2), nn.MaxPool2d(3, 2, ceil_mode=True),
+        layers = [*_conv(in_channels, c[0], 11, ARCHS[arch], 2), nn.MaxPool2d(3, 2, ceil_mode=True),
                   *_conv(c[0], c[1], 5, 1, 2), nn.MaxPool2d(3, 2, ceil_mode=True),
                   *_conv(c[1], c[2], 3, 1, 1), *_conv(c[2], c[3], 3, 1, 1), *_conv(c[3], c[4], 3, 1, 1)]
         with torch.no_grad():
@@ -109,4 +118,4 @@ class PatchEncoder(nn.Module):
 
 def build_model(cfg: EncoderConfig) -> PatchEncoder:
     """The untrained encoder of ``cfg`` (any :class:`~offroadlib.config.EncoderConfig`, e.g. a ``TrainConfig``)."""
-    return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)
+    return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size, getattr(cfg, "arch", "alexnet"))

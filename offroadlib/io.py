@@ -13,7 +13,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, Optional
 
 import numpy as np
 import yaml
@@ -29,7 +29,7 @@ def _first_line(exc: BaseException) -> str:
 
 __all__ = [
     "atomic_path", "write_bytes", "write_text", "write_json", "write_yaml", "write_npz",
-    "write_png", "read_yaml", "read_json", "read_image", "read_mask", "sha256_file",
+    "write_png", "read_yaml", "read_json", "read_image", "read_mask", "lookup_colors", "sha256_file",
 ]
 
 
@@ -193,21 +193,69 @@ def read_image(path: str | Path, record: str | None = None, field: str = "image"
     return np.ascontiguousarray(img)
 
 
-def read_mask(path: str | Path, record: str | None = None, field: str = "mask") -> np.ndarray:
-    """Read a class-id mask as ``(H, W)`` int32 (an 8/16-bit single-channel PNG)."""
-    from skimage import io as skio
+def lookup_colors(rgb: np.ndarray, colors: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact colour -> id lookup: ``rgb`` ``(H, W, 3)`` uint8, ``colors`` ``(K, 3)``, ``ids`` ``(K,)``.
+
+    Returns:
+        ``(ids (H, W) int32 with -1 where the colour is not in the table, hit (H, W) bool)``.
+
+    Examples:
+        >>> ids, hit = lookup_colors(np.array([[[0, 9, 0], [1, 1, 1]]], np.uint8), np.array([[0, 9, 0]]), np.array([4]))
+        >>> ids.tolist(), hit.tolist()
+        ([[4, -1]], [[True, False]])
+    """
+    def pack(a: np.ndarray) -> np.ndarray:
+        a = np.asarray(a).astype(np.int64)
+        return (a[..., 0] << 16) | (a[..., 1] << 8) | a[..., 2]
+
+    pal = pack(np.asarray(colors).reshape(-1, 3))
+    order = np.argsort(pal)
+    pal_sorted, id_sorted = pal[order], np.asarray(ids, np.int32).reshape(-1)[order]
+    key = pack(rgb[..., :3])
+    pos = np.clip(np.searchsorted(pal_sorted, key), 0, len(pal_sorted) - 1)
+    hit = pal_sorted[pos] == key
+    return np.where(hit, id_sorted[pos], -1).astype(np.int32), hit
+
+
+def read_mask(path: str | Path, record: str | None = None, field: str = "mask",
+              colors: Optional[dict[int, tuple[int, int, int]]] = None) -> np.ndarray:
+    """Read a class-id mask as ``(H, W)`` int32.
+
+    Accepted: a single-channel 8/16-bit PNG (the value is the id); a palette ("P" mode) PNG, read as
+    its palette INDICES (YCOR, many label tools), never through its colours; an RGB mask whose three
+    channels are equal; and, with ``colors`` (``{id: (r, g, b)}``, a colour table), an RGB colour
+    mask mapped by exact colour match (a colour not in the table is an error naming it).
+
+    Raises:
+        OffroadError: missing or undecodable file, a colour mask without a colour table, unknown colours.
+    """
+    from PIL import Image
 
     path = Path(path)
     if not path.is_file():
         raise fail(f"file not found: {path}", None, record, field)
     try:
-        m = np.asarray(skio.imread(path))
+        with Image.open(path) as im:
+            if im.mode == "P":  # palette image: the index is the class id
+                m = np.asarray(im)
+            elif im.mode in ("I;16", "I;16B", "I;16L", "I"):
+                m = np.asarray(im).astype(np.int64)
+            else:
+                m = np.asarray(im.convert("RGB") if im.mode not in ("L", "RGB") else im)
     except Exception as exc:
         raise fail(f"cannot decode mask {path} ({_first_line(exc)})", None, record, field) from None
-    if m.ndim == 3 and m.shape[2] in (3, 4) and np.all(m[..., 0:1] == m[..., :3]):
+    if m.ndim == 3 and colors:
+        ids, hit = lookup_colors(m, np.asarray(list(colors.values())), np.asarray(list(colors.keys())))
+        if not hit.all():
+            c = m[..., :3][~hit][0]
+            raise fail(f"mask {path}: colour RGB({int(c[0])}, {int(c[1])}, {int(c[2])}) is not in the colour table "
+                       f"({int((~hit).sum())} pixels)", None, record, field)
+        m = ids
+    elif m.ndim == 3 and m.shape[2] in (3, 4) and np.all(m[..., 0:1] == m[..., :3]):
         m = m[..., 0]
     if m.ndim != 2:
-        raise fail(f"mask {path} has shape {m.shape}, expected (H, W) class ids", None, record, field)
+        raise fail(f"mask {path} has shape {m.shape}: a colour mask needs a colour table (class colours) to be "
+                   f"read as class ids", None, record, field)
     return m.astype(np.int32)
 
 

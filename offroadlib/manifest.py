@@ -337,7 +337,8 @@ class Manifest(_Model):
         """Ground-truth class ids ``(H, W)`` int32 (evaluation only; never read by training)."""
         if frame.mask is None:
             raise fail("frame has no mask", None, self._rec(frame), "mask")
-        m = read_mask(self.resolve(frame.mask), self._rec(frame), "mask")
+        colors = {c.id: tuple(c.color) for c in self.classes or []}  # colour masks through the class table
+        m = read_mask(self.resolve(frame.mask), self._rec(frame), "mask", colors=colors or None)
         w, h = self.calibration.image_size
         if m.shape != (h, w):
             raise fail(f"mask is {m.shape[1]}x{m.shape[0]}, calibration.image_size says {w}x{h}",

@@ -208,7 +208,8 @@ def _setup(cfg: TrainConfig) -> tuple[torch.device, PatchEncoder, torch.optim.Op
 
 
 def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
-          split: str = "train", progress: bool = True, stop_after_epoch: Optional[int] = None) -> TrainResult:
+          split: str = "train", progress: bool = True, stop_after_epoch: Optional[int] = None,
+          init_state: Optional[dict[str, torch.Tensor]] = None) -> TrainResult:
     """Train an encoder; write ``checkpoint.pt`` (every epoch), ``model.safetensors``/``.json``, ``loss.csv``,
     ``loss.png``, ``train_log.json`` in ``out_dir``.
 
@@ -234,6 +235,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     device, model, opt, rng, gen = _setup(cfg)
     data = prepare(manifests, split, device)
     data.use_scaled_frames(cfg)
+    if init_state is not None:  # e.g. offroadlib.pretrain's encoder instead of the seeded random start
+        model.load_state_dict(init_state)
     ema = _ema_copy(model) if cfg.ema > 0 else None
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -54,3 +54,23 @@ def test_errors():
         m(torch.rand(2, 3, 64, 64))
     with pytest.raises(OffroadError, match="expects"):
         m(torch.rand(2, 6, 32, 32))
+
+
+def test_alexnet_s2_sees_space_at_32px():
+    """conv3-conv5 run on maps larger than 1x1 at 32 px input with the stride-2 variant (not with the paper's)."""
+    import torch.nn as nn
+
+    def conv_maps(arch):
+        m = PatchEncoder(6, 8, 0.25, 32, arch).eval()
+        sizes = []
+        hooks = [c.register_forward_hook(lambda mod, i, o: sizes.append(o.shape[-1]))
+                 for c in m.conv if isinstance(c, nn.Conv2d)]
+        m(torch.zeros(1, 6, 32, 32))
+        for h in hooks:
+            h.remove()
+        return sizes
+
+    assert conv_maps("alexnet")[2:] == [1, 1, 1]
+    assert conv_maps("alexnet_s2")[2:] == [3, 3, 3]
+    with pytest.raises(OffroadError):
+        PatchEncoder(6, 8, 0.25, 32, "vgg")

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..checks import check_shape
 from ..errors import fail
-from ..io import write_png
+from ..io import lookup_colors, write_png
 from ..manifest import Calibration, ClassInfo, Frame, Manifest
 from ._common import (apply_split, check_one_size, image_size, output_layout, place_file, read_split_file,
                       read_pixels, staged_output, write_manifest)
@@ -78,13 +78,8 @@ def colors_to_ids(rgb: np.ndarray, classes: list[ClassInfo]) -> tuple[np.ndarray
         of the unknown colours.
     """
     check_shape(rgb, ("H", "W", 3), "colour mask")
-    pal = _pack(np.asarray([c.color for c in classes]))
-    order = np.argsort(pal)
-    pal_sorted, id_sorted = pal[order], np.asarray([c.id for c in classes], np.int32)[order]
+    ids, hit = lookup_colors(rgb, np.asarray([c.color for c in classes]), np.asarray([c.id for c in classes]))
     key = _pack(rgb)
-    pos = np.clip(np.searchsorted(pal_sorted, key), 0, len(pal_sorted) - 1)
-    hit = pal_sorted[pos] == key
-    ids = np.where(hit, id_sorted[pos], -1).astype(np.int32)
     unknown: dict[tuple[int, int, int], int] = {}
     if not hit.all():
         vals, counts = np.unique(key[~hit], return_counts=True)

@@ -1,4 +1,7 @@
-"""``python -m offroadlib import rugd|rellis3d|orfd|folder --root DIR --out MANIFEST``.
+"""``python -m offroadlib import rugd|rellis3d|orfd|ycor|folder --root DIR --out MANIFEST``.
+
+``import ycor`` splits by near-duplicate group (the ``group`` column of ``split.csv``): ``--val-fraction`` /
+``--test-fraction`` of the groups (seeded by ``--seed``) go to val / test, the rest to train.
 
 ``--out`` ending in ``.yaml`` is the manifest path; its data folder ``<out_dir>/<stem>/`` receives
 the images (hard-linked or copied) and converted files. Otherwise ``--out`` is a folder holding
@@ -17,7 +20,7 @@ from pathlib import Path
 
 __all__ = ["add_arguments", "run"]
 
-KINDS = ("rugd", "rellis3d", "orfd", "folder", "grouped", "rosbag")
+KINDS = ("rugd", "rellis3d", "orfd", "ycor", "folder", "grouped", "rosbag")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -35,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-no-return", action="store_true", help="rellis3d: keep all-zero (no return) LiDAR points")
     p.add_argument("--distortion", default="rellis",
                    help="rellis3d: 'rellis' (the dataset's published plumb-bob k1 k2 p1 p2 k3), 'none', or 5 comma-separated values")
+    p.add_argument("--val-fraction", type=float, default=0.2, help="ycor: share of the groups held out for validation")
+    p.add_argument("--test-fraction", type=float, default=0.2, help="ycor: share of the groups held out for test")
+    p.add_argument("--seed", type=int, default=0, help="ycor: seed of the group split")
     p.add_argument("--masks", help="folder: folder of masks matched by file stem (id PNGs, or colour PNGs with --colors)")
     p.add_argument("--colors", help="folder: class colour table for colour masks ('id name R G B' lines, or a CSV id,name,r,g,b)")
     p.add_argument("--dataset", default="folder", help="folder: dataset name written to the manifest")
@@ -91,6 +97,10 @@ def run(args: argparse.Namespace) -> int:
 
         m = import_rellis3d(args.root, args.out, keep_no_return=args.keep_no_return,
                             distortion=args.distortion, **common)
+    elif args.kind == "ycor":
+        from ..adapters.ycor import import_ycor
+
+        m = import_ycor(args.root, args.out, args.val_fraction, args.test_fraction, args.seed, link=not args.copy)
     elif args.kind == "orfd":
         from ..adapters.orfd import import_orfd
 

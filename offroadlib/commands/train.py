@@ -1,4 +1,11 @@
-"""``python -m offroadlib train``: train the patch encoder on one or more manifests' anchors."""
+"""``python -m offroadlib train``: train the patch encoder on one or more manifests' anchors.
+
+``--profile real`` runs the real-frames recipe (:func:`offroadlib.recipe.train_recipe`, exactly what
+the real profile runs): self-supervised pretraining on every train frame (labelled or not),
+fine-tuning on the anchors, then K-means (``--k``) on the training anchors. It writes ``OUT/model/``
+(``checkpoint.load_model``), ``OUT/clusters/centres.npz`` and ``OUT/recipe.json``; ``--set`` then takes
+the recipe's vocabulary (``steps``, ``clip_1920``, ``pretrain_steps``, ... see ``profiles/real.yaml``).
+"""
 from __future__ import annotations
 
 import argparse
@@ -12,6 +19,8 @@ __all__ = ["add_arguments", "run"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--manifest", action="append", required=True, help="manifest YAML (repeatable)")
     p.add_argument("--out", required=True, help="run folder (checkpoint.pt, model.safetensors, loss.csv, ...)")
+    p.add_argument("--profile", default=None, help="a profile with a 'recipe' (real): pretraining + fine-tuning + centres")
+    p.add_argument("--k", type=int, default=None, help="--profile: K of the centres fitted on the training anchors")
     p.add_argument("--variant", default=None, help="start from a paper variant: base, base_DA, BG192, BG256, BG320")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a TrainConfig field (offroadlib/config.py), e.g. --set steps=300 "
@@ -28,6 +37,8 @@ def run(args: argparse.Namespace) -> int:
     from ..variants import variant_config
 
     sets = parse_sets(args.set)
+    if args.profile:
+        return _run_recipe(args, sets)
     cfg = variant_config(args.variant, **sets) if args.variant else TrainConfig.from_dict(sets)
     try:
         ms = [load_manifest(p) for p in args.manifest]
@@ -37,4 +48,21 @@ def run(args: argparse.Namespace) -> int:
     log = res.log
     print(f"trained {len(res.history)} steps in {log['total_s']:.1f} s on {log['device']}: final loss "
           f"{log['final_loss']:.4f}; wrote {res.paths['model']} and {res.paths['checkpoint']}")
+    return 0
+
+
+def _run_recipe(args: argparse.Namespace, sets: dict) -> int:
+    from ..manifest import load_manifest
+    from ..recipe import recipe_from_profile, train_recipe
+
+    if args.variant or args.resume:
+        raise OffroadError("--profile cannot be combined with --variant or --resume")
+    if args.k is not None:
+        sets["K"] = args.k
+    rec = recipe_from_profile(args.profile, sets)
+    ms = [load_manifest(p) for p in args.manifest]
+    run = train_recipe(ms, rec, args.out, progress=not args.no_progress)
+    print(f"pretrained {rec.pretrain_steps} steps on {run['pretrain']['n_frames']} frames, fine-tuned {rec.steps} "
+          f"steps on {run['train']['n_frames']} annotated frames in {run['seconds']:.1f} s on {run['train']['device']}; "
+          f"wrote {run['paths']['model']} and {run['paths']['centres']} (K = {rec.K})")
     return 0

@@ -11,19 +11,19 @@ groups:
   - id: 0
     name: smooth_surface
     color: [128, 128, 128]
-    classes: [asphalt, concrete, bridge, paved_road, road, pavement]
+    classes: [asphalt, concrete, bridge, paved_road, road, pavement, smooth_trail]
   - id: 1
     name: loose_ground
     color: [140, 90, 40]
-    classes: [dirt, sand, gravel, mulch, mud, rubble, dirt_road, gravel_road, soil, ground, hard_earth, soft_earth]
+    classes: [dirt, sand, gravel, mulch, mud, rubble, dirt_road, gravel_road, soil, ground, hard_earth, soft_earth, rough_trail]
   - id: 2
     name: grass
     color: [0, 160, 0]
-    classes: [grass, low_grass, high_grass, tall_grass, meadow]
+    classes: [grass, low_grass, high_grass, tall_grass, meadow, traversable_grass]
   - id: 3
     name: vegetation
     color: [0, 90, 40]
-    classes: [tree, bush, shrub, vegetation, foliage, hedge]
+    classes: [tree, bush, shrub, vegetation, foliage, hedge, high_vegetation, non_traversable_low_vegetation]
   - id: 4
     name: obstacle
     color: [200, 30, 30]

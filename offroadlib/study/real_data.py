@@ -16,7 +16,7 @@ from typing import Any, Optional, Sequence
 
 from ..manifest import Manifest, load_manifest, save_manifest
 
-__all__ = ["available", "prepare_real", "embed_fns", "score_real"]
+__all__ = ["available", "prepare_real", "embed_fns", "score_real", "prepare_ycor", "prepare_rugd"]
 
 
 def available(real_dir: str | Path) -> dict[str, bool]:
@@ -98,3 +98,55 @@ def flat_scores(scores: dict[str, dict]) -> dict[str, float]:
     """``{"<model>.<set>.<metric>": value}`` without the segmentations (for metrics.json)."""
     return {f"{mo}.{e}.{k}": (float(v) if isinstance(v, (int, float)) else math.nan)
             for mo, d in scores.items() for e, r in d.items() for k, v in r.items() if k not in ("segs", "frames")}
+
+
+def _annotate(g: Manifest, per_frame: int, seed: int, annotated_fraction: Optional[float]) -> Manifest:
+    """Simulated anchors on every val / test frame and on ``annotated_fraction`` of ALL frames, drawn
+    from the train split (None: every train frame); the other train frames stay unlabelled."""
+    from ..adapters.anchors_cli import simulate_manifest_anchors
+
+    new, _ = simulate_manifest_anchors(g, per_frame, seed, None, "all")
+    train = [f for f in new.frames if f.split == "train"]
+    if annotated_fraction is not None:
+        n = max(2, int(round(annotated_fraction * len(new.frames))))
+        keep = set(np.random.default_rng(seed).choice(len(train), min(n, len(train)), replace=False).tolist())
+        for i, f in enumerate(train):
+            if i not in keep:
+                f.anchors = []
+    save_manifest(new, Path(g.path))
+    return load_manifest(Path(g.path))
+
+
+def prepare_ycor(real_dir: str | Path, out_dir: str | Path, annotated_fraction: float = 0.1, per_frame: int = 20,
+                 val_fraction: float = 0.2, test_fraction: float = 0.2, seed: int = 0) -> Optional[Manifest]:
+    """YCOR (``real_dir/ycor_dev``) as a grouped, annotated manifest: train / val / test by near-duplicate
+    group, simulated anchors (20 clicks) on ``annotated_fraction`` of the frames (all from train) and
+    on every val / test frame. None when the folder is absent."""
+    from ..adapters.groups import grouped_manifest
+    from ..adapters.ycor import import_ycor
+
+    root = Path(real_dir) / "ycor_dev"
+    if not (root / "images").is_dir():
+        return None
+    m = import_ycor(root, Path(out_dir) / "ycor", val_fraction, test_fraction, seed)
+    return _annotate(grouped_manifest(m, None, Path(out_dir) / "ycor" / "grouped"), per_frame, seed,
+                     annotated_fraction)
+
+
+def prepare_rugd(real_dir: str | Path, out_dir: str | Path, val_sequences: Sequence[str],
+                 test_sequences: Sequence[str], per_frame: int = 20, seed: int = 0) -> Optional[Manifest]:
+    """RUGD (``real_dir/rugd_dev``) as a grouped manifest split by sequence (val / test / the rest train),
+    simulated anchors on every frame (the sample has too few frames to leave any unlabelled)."""
+    from ..adapters.groups import grouped_manifest
+    from ..adapters.rugd import import_rugd
+
+    if not available(real_dir)["rugd"]:
+        return None
+    m = import_rugd(Path(real_dir) / "rugd_dev", Path(out_dir) / "rugd",
+                    test_sequences=tuple(val_sequences) + tuple(test_sequences))
+    for f in m.frames:
+        if f.sequence in set(val_sequences):
+            f.split = "val"
+    save_manifest(m, Path(m.path))
+    return _annotate(grouped_manifest(load_manifest(Path(m.path)), None, Path(out_dir) / "rugd" / "grouped"),
+                     per_frame, seed, None)

@@ -1,0 +1,47 @@
+"""Masks: palette PNGs read as their indices, colour masks through a colour table."""
+import numpy as np
+import pytest
+from PIL import Image
+
+from offroadlib.errors import OffroadError
+from offroadlib.io import lookup_colors, read_mask
+
+
+def _palette_png(path, ids, palette):
+    im = Image.fromarray(ids.astype(np.uint8), mode="P")
+    im.putpalette(np.asarray(palette, np.uint8).ravel().tolist())
+    im.save(path)
+
+
+def test_palette_mask_reads_indices_not_colours(tmp_path):
+    ids = np.array([[0, 1, 2], [2, 1, 8]])
+    pal = np.zeros((16, 3), int)
+    pal[:9] = [[255, 255, 255], [178, 176, 153], [128, 255, 0], [156, 76, 30], [255, 0, 128], [255, 0, 0],
+               [0, 160, 0], [40, 80, 0], [1, 88, 255]]
+    _palette_png(tmp_path / "m.png", ids, pal)
+    m = read_mask(tmp_path / "m.png")
+    assert m.dtype == np.int32 and m.shape == (2, 3)
+    assert m.tolist() == ids.tolist()
+
+
+def test_colour_mask_needs_table_and_maps_exactly(tmp_path):
+    rgb = np.array([[[0, 102, 0], [0, 0, 0]], [[0, 0, 0], [0, 102, 0]]], np.uint8)
+    Image.fromarray(rgb).save(tmp_path / "c.png")
+    with pytest.raises(OffroadError, match="colour table"):
+        read_mask(tmp_path / "c.png")
+    m = read_mask(tmp_path / "c.png", colors={0: (0, 0, 0), 3: (0, 102, 0)})
+    assert m.tolist() == [[3, 0], [0, 3]]
+    with pytest.raises(OffroadError, match=r"RGB\(0, 102, 0\) is not in the colour table"):
+        read_mask(tmp_path / "c.png", colors={0: (0, 0, 0)})
+
+
+def test_grey_and_16bit_masks(tmp_path):
+    Image.fromarray(np.array([[3, 4]], np.uint8), mode="L").save(tmp_path / "g.png")
+    assert read_mask(tmp_path / "g.png").tolist() == [[3, 4]]
+    Image.fromarray(np.array([[300, 7]], np.uint16)).save(tmp_path / "w.png")
+    assert read_mask(tmp_path / "w.png").tolist() == [[300, 7]]
+
+
+def test_lookup_colors_marks_unknown():
+    ids, hit = lookup_colors(np.array([[[1, 2, 3], [9, 9, 9]]], np.uint8), np.array([[1, 2, 3]]), np.array([5]))
+    assert ids.tolist() == [[5, -1]] and hit.tolist() == [[True, False]]

@@ -1,0 +1,67 @@
+"""The real recipe: one call pretrains, fine-tunes and writes the run folder; train --profile real is that call."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from offroadlib.checkpoint import load_model
+from offroadlib.cluster import load_centres
+from offroadlib.errors import OffroadError
+from offroadlib.recipe import Recipe, recipe_from_profile, train_recipe
+from tests.test_train import make_texture_manifest
+
+TINY = dict(clip_1920=240.0, bg_scale=2.0, jitter_1920=30.0, input_size=32, width=0.125, dim=8, steps=3,
+            batch_size=4, n_neg=2, pretrain_steps=3, pretrain_batch=8, K=3, num_threads=1, bf16="off", hue=0.0)
+
+
+@pytest.fixture(scope="module")
+def manifest(tmp_path_factory):
+    return make_texture_manifest(tmp_path_factory.mktemp("tex"), n_train=3, n_test=1)
+
+
+def test_sizes_scale_with_width():
+    r = Recipe(clip_1920=96.0, jitter_1920=30.0)
+    a, b = r.train_config(1920, torch.device("cpu")), r.train_config(960, torch.device("cpu"))
+    assert (a.fg_size, b.fg_size, b.jitter) == (96.0, 48.0, 15.0)
+    assert a.steps == r.steps and a.augment.hue == r.hue
+
+
+def test_profile_recipe_and_bad_keys():
+    r = recipe_from_profile("real")
+    assert r.K == 6 and r.pretrain_steps > 0
+    with pytest.raises(OffroadError, match="unknown recipe config key"):
+        recipe_from_profile("real", {"stepz": 3})
+    with pytest.raises(OffroadError, match="no 'recipe'"):
+        recipe_from_profile("tiny")
+
+
+def test_train_recipe_writes_run_folder(manifest, tmp_path):
+    run = train_recipe(manifest, Recipe(**TINY), tmp_path / "run")
+    model, cfg = load_model(tmp_path / "run" / "model")
+    centres, meta = load_centres(tmp_path / "run" / "clusters" / "centres.npz")
+    assert centres.shape == (3, 8) and meta["fitted_on"] == "training anchors"
+    assert cfg.arch == "alexnet_s2" and cfg.fg_size == pytest.approx(12.0)
+    p = json.loads((tmp_path / "run" / "pretrain.json").read_text())
+    assert p["n_frames"] == 3  # train-split frames only: the test frame is never seen
+    sd, sd2 = run["model"].state_dict(), model.state_dict()
+    assert all(torch.equal(sd[k].cpu(), sd2[k]) for k in sd)
+
+
+def test_pretraining_changes_the_start(manifest, tmp_path):
+    a = train_recipe(manifest, Recipe(**TINY), tmp_path / "a")["model"].state_dict()
+    b = train_recipe(manifest, Recipe(**{**TINY, "pretrain_steps": 0}), tmp_path / "b")["model"].state_dict()
+    assert not torch.equal(a["head.weight"], b["head.weight"])
+
+
+def test_cli_train_profile(manifest, tmp_path, capsys):
+    from offroadlib.cli import main
+
+    sets = [x for k, v in TINY.items() if k != "K" for x in ("--set", f"{k}={v}")]
+    rc = main(["train", "--manifest", str(manifest.path), "--profile", "real", "--k", "2", "--out",
+               str(tmp_path / "r"), "--no-progress", *sets])
+    assert rc == 0
+    assert load_centres(tmp_path / "r" / "clusters" / "centres.npz")[0].shape[0] == 2
+    assert "wrote" in capsys.readouterr().out
+    assert main(["train", "--manifest", str(manifest.path), "--profile", "real", "--set", "stepz=1",
+                 "--out", str(tmp_path / "x")]) != 0
