@@ -69,6 +69,20 @@ def run_row(ms: dict, data: str, split: str, seeds, sets: dict, out: Path, pixel
     return summ
 
 
+def _merge(a: dict, b: dict) -> dict:
+    """Two summaries of one row (disjoint seeds) -> one, means weighted by seed counts."""
+    out = {}
+    for mo in set(a) | set(b):
+        out[mo] = {}
+        for e in set(a.get(mo, {})) | set(b.get(mo, {})):
+            out[mo][e] = {}
+            for k in set(a.get(mo, {}).get(e, {})) | set(b.get(mo, {}).get(e, {})):
+                parts = [d[mo][e][k] for d in (a, b) if mo in d and e in d[mo] and k in d[mo][e]]
+                n = sum(p[2] for p in parts)
+                out[mo][e][k] = (sum(p[0] * p[2] for p in parts) / n, max(p[1] for p in parts), n)
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("mode", choices=("row", "study"))
@@ -93,29 +107,23 @@ def main() -> int:
         return 0
     base = parse(a.base_set)
     t0 = time.perf_counter()
-    # 1. validation: with / without pretraining, 3 seeds, both datasets (baselines in the same run)
-    val = {}
-    for data in ("ycor", "rugd"):
-        for name, sets in (("default", {}), ("no_pretrain", {"pretrain_steps": 0})):
-            val[(data, name)] = run_row(ms, data, "val", [0, 1, 2] if data == "ycor" else [0], {**sets, **base},
-                                        out, False, name == "default", False, log)
-    # 2. validation sweep on YCOR, seed 0, one change per row
-    ari = {"default": val[("ycor", "default")]["ours"]["ycor"]["ari"][0]}
-    for name, sets in CANDIDATES.items():
-        if name == "default":
-            continue
-        s = run_row(ms, "ycor", "val", [0], {**sets, **base}, out, False, False, False, log)
-        ari[name] = s["ours"]["ycor"]["ari"][0]
-    ari_s0 = json.loads(open(out / "rows.jsonl").readlines()[0])["scores"]["ours"]["ycor"]["ari"]
-    choice = max((n for n in ari if n != "bf16_off"), key=lambda n: ari[n])
-    chosen = {**CANDIDATES[choice], **base}
-    print(f"VAL ARI (YCOR, seed 0 rows; default is the 3-seed mean {ari['default']:.3f}, its seed 0 {ari_s0:.3f}): "
-          f"{json.dumps(ari)} -> chosen '{choice}' {chosen}", flush=True)
-    (out / "choice.json").write_text(json.dumps({"val_ari": ari, "choice": choice, "sets": chosen}))
-    # 3. test, read once: chosen recipe with / without pretraining, 3 seeds, baselines, pixels, cross-dataset
+    # 1. validation (YCOR val groups): with / without pretraining (seeds 0-2), baselines (seed 0), bf16 off,
+    #    and the paper's AlexNet at 32 px (conv3-5 on 1x1 maps), one change per row
+    val = {"default": run_row(ms, "ycor", "val", [0], {**base}, out, False, True, False, log)}
+    val["default"] = _merge(val["default"], run_row(ms, "ycor", "val", [1, 2], {**base}, out, False, False, False, log))
+    val["no_pretrain"] = run_row(ms, "ycor", "val", [0, 1, 2], {"pretrain_steps": 0, **base}, out, False, False,
+                                 False, log)
+    for name in ("bf16_off", "paper_alexnet_32px"):
+        val[name] = run_row(ms, "ycor", "val", [0], {**CANDIDATES[name], **base}, out, False, False, False, log)
+    ari = {n: v["ours"]["ycor"]["ari"][0] for n, v in val.items()}
+    arch = "paper_alexnet_32px" if ari["paper_alexnet_32px"] > ari["default"] else "default"
+    chosen = {**CANDIDATES[arch], **({"pretrain_steps": 0} if ari["no_pretrain"] > ari["default"] else {}), **base}
+    print(f"VAL mean ARI (YCOR val): {json.dumps(ari)} -> chosen {chosen}", flush=True)
+    (out / "choice.json").write_text(json.dumps({"val_ari": ari, "sets": chosen}))
+    # 2. test, read once: chosen recipe with / without pretraining, 3 seeds, baselines, pixels, cross-dataset
     for data in ("ycor", "rugd"):
         for name, sets in (("chosen", chosen), ("chosen_no_pretrain", {**chosen, "pretrain_steps": 0, **base})):
-            run_row(ms, data, "test", [0, 1, 2], sets, out, True, name == "chosen", True, log)
+            run_row(ms, data, "test", [0, 1, 2], sets, out, True, name == "chosen", data == "ycor", log)
     print(f"STUDY done in {time.perf_counter() - t0:.0f} s", flush=True)
     return 0
 
