@@ -43,7 +43,7 @@ OLD_MODEL_FORMATS = ("offroadlib-model-1",)
 def migrate_config(d: dict[str, Any]) -> dict[str, Any]:
     """A config dict of the first file formats (``offroadlib-model-1`` / ``-checkpoint-1``) in today's
     vocabulary: ``epochs`` x ``steps_per_epoch`` -> ``steps``; the seven flat augmentation fields and
-    ``augment: bool`` -> ``augment: {...}`` or ``None``. Other keys pass through unchanged.
+    ``augment: bool`` -> ``augment: {...}`` or ``None``; no ``arch`` -> ``"alexnet"``. Other keys pass through unchanged.
 
     Examples:
         >>> migrate_config({"epochs": 2, "steps_per_epoch": 3, "augment": True, "hue": 0.1})
@@ -61,6 +61,8 @@ def migrate_config(d: dict[str, Any]) -> dict[str, Any]:
             out["steps"] = int(epochs) * int(spe)
         except (TypeError, ValueError):
             out["steps"] = epochs  # left for TrainConfig.from_dict to refuse, naming the field
+    if "fg_size" in out:  # written before the encoder had an ``arch``: the paper's AlexNet
+        out.setdefault("arch", "alexnet")
     flat = {k: out.pop(k) for k in [f.name for f in fields(AugmentConfig)] if k in out}
     if flat or isinstance(out.get("augment"), bool):
         on = out.pop("augment", True)

@@ -116,11 +116,23 @@ class Recipe:
 
 
 def recipe_from_profile(profile: str = "real", overrides: Optional[dict[str, Any]] = None) -> Recipe:
-    """The :class:`Recipe` of a study profile's ``recipe`` mapping (``profiles/<name>.yaml``) plus overrides."""
-    from .study.runner import load_profile
+    """The :class:`Recipe` of a profile's ``recipe`` mapping (shipped ``offroadlib/profiles/<name>.yaml``, or a
+    YAML file path) plus ``overrides``.
 
-    prof = load_profile(profile)
-    base = dict(prof.get("recipe") or {})
+    Raises:
+        OffroadError: no such profile, or one without a ``recipe`` mapping.
+    """
+    from importlib import resources
+
+    from .io import read_yaml
+
+    path = Path(str(resources.files("offroadlib") / "profiles" / f"{profile}.yaml"))
+    if not path.is_file():
+        path = Path(profile)
+    if not path.is_file():
+        raise OffroadError(f"unknown profile '{profile}' (a shipped profile name such as 'real', or a YAML file)")
+    prof = read_yaml(path) or {}
+    base = dict(prof.get("recipe") or {}) if isinstance(prof, dict) else {}
     if not base:
         raise OffroadError(f"profile '{profile}' has no 'recipe' mapping (the real profile has one)")
     return Recipe.from_dict({**base, **(overrides or {})})
@@ -166,7 +178,8 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
     paths = {"model": out / "model", "centres": out / "clusters" / "centres.npz",
              "pretrain": out / "pretrain.json", "recipe": out / "recipe.json"}
     save_centres(paths["centres"], centres, {"K": recipe.K, "seed": recipe.seed, "n_anchors": len(anchors),
-                                             "fitted_on": "training anchors"})
+                                             "fitted_on": "training anchors",
+                                             "image_width": int(ms[0].calibration.width)})
     write_json(paths["pretrain"], {k: v for k, v in plog.items() if k != "history"} |
                {"loss_first": plog["history"][0] if plog["history"] else None,
                 "loss_last": float(np.mean(plog["history"][-20:])) if plog["history"] else None})

@@ -34,6 +34,8 @@ def test_profile_recipe_and_bad_keys():
         recipe_from_profile("real", {"stepz": 3})
     with pytest.raises(OffroadError, match="no 'recipe'"):
         recipe_from_profile("tiny")
+    with pytest.raises(OffroadError, match="unknown profile"):
+        recipe_from_profile("nope")
 
 
 def test_train_recipe_writes_run_folder(manifest, tmp_path):

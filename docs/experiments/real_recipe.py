@@ -107,23 +107,14 @@ def main() -> int:
         return 0
     base = parse(a.base_set)
     t0 = time.perf_counter()
-    # 1. validation (YCOR val groups): with / without pretraining (seeds 0-2), baselines (seed 0), bf16 off,
-    #    and the paper's AlexNet at 32 px (conv3-5 on 1x1 maps), one change per row
-    val = {"default": run_row(ms, "ycor", "val", [0], {**base}, out, False, True, False, log)}
-    val["default"] = _merge(val["default"], run_row(ms, "ycor", "val", [1, 2], {**base}, out, False, False, False, log))
-    val["no_pretrain"] = run_row(ms, "ycor", "val", [0, 1, 2], {"pretrain_steps": 0, **base}, out, False, False,
-                                 False, log)
-    for name in ("bf16_off", "paper_alexnet_32px"):
-        val[name] = run_row(ms, "ycor", "val", [0], {**CANDIDATES[name], **base}, out, False, False, False, log)
-    ari = {n: v["ours"]["ycor"]["ari"][0] for n, v in val.items()}
-    arch = "paper_alexnet_32px" if ari["paper_alexnet_32px"] > ari["default"] else "default"
-    chosen = {**CANDIDATES[arch], **({"pretrain_steps": 0} if ari["no_pretrain"] > ari["default"] else {}), **base}
-    print(f"VAL mean ARI (YCOR val): {json.dumps(ari)} -> chosen {chosen}", flush=True)
-    (out / "choice.json").write_text(json.dumps({"val_ari": ari, "sets": chosen}))
-    # 2. test, read once: chosen recipe with / without pretraining, 3 seeds, baselines, pixels, cross-dataset
-    for data in ("ycor", "rugd"):
-        for name, sets in (("chosen", chosen), ("chosen_no_pretrain", {**chosen, "pretrain_steps": 0, **base})):
-            run_row(ms, data, "test", [0, 1, 2], sets, out, True, name == "chosen", data == "ycor", log)
+    # sized for the shared 2-core budget of this session: validation (YCOR val groups, seed 0) with and
+    # without pretraining, then test read once: seeds interleaved (a time-out keeps pairs), baselines of
+    # the same seed, pixels with / without superpixels, YCOR-trained models also scored on RUGD's test sequences
+    for sets in ({}, {"pretrain_steps": 0}):
+        run_row(ms, "ycor", "val", [0], {**sets, **base}, out, False, not sets, False, log)
+    for seed in (0, 1, 2):
+        for sets in ({}, {"pretrain_steps": 0}):
+            run_row(ms, "ycor", "test", [seed], {**sets, **base}, out, True, not sets, True, log)
     print(f"STUDY done in {time.perf_counter() - t0:.0f} s", flush=True)
     return 0
 

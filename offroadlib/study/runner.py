@@ -33,7 +33,7 @@ __all__ = ["rebuild_report", "NOTEBOOKS", "EXPECTED_METRICS", "PROFILES", "REPO_
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_NOTEBOOKS = REPO_ROOT / "notebooks"
-PROFILES = ("quick", "paper", "tiny", "real")
+PROFILES = ("quick", "paper", "tiny")
 NOTEBOOKS = ("01_annotations", "02_training", "03_clustering", "04_segmentation", "05_lidar_analysis",
              "06_mapping", "07_cross_scene", "08_real_data")
 # keys every notebook must write to metrics/<nb>.json (all finite numbers); checked by tests/test_study.py
