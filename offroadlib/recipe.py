@@ -151,7 +151,7 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
     """
     from .cluster import fit_centres, save_centres
     from .device import resolve_device
-    from .embed import embed_anchors
+    from .evaluate import embed_anchors, encoder_embed_fn
     from .pretrain import pretrain, pretrain_frames
     from .encoder import build_model
     from .train import train
@@ -173,7 +173,7 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
     state = {k: v.detach().clone() for k, v in model.state_dict().items()} if pcfg.steps else None
     split = "train" if any(f.split for m in ms for f in m.frames) else None
     res = train(ms, cfg, out / "model", split=split or "train", progress=progress, init_state=state)
-    anchors = embed_anchors(res.model, ms, cfg, split)
+    anchors = embed_anchors(encoder_embed_fn(res.model, cfg), ms, split)
     centres = fit_centres(anchors.features, k=recipe.K, seed=recipe.seed)
     paths = {"model": out / "model", "centres": out / "clusters" / "centres.npz",
              "pretrain": out / "pretrain.json", "recipe": out / "recipe.json"}

@@ -50,8 +50,8 @@ def run_row(ms: dict, data: str, split: str, seeds, sets: dict, out: Path, pixel
         t0 = time.perf_counter()
         run = train_recipe(train_m, rec, out / "runs" / f"{data}_{tag}_s{seed}")
         t_train = time.perf_counter() - t0
-        fns = real_scores.model_fns(run["model"], run["config"], seed, baselines=baselines)
-        sc = real_scores.score_split(fns, train_m, evals, rec.K, seed, pixels=pixels)
+        fns = real_scores.model_fns(run["model"], run["config"], seed, train_m, rec.K, baselines=baselines)
+        sc = real_scores.score_split(fns, evals, rec.K, seed, pixels=pixels, train_width=train_m.calibration.width)
         rows.append(sc)
         rec_line = {"data": data, "split": split, "seed": seed, "sets": sets, "train_s": t_train,
                     "score_s": time.perf_counter() - t0 - t_train, "bf16": run["config"].bf16,

@@ -103,7 +103,9 @@ def flat_scores(scores: dict[str, dict]) -> dict[str, float]:
 def _annotate(g: Manifest, per_frame: int, seed: int, annotated_fraction: Optional[float]) -> Manifest:
     """Simulated anchors on every val / test frame and on ``annotated_fraction`` of ALL frames, drawn
     from the train split (None: every train frame); the other train frames stay unlabelled."""
-    from ..adapters.anchors_cli import simulate_manifest_anchors
+    import numpy as np
+
+    from ..adapters.simulate import simulate_manifest_anchors
 
     new, _ = simulate_manifest_anchors(g, per_frame, seed, None, "all")
     train = [f for f in new.frames if f.split == "train"]

@@ -17,54 +17,51 @@ from ..manifest import Manifest
 __all__ = ["model_fns", "score_split"]
 
 
-def model_fns(model, cfg, seed: int, baselines: bool = True) -> dict[str, Any]:
-    """``{name: embed_fn}``: ``ours`` (``model``), and with ``baselines`` ``random_init`` and ``handcrafted``."""
-    from ..baselines import handcrafted_embed_fn, random_init_embed_fn
-    from ..evaluate import encoder_embed_fn
+def model_fns(model, cfg, seed: int, train: Manifest, K: int, baselines: bool = True) -> dict[str, tuple[Any, Any]]:
+    """``{name: (embed_fn, centres (K, D))}``, centres on ``train``'s training anchors: ``ours`` (``model``),
+    and with ``baselines`` ``random_init`` and ``handcrafted`` (:func:`offroadlib.evaluate.fitted_baselines`)."""
+    from ..evaluate import encoder_embed_fn, fitted_baselines, train_centres
 
-    out = {"ours": encoder_embed_fn(model, cfg)}
+    fn = encoder_embed_fn(model, cfg)
+    out = {"ours": (fn, train_centres(fn, train, K, seed)[0])}
     if baselines:
-        out["random_init"] = random_init_embed_fn(cfg, seed)
-        out["handcrafted"] = handcrafted_embed_fn(cfg.fg_size, cfg.bg_scale)
+        out.update(fitted_baselines(cfg, train, K, seed))
     return out
 
 
-def score_split(fns: dict[str, Any], train: Manifest, evals: dict[str, tuple[Manifest, str]], K: int, seed: int,
-                pixels: bool = True, stride_1920: int = 24, superpixel: str = "slic") -> dict[str, dict]:
-    """``{model: {eval name: {accuracy, ari, nmi, n_frames, miou, pixel_accuracy, miou_sp, pixel_accuracy_sp}}}``.
-
-    Args:
-        train: manifest whose ``train`` anchors fit the centres.
-        evals: ``{name: (manifest, split)}``; its annotated frames of ``split`` are scored.
-        pixels: also segment the frames (bottom half, stride ``stride_1920`` at 1920 px width).
-    """
-    from ..evaluate import evaluate_anchors, evaluate_segmentation, train_centres
-    from ..metrics import hungarian_scores
+def score_split(models: dict[str, tuple[Any, Any]], evals: dict[str, tuple[Manifest, str]], K: int, seed: int,
+                pixels: bool = True, stride_1920: int = 24, superpixel: str = "slic",
+                train_width: Optional[int] = None) -> dict[str, dict]:
+    """``{model: {eval name: {accuracy, ari, nmi, n_frames, miou, pixel_accuracy, miou_sp, pixel_accuracy_sp}}}``
+    through :func:`offroadlib.evaluate.score_models` (exact sliding window on the bottom half, stride
+    ``stride_1920`` at 1920 px width), then the same segmentations refined by superpixels and rescored."""
+    from ..evaluate import score_models
+    from ..pixel_eval import masks_of, pixel_scores
     from ..refine import refine_labels
 
+    strides = {e: max(1, int(round(stride_1920 * m.calibration.width / 1920))) for e, (m, _) in evals.items()}
+    res = score_models(models, evals, K, n_seg=None if pixels else 0, stride=strides, path="exact", seed=seed,
+                       keep=True, train_width=train_width)
     out: dict[str, dict] = {}
-    for name, fn in fns.items():
-        centres, _ = train_centres(fn, train, k=K, seed=seed, split="train")
+    for name, sets in res.items():
         out[name] = {}
-        for ename, (m, split) in evals.items():
-            frames = m.frames_with_anchors(split)
-            if not frames:
-                continue
-            r = evaluate_anchors(fn, centres, manifest=m, split=split)
-            row = {k: r[k] for k in ("accuracy", "ari", "nmi", "n_frames")}
-            if pixels:
-                stride = max(1, int(round(stride_1920 * m.calibration.width / 1920)))
-                seg = evaluate_segmentation(fn, m, [f for f in frames if f.mask], centres, stride=stride)
-                row.update(miou=seg["miou"], pixel_accuracy=seg["accuracy"])
-                gts = [m.load_mask(m.frame(i)) for i in seg["frame_ids"]]
-                ref = [refine_labels(m.load_image(m.frame(i)), s.labels, superpixel)
-                       for i, s in zip(seg["frame_ids"], seg["segmentations"])]
-                n_gt = max([c.id for c in m.classes or []] + [int(g[g < 255].max(initial=0)) for g in gts]) + 1
-                sp = hungarian_scores(ref, gts, ignore_ids=m.ignore_ids, n_pred=K,
-                                      n_gt=max(n_gt, max(m.ignore_ids, default=-1) + 1))
-                row.update(miou_sp=sp["miou"], pixel_accuracy_sp=sp["accuracy"])
-            out[name][ename] = row
+        for e, r in sets.items():
+            row = {k: r[k] for k in ("accuracy", "ari", "nmi", "n_frames", "miou", "pixel_accuracy") if k in r}
+            if pixels and r.get("segs"):
+                m = evals[e][0]
+                ref = [_Refined(refine_labels(m.load_image(f), s.labels, superpixel), s.valid)
+                       for f, s in zip(r["frames"], r["segs"])]
+                sp = pixel_scores(ref, masks_of(m, r["frames"]), m.ignore_ids, n_pred=K, seed=seed)
+                row.update(miou_sp=sp["miou"], pixel_accuracy_sp=sp["pixel_accuracy"])
+            out[name][e] = row
     return out
+
+
+class _Refined:
+    """A segmentation's refined labels with its original valid region (what ``pixel_scores`` reads)."""
+
+    def __init__(self, labels: np.ndarray, valid: np.ndarray) -> None:
+        self.labels, self.valid = labels, valid
 
 
 def summarise(rows: list[dict[str, dict]]) -> dict[str, dict[str, dict[str, tuple[float, float, int]]]]:
