@@ -21,8 +21,8 @@ def test_every_module_is_mapped_or_kept():
 
 
 def test_an_unknown_module_fails_loudly():
-    mods = {"offroadlib": Path("x"), "offroadlib.manifest": Path("x"), "offroadlib.pretrain": Path("x")}
-    assert relayout.check_table(mods) == ["pretrain"]
+    mods = {"offroadlib": Path("x"), "offroadlib.manifest": Path("x"), "offroadlib.not_a_module_yet": Path("x")}
+    assert relayout.check_table(mods) == ["not_a_module_yet"]
 
 
 def test_remap_and_text_rewrites():

@@ -45,11 +45,11 @@ MOVES: dict[str, str] = {
     "patches": "method.patches", "sampling": "method.sampling", "augment": "method.augment",
     "encoder": "method.encoder", "losses": "method.losses", "train": "method.train",
     "checkpoint": "method.checkpoint", "variants": "method.variants", "embed": "method.embed",
-    "cluster": "method.cluster",
+    "cluster": "method.cluster", "pretrain": "method.pretrain", "recipe": "method.recipe",
     # inference: segmenting frames (exact sliding window, the dense student), run folders as segmenters
     "segment": "inference.segment", "dense": "inference.dense", "dense_encoder": "inference.dense_encoder",
     "distill": "inference.distill", "run_model": "inference.run_model", "segment_drive": "inference.segment_drive",
-    "preview": "inference.preview",
+    "preview": "inference.preview", "refine": "inference.refine",
     # evaluation: scores and baselines
     "metrics": "evaluation.metrics", "evaluate": "evaluation.evaluate", "baselines": "evaluation.baselines",
     "pixel_eval": "evaluation.pixel_eval", "intervals": "evaluation.intervals",
