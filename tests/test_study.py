@@ -344,7 +344,11 @@ def test_user_manifest_without_splits_is_split_or_refused_in_one_sentence(tmp_pa
     _, base, _ = tiny_run
     m = load_manifest(base / "data" / "A" / "manifest.yaml")
     train_drive = [f.model_copy(update={"split": None}) for f in m.frames if f.sequence == m.frames[0].sequence]
-    save_manifest(m.model_copy(update={"frames": train_drive}), base / "data" / "A" / "nosplit.yaml")
+    # every frame annotated (the tiny drive has 5 annotated frames, too few for the default cut gaps
+    # of 2 annotated frames each): the split plan, not the anchors, is what this part checks
+    boxes = next(f.anchors for f in train_drive if f.anchors)
+    dense = [f if f.anchors else f.model_copy(update={"anchors": boxes}) for f in train_drive]
+    save_manifest(m.model_copy(update={"frames": dense}), base / "data" / "A" / "nosplit.yaml")
     logs: list[str] = []
     (split,) = pipeline.load_manifests([base / "data" / "A" / "nosplit.yaml"], log=logs.append)
     assert "split by time" in logs[0]
