@@ -6,7 +6,7 @@ One row:
     PYTHONPATH=. .venv/bin/python docs/experiments/real_recipe.py row --data ycor --split val --seeds 0 1 2 \
         --set pretrain_steps=0
 The whole study (validation sweep, choice by validation ARI, then test read once):
-    PYTHONPATH=. flock /tmp/offroad-heavy.lock .venv/bin/python docs/experiments/real_recipe.py study --out runs/real_recipe
+    PYTHONPATH=. .venv/bin/python docs/experiments/real_recipe.py study --out runs/real_recipe
 
 Prints one JSON line per trained model and SUMMARY lines (mean, spread = max - min over seeds).
 """
