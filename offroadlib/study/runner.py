@@ -23,8 +23,9 @@ from typing import Any, Callable, Iterable, Optional, Sequence
 
 from ..errors import fail
 from ..io import read_yaml, write_yaml, write_json
+from ..manifest import load_manifest
 from ..overrides import parse_set
-from . import provenance
+from . import needs, provenance
 from .rundir import RunDir
 
 __all__ = ["rebuild_report", "NOTEBOOKS", "EXPECTED_METRICS", "PROFILES", "REPO_ROOT", "load_profile", "apply_overrides",
@@ -291,11 +292,19 @@ def run_study(profile: dict[str, Any], out: str | Path, data_dir: str | Path = "
     state = run.read_state()
     names = [p.stem for p in paths]
     rc = 0
+    first = load_manifest(mpaths[0]) if mpaths else None  # the training drive: what the data allows
     log(f"study '{profile.get('name')}' -> {run.root} ({len(selected)} of {len(paths)} notebooks)")
     for i, p in enumerate(paths, 1):
         name = p.stem
         tag = f"[{i}/{len(paths)}] {name}"
         if name not in selected:
+            continue
+        reason = needs.skip_reason(name, first) if first is not None else None
+        if reason is not None:  # e.g. notebook 05 on a camera-only drive: said once, never a traceback
+            log(f"{tag}: skipped: {reason}")
+            run.metrics_file(name).unlink(missing_ok=True)
+            state[name] = {"key": keys[name], "status": "skipped", "error": reason}
+            run.write_state(state)
             continue
         prev = state.get(name, {})
         if resume and prev.get("key") == keys[name] and prev.get("status") == "ok" and run.notebook(name).is_file():
