@@ -37,3 +37,18 @@ def test_check_reports_types_missing_notebooks_and_undocumented_keys():
     assert "02_training.steps: 5.5 is not of type 'integer'" in got
     assert any(g.startswith("07_cross_scene.mean_other_BG999: not in the schema") for g in got)
     assert any(g.startswith("08_real_data.rugd_trained.mars.score: not in the schema") for g in got)
+
+
+def test_real_flat_scores_keep_only_scalar_scores():
+    """08's metrics rows: list-valued fields (``per_frame`` anchor rows, segmentations) never reach
+    metrics.json, where they would be undocumented keys (the CI failure of stop 17)."""
+    import math
+
+    import numpy as np
+
+    from offroadlib.study.real_data import flat_scores
+
+    flat = flat_scores({"m": {"e": {"accuracy": np.float64(0.5), "n_frames": 3, "miou": None,
+                                    "per_frame": [{"frame": 0}], "segs": [object()], "frames": [1]}}})
+    assert set(flat) == {"m.e.accuracy", "m.e.n_frames", "m.e.miou"}
+    assert flat["m.e.accuracy"] == 0.5 and math.isnan(flat["m.e.miou"])

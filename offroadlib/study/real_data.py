@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
@@ -95,9 +96,11 @@ def score_real(fns: dict[str, tuple[Any, Any]], train: Manifest, evals: dict[str
 
 
 def flat_scores(scores: dict[str, dict]) -> dict[str, float]:
-    """``{"<model>.<set>.<metric>": value}`` without the segmentations (for metrics.json)."""
-    return {f"{mo}.{e}.{k}": (float(v) if isinstance(v, (int, float)) else math.nan)
-            for mo, d in scores.items() for e, r in d.items() for k, v in r.items() if k not in ("segs", "frames")}
+    """``{"<model>.<set>.<metric>": value}`` of the scalar scores only (for metrics.json): the
+    segmentations, frame lists and ``per_frame`` anchor rows stay out."""
+    return {f"{mo}.{e}.{k}": (float(v) if v is not None else math.nan)
+            for mo, d in scores.items() for e, r in d.items() for k, v in r.items()
+            if v is None or (isinstance(v, numbers.Real) and not isinstance(v, bool))}
 
 
 def _annotate(g: Manifest, per_frame: int, seed: int, annotated_fraction: Optional[float]) -> Manifest:
