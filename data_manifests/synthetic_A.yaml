@@ -1,4 +1,4 @@
-# Recipe for the synthetic subset A (read by offroadlib.synth.generate_from_recipe and the study runner).
+# Recipe for the synthetic subset A (read by offroadlib.data.synth.generate_from_recipe and the study runner).
 description: narrow roads with bushes aside
 subset: A
 frames: 100

@@ -1,4 +1,4 @@
-# Recipe for the synthetic subset B (read by offroadlib.synth.generate_from_recipe and the study runner).
+# Recipe for the synthetic subset B (read by offroadlib.data.synth.generate_from_recipe and the study runner).
 description: wide, open scenes
 subset: B
 frames: 100

@@ -1,4 +1,4 @@
-# Recipe for the synthetic subset C (read by offroadlib.synth.generate_from_recipe and the study runner).
+# Recipe for the synthetic subset C (read by offroadlib.data.synth.generate_from_recipe and the study runner).
 description: woodland paths (wet, leaf-covered) and flatland without road structure
 subset: C
 frames: 100

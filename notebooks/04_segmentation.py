@@ -29,12 +29,13 @@ n_seg_frames = 6
 # %%
 import numpy as np
 
-from offroadlib import evaluate, plots
+from offroadlib.evaluation import evaluate
+from offroadlib import plots
 from offroadlib.colors import cluster_palette, colorize
-from offroadlib.checkpoint import load_model
-from offroadlib.cluster import load_centres
-from offroadlib.segment import label_agreement
-from offroadlib.splits import drive_kind
+from offroadlib.method.checkpoint import load_model
+from offroadlib.method.cluster import load_centres
+from offroadlib.inference.segment import label_agreement
+from offroadlib.data.splits import drive_kind
 from offroadlib.study import pipeline, present, seeds as seed_runs, RunDir, write_metrics
 
 subsets = pipeline.load_manifests(manifests)

@@ -22,11 +22,12 @@ map_size_m = 60.0
 # %%
 import numpy as np
 
-from offroadlib import evaluate, plots
-from offroadlib.intervals import seed_summary
+from offroadlib.evaluation import evaluate
+from offroadlib import plots
+from offroadlib.evaluation.intervals import seed_summary
 from offroadlib.colors import cluster_palette, colorize
-from offroadlib.checkpoint import load_model
-from offroadlib.cluster import load_centres
+from offroadlib.method.checkpoint import load_model
+from offroadlib.method.cluster import load_centres
 from offroadlib.study import mapping_steps, pipeline, present, seeds as seed_runs, RunDir, write_metrics
 
 main, drive_note = mapping_steps.mapping_manifest(pipeline.load_manifests(manifests)[0])

@@ -34,7 +34,7 @@ from IPython.display import Markdown, display
 
 from offroadlib import plots
 from offroadlib.colors import cluster_palette, colorize
-from offroadlib.checkpoint import load_model
+from offroadlib.method.checkpoint import load_model
 from offroadlib.study import pipeline, present, real_data, RunDir, write_metrics
 
 have = real_data.available(real_data_dir)
@@ -56,7 +56,7 @@ if ms:
 
 # %%
 if ms:
-    from offroadlib.train import train
+    from offroadlib.method.train import train
 
     rugd = ms["rugd"]
     cfg = pipeline.train_config(variant, rugd.calibration.width, fg_size_1920, input_size, n_neg, batch_size,

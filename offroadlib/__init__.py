@@ -4,7 +4,7 @@ A reproducible implementation of Gao et al., IROS 2021. One small module per con
 README for the study notebooks that use them.
 """
 from .errors import OffroadError
-from .manifest import Manifest, load_manifest, save_manifest
+from .data.manifest import Manifest, load_manifest, save_manifest
 
 __version__ = "0.1.0"
 __all__ = ["OffroadError", "Manifest", "load_manifest", "save_manifest", "__version__"]

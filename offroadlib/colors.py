@@ -1,7 +1,7 @@
 """Label colours: the one cluster palette and the one label-map colouring (figures, PNGs, PLY files).
 
 :func:`cluster_palette` gives cluster ids fixed, distinct colours (tab10, then tab20's light shades,
-then HSV); true classes use the manifest's palette (:meth:`offroadlib.manifest.Manifest.class_colors`).
+then HSV); true classes use the manifest's palette (:meth:`offroadlib.data.manifest.Manifest.class_colors`).
 """
 from __future__ import annotations
 

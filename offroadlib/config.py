@@ -2,7 +2,7 @@
 
 - :class:`EncoderConfig`: what inference needs (the encoder's architecture and the window it
   reads); saved with every model.
-- :class:`AugmentConfig`: the augmentation draw (:mod:`offroadlib.augment`).
+- :class:`AugmentConfig`: the augmentation draw (:mod:`offroadlib.method.augment`).
 - :class:`TrainConfig`: an :class:`EncoderConfig` plus how to train it; nests an
   :class:`AugmentConfig` as ``augment`` (``None``: no augmentation) and takes ``steps``.
 - :class:`StudyParameters`: the study's notebook parameters. A profile's ``parameters`` keys and
@@ -17,7 +17,7 @@ Adding a setting: add a field (with a type annotation and a default) to the clas
 
 Files written before this vocabulary (``offroadlib-model-1`` / ``offroadlib-checkpoint-1``: flat
 augmentation fields, ``augment: bool``, ``epochs``) are read through
-:func:`offroadlib.checkpoint.migrate_config`.
+:func:`offroadlib.method.checkpoint.migrate_config`.
 """
 from __future__ import annotations
 
@@ -139,7 +139,7 @@ class AugmentConfig(_Config):
 
 @dataclass
 class EncoderConfig(_Config):
-    """What a trained encoder needs at inference (saved with the model; :func:`offroadlib.encoder.build_model`).
+    """What a trained encoder needs at inference (saved with the model; :func:`offroadlib.method.encoder.build_model`).
 
     Sizes are pixels of the source frames (defaults for 640 px wide frames): the clip side ``fg_size``,
     the background window ``bg_scale`` times the clip (``None``: no background, 3-channel input), both
@@ -152,7 +152,7 @@ class EncoderConfig(_Config):
     input_size: int = 64
     dim: int = 128
     width: float = 0.5
-    arch: str = "alexnet"  # "alexnet" (the paper's) or "alexnet_s2" (conv1 stride 2), offroadlib.encoder.ARCHS
+    arch: str = "alexnet"  # "alexnet" (the paper's) or "alexnet_s2" (conv1 stride 2), offroadlib.method.encoder.ARCHS
 
     def __post_init__(self) -> None:
         if self.arch not in ("alexnet", "alexnet_s2"):
@@ -185,8 +185,8 @@ class TrainConfig(EncoderConfig):
     (``lr_schedule``, optional linear ``warmup_steps``), InfoNCE temperature ``tau``; the returned
     model is an exponential moving average of the weights (``ema``; 0 turns it off). ``augment`` is
     the augmentation draw (``None``: none), applied by ``augment_impl`` (``"fused"``: one affine colour
-    map per sample; ``"kornia"``: the step-wise reference, see :mod:`offroadlib.augment`). Windows are
-    cut from frames resized once per window side (``fast_crop``, :class:`~offroadlib.patches.ScaledFrames`).
+    map per sample; ``"kornia"``: the step-wise reference, see :mod:`offroadlib.method.augment`). Windows are
+    cut from frames resized once per window side (``fast_crop``, :class:`~offroadlib.method.patches.ScaledFrames`).
 
     These defaults are the library's (640 px frames, a short CPU run); the study's profiles set their
     own sizes (``offroadlib/profiles/*.yaml``). Why the cosine schedule and the weight average:
@@ -252,7 +252,7 @@ class StudyParameters(_Config):
     ``make lab``). The profiles set the study's sizes; ``run_dir`` and ``manifests`` are set by the runner.
 
     Training keys are :class:`TrainConfig` fields (their defaults are its defaults) except
-    ``fg_size_1920`` (``fg_size`` at 1920 px width) and ``variant`` (:mod:`offroadlib.variants`);
+    ``fg_size_1920`` (``fg_size`` at 1920 px width) and ``variant`` (:mod:`offroadlib.method.variants`);
     ``cross_*`` are the cross-scene variants' (notebook 07), ``real_*`` the real-data notebook's (08).
     """
 

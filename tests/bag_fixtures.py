@@ -44,8 +44,8 @@ def write_bag(manifest_path: Path, bag: Path, ros: int = 1, storage: str = "sqli
     ``/lidar/points`` (x y z intensity float32), ``/odom`` (every ``odom_every``-th frame: the others are
     interpolated on import), ``/tf_static`` (base_link -> camera_optical, base_link -> velodyne) and, with
     ``with_tf_pose``, ``/tf`` world -> base_link at every frame. ``only``: write only these topics."""
-    from offroadlib.transforms import invert_transform
-    from offroadlib.manifest import load_manifest
+    from offroadlib.data.transforms import invert_transform
+    from offroadlib.data.manifest import load_manifest
 
     m = load_manifest(manifest_path)
     ts, T, ser, header = _msgs(ros)

@@ -9,13 +9,13 @@ import pytest
 def make_run(manifest_path: Path, out: Path, steps: int = 4, k: int = 4) -> Path:
     """Train a tiny encoder on the manifest's anchors into ``out/model`` and fit ``k`` centres into
     ``out/clusters/centres.npz`` (the run-folder contract), in seconds."""
-    from offroadlib.checkpoint import load_model
-    from offroadlib.cluster import save_centres
-    from offroadlib.dense import exact_embed_fn
-    from offroadlib.evaluate import train_centres
-    from offroadlib.manifest import load_manifest
+    from offroadlib.method.checkpoint import load_model
+    from offroadlib.method.cluster import save_centres
+    from offroadlib.inference.exact import exact_embed_fn
+    from offroadlib.evaluation.evaluate import train_centres
+    from offroadlib.data.manifest import load_manifest
     from offroadlib.config import TrainConfig
-    from offroadlib.train import train
+    from offroadlib.method.train import train
 
     m = load_manifest(manifest_path)
     cfg = TrainConfig(fg_size=8, input_size=32, width=0.25, dim=16, batch_size=4, n_neg=2, steps=steps,
@@ -30,7 +30,7 @@ def make_run(manifest_path: Path, out: Path, steps: int = 4, k: int = 4) -> Path
 @pytest.fixture(scope="session")
 def tiny_drive(tmp_path_factory):
     """``(manifest path, run folder)``: 6 synthetic frames of 160x96 with LiDAR, poses, masks, anchors."""
-    from offroadlib.synth import generate
+    from offroadlib.data.synth import generate
 
     root = tmp_path_factory.mktemp("drive")
     man = generate("A", 6, 0, root / "A", width=160, height=96, annotated_fraction=0.5, test_fraction=0.34,

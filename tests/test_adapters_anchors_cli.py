@@ -6,13 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import offroadlib.annotate  # noqa: E402,F401  a project module: a failing import fails, never skips
+import offroadlib.data.annotate  # noqa: E402,F401  a project module: a failing import fails, never skips
 
-from offroadlib.adapters.simulate import frame_seed  # noqa: E402
-from offroadlib.adapters.groups import load_groups  # noqa: E402
+from offroadlib.data.adapters.simulate import frame_seed  # noqa: E402
+from offroadlib.data.adapters.groups import load_groups  # noqa: E402
 from offroadlib.cli import main  # noqa: E402
 from offroadlib.io import write_png  # noqa: E402
-from offroadlib.manifest import Calibration, ClassInfo, Frame, Manifest, load_manifest, save_manifest  # noqa: E402
+from offroadlib.data.manifest import Manifest, load_manifest, save_manifest  # noqa: E402
+from offroadlib.data.records import Calibration, ClassInfo, Frame
 
 W, H = 128, 96
 NAMES = ["void", "asphalt", "concrete", "grass", "tree", "sky"]

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offroadlib.adapters.folder import import_folder
+from offroadlib.data.adapters.folder import import_folder
 from offroadlib.cli import main
 from offroadlib.errors import OffroadError
 from offroadlib.io import write_png

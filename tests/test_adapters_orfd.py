@@ -6,11 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offroadlib.adapters.orfd import L_FROM_VEHICLE, import_orfd, read_orfd_calib
+from offroadlib.data.adapters.orfd import L_FROM_VEHICLE, import_orfd, read_orfd_calib
 from offroadlib.cli import main
 from offroadlib.errors import OffroadError
 from offroadlib.io import write_png
-from offroadlib.manifest import load_manifest
+from offroadlib.data.manifest import load_manifest
 
 from conftest import shared_data
 

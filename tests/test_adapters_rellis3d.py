@@ -6,11 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offroadlib.adapters.rellis3d import LIDAR_FROM_VEHICLE, RELLIS_DISTORTION, import_rellis3d, load_ontology
+from offroadlib.data.adapters.rellis3d import LIDAR_FROM_VEHICLE, RELLIS_DISTORTION, import_rellis3d, load_ontology
 from offroadlib.cli import main
 from offroadlib.errors import OffroadError
 from offroadlib.io import write_png
-from offroadlib.manifest import load_manifest
+from offroadlib.data.manifest import load_manifest
 
 from conftest import shared_data
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from offroadlib.cli import main
-from offroadlib.manifest import load_manifest
+from offroadlib.data.manifest import load_manifest
 
 from bag_fixtures import write_bag
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from skimage import io as skio
 
-from offroadlib.adapters.rugd import colors_to_ids, import_rugd, read_colormap, sequence_of
+from offroadlib.data.adapters.rugd import colors_to_ids, import_rugd, read_colormap, sequence_of
 from offroadlib.cli import main
 from offroadlib.errors import OffroadError
 from offroadlib.io import write_png
-from offroadlib.manifest import ClassInfo
+from offroadlib.data.records import ClassInfo
 
 from conftest import shared_data
 
@@ -94,7 +94,7 @@ def test_shared_rugd_sample_imports_and_validates(tmp_path: Path, capsys):
     assert main(["import", "rugd", "--root", str(root), "--out", str(out), "--split", str(root / "split.csv")]) == 0
     assert main(["validate", str(out), "--images"]) == 0
     assert "frames     18 (train: 18)" in capsys.readouterr().out
-    from offroadlib.manifest import load_manifest
+    from offroadlib.data.manifest import load_manifest
 
     m = load_manifest(out)
     assert len({f.sequence for f in m.frames}) == 12

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from offroadlib.adapters.groups import grouped_manifest
-from offroadlib.adapters.ycor import import_ycor, split_groups
+from offroadlib.data.adapters.groups import grouped_manifest
+from offroadlib.data.adapters.ycor import import_ycor, split_groups
 from offroadlib.errors import OffroadError
 
 CLASSES = [(0, "void", 255, 255, 255), (1, "smooth trail", 178, 176, 153), (2, "traversable grass", 128, 255, 0),

@@ -1,10 +1,10 @@
-"""Tests for the simulated annotator (offroadlib.annotate)."""
+"""Tests for the simulated annotator (offroadlib.data.annotate)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from offroadlib.annotate import box_purity, simulate_anchors
+from offroadlib.data.annotate import box_purity, simulate_anchors
 
 
 def _stripes(h: int = 120, w: int = 200) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from offroadlib.augment import AugmentConfig, apply_params, augment, draw_params
+from offroadlib.method.augment import AugmentConfig, apply_params, augment, draw_params
 from offroadlib.errors import OffroadError
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])

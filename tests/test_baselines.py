@@ -1,12 +1,12 @@
-"""Tests for offroadlib.baselines: random-init encoder and hand-made Lab + LBP features."""
+"""Tests for offroadlib.evaluation.baselines: random-init encoder and hand-made Lab + LBP features."""
 import numpy as np
 import pytest
 import torch
 from skimage.color import rgb2gray, rgb2lab
 from skimage.feature import local_binary_pattern
 
-from offroadlib.baselines import HandcraftedEmbed, handcrafted_embed_fn, random_encoder
-from offroadlib.cluster import assign, fit_centres
+from offroadlib.evaluation.baselines import HandcraftedEmbed, handcrafted_embed_fn, random_encoder
+from offroadlib.method.cluster import assign, fit_centres
 from offroadlib.errors import OffroadError
 
 

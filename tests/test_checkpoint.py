@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from offroadlib.checkpoint import (CHECKPOINT_FORMAT, load_checkpoint, load_model, rng_state, save_checkpoint,
+from offroadlib.method.checkpoint import (CHECKPOINT_FORMAT, load_checkpoint, load_model, rng_state, save_checkpoint,
                                    save_model, set_rng_state)
 from offroadlib.errors import OffroadError
 from offroadlib.config import TrainConfig
-from offroadlib.encoder import build_model
+from offroadlib.method.encoder import build_model
 
 
 class _Evil:

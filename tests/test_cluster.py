@@ -1,9 +1,9 @@
-"""Tests for offroadlib.cluster: K-means centres, argmax-cosine assignment, save/load."""
+"""Tests for offroadlib.method.cluster: K-means centres, argmax-cosine assignment, save/load."""
 import numpy as np
 import pytest
 import torch
 
-from offroadlib.cluster import assign, fit_centres, load_centres, save_centres
+from offroadlib.method.cluster import assign, fit_centres, load_centres, save_centres
 from offroadlib.errors import OffroadError
 
 

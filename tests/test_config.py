@@ -10,14 +10,14 @@ from pathlib import Path
 import pytest
 import torch
 
-from offroadlib.checkpoint import migrate_config
+from offroadlib.method.checkpoint import migrate_config
 from offroadlib.config import AugmentConfig, EncoderConfig, StudyParameters, TrainConfig, at_width, config_from_dict
 from offroadlib.errors import OffroadError
-from offroadlib.study import runner
+from offroadlib.study import plan
 
 FIXTURE = Path(__file__).parent / "fixtures" / "model_v1"  # written by the code of commit 0fb9ac4
 STUDY = {f.name for f in fields(StudyParameters)}
-NOTEBOOKS = sorted(runner.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
+NOTEBOOKS = sorted(plan.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
 
 
 def _plain(v):
@@ -26,7 +26,7 @@ def _plain(v):
 
 @pytest.mark.parametrize("nb", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_parameters_are_study_parameters_with_their_defaults(nb):
-    declared = {k: v for k, v in runner.notebook_parameters(nb).items() if k not in runner.INJECTED}
+    declared = {k: v for k, v in plan.notebook_parameters(nb).items() if k not in plan.INJECTED}
     unknown = sorted(set(declared) - STUDY)
     assert not unknown, f"{nb.name}: parameters not in offroadlib.config.StudyParameters: {unknown}"
     defaults = StudyParameters.defaults()
@@ -34,9 +34,9 @@ def test_notebook_parameters_are_study_parameters_with_their_defaults(nb):
     assert not differ, f"{nb.name}: parameters cell (value, StudyParameters default) disagree: {differ}"
 
 
-@pytest.mark.parametrize("name", runner.PROFILES)
+@pytest.mark.parametrize("name", plan.PROFILES)
 def test_profile_keys_are_study_parameters_of_the_right_type(name):
-    params = runner.load_profile(name)["parameters"]
+    params = plan.load_profile(name)["parameters"]
     unknown = sorted(set(params) - STUDY)
     assert not unknown, f"profile {name}: keys not in offroadlib.config.StudyParameters: {unknown}"
     defaults = StudyParameters.defaults()
@@ -49,7 +49,7 @@ def test_profile_keys_are_study_parameters_of_the_right_type(name):
 
 
 def test_every_study_parameter_is_used_by_a_notebook():
-    used = set().union(*(runner.notebook_parameters(nb) for nb in NOTEBOOKS))
+    used = set().union(*(plan.notebook_parameters(nb) for nb in NOTEBOOKS))
     assert not STUDY - used, f"StudyParameters no notebook declares: {sorted(STUDY - used)}"
 
 
@@ -93,7 +93,7 @@ def test_migrate_config_of_the_first_format():
 
 @pytest.mark.parametrize("which", ["model.safetensors", "checkpoint.pt"])
 def test_old_model_files_load_and_give_the_same_embeddings(tmp_path, which):
-    from offroadlib.checkpoint import load_model
+    from offroadlib.method.checkpoint import load_model
 
     run = tmp_path / "run"
     shutil.copytree(FIXTURE, run)
@@ -112,8 +112,8 @@ def test_old_checkpoint_resumes(tmp_path):
     """A run written in the old format continues (its config migrated, the resume check passes)."""
     from test_train import make_texture_manifest
 
-    from offroadlib.checkpoint import load_checkpoint
-    from offroadlib.train import train
+    from offroadlib.method.checkpoint import load_checkpoint
+    from offroadlib.method.train import train
 
     m = make_texture_manifest(tmp_path / "tex")
     run = tmp_path / "run"

@@ -7,15 +7,16 @@ import numpy as np
 import pytest
 import torch
 
-from offroadlib.baselines import random_encoder
-from offroadlib.dense import (ExactEmbed, attach_student, dense_embed_fn, dense_map, frozen, reflect_index,
-                              region_input, segment_dense, segment_fast)
-from offroadlib.dense_encoder import DenseConfig, DenseStudent, sample_map
-from offroadlib.distill import DistillConfig, load_student, save_student, target_centers, train_student
+from offroadlib.evaluation.baselines import random_encoder
+from offroadlib.inference.dense import (attach_student, dense_embed_fn, dense_map, reflect_index, region_input,
+                                        segment_dense, segment_fast)
+from offroadlib.inference.exact import ExactEmbed, frozen
+from offroadlib.inference.dense_encoder import DenseConfig, DenseStudent, sample_map
+from offroadlib.inference.distill import DistillConfig, load_student, save_student, target_centers, train_student
 from offroadlib.errors import OffroadError
-from offroadlib.evaluate import encoder_embed_fn
-from offroadlib.patches import crop_and_resize, to_image_tensor
-from offroadlib.segment import segment_exact
+from offroadlib.evaluation.evaluate import encoder_embed_fn
+from offroadlib.method.patches import crop_and_resize, to_image_tensor
+from offroadlib.inference.segment import segment_exact
 from offroadlib.config import TrainConfig
 
 TINY = DenseConfig(dim=8, widths=(8, 8, 16, 16), margin=16, fg_size=8)
@@ -158,8 +159,8 @@ def test_target_centers_inside_roi_windows():
 
 @pytest.fixture(scope="module")
 def tiny_manifest(tmp_path_factory):
-    from offroadlib.manifest import load_manifest
-    from offroadlib.synth import generate
+    from offroadlib.data.manifest import load_manifest
+    from offroadlib.data.synth import generate
 
     d = tmp_path_factory.mktemp("dense_synth")
     return load_manifest(generate("A", 6, 0, d, width=128, height=96, annotated_fraction=0.34,
@@ -172,7 +173,7 @@ def test_distillation_raises_agreement_and_round_trips(tiny_manifest, tmp_path):
     test = [f for f in m.frames if f.split == "test"]
     img = m.load_image(test[0])
     fn = ExactEmbed(teacher, TCFG, jit=False)
-    from offroadlib.evaluate import train_centres
+    from offroadlib.evaluation.evaluate import train_centres
 
     centres, _ = train_centres(fn, m, k=4, seed=0)
     exact = segment_exact(fn, img, centres)

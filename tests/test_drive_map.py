@@ -8,8 +8,8 @@ import pytest
 import yaml
 
 from offroadlib.cli import main
-from offroadlib.grid_layers import LayeredMap, grid_map_message, load_layers, save_layers
-from offroadlib.mapping import BevGrid
+from offroadlib.mapping.grid_layers import LayeredMap, grid_map_message, load_layers, save_layers
+from offroadlib.mapping.bev import BevGrid
 
 
 

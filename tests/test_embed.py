@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 import torch
 
-from offroadlib.embed import embed_boxes
-from offroadlib.evaluate import embed_anchors, encoder_embed_fn
+from offroadlib.method.embed import embed_boxes
+from offroadlib.evaluation.evaluate import embed_anchors, encoder_embed_fn
 from offroadlib.errors import OffroadError
-from offroadlib.patches import box_centers, compose, to_image_tensor
+from offroadlib.method.patches import box_centers, compose, to_image_tensor
 from offroadlib.config import TrainConfig
-from offroadlib.encoder import build_model
+from offroadlib.method.encoder import build_model
 
 from test_train import make_texture_manifest  # noqa: E402  (tests/ is on sys.path under pytest)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from offroadlib.encoder import PatchEncoder
+from offroadlib.method.encoder import PatchEncoder
 from offroadlib.errors import OffroadError
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])

@@ -1,14 +1,15 @@
-"""Tests for offroadlib.evaluate on a tiny hand-built manifest (and the real encoder when present)."""
+"""Tests for offroadlib.evaluation.evaluate on a tiny hand-built manifest (and the real encoder when present)."""
 import numpy as np
 import pytest
 
-from offroadlib.baselines import handcrafted_embed_fn, random_init_embed_fn
-from offroadlib.cluster import assign
+from offroadlib.evaluation.baselines import handcrafted_embed_fn, random_init_embed_fn
+from offroadlib.method.cluster import assign
 from offroadlib.errors import OffroadError
-from offroadlib.evaluate import (anchor_scores, embed_anchors, eval_frames, evaluate_anchors,
+from offroadlib.evaluation.evaluate import (anchor_scores, embed_anchors, eval_frames, evaluate_anchors,
                                  evaluate_segmentation, train_centres)
 from offroadlib.io import write_png
-from offroadlib.manifest import Anchor, Calibration, ClassInfo, Frame, Manifest, load_manifest, save_manifest
+from offroadlib.data.manifest import Manifest, load_manifest, save_manifest
+from offroadlib.data.records import Anchor, Calibration, ClassInfo, Frame
 
 H, W = 64, 96
 
@@ -92,8 +93,8 @@ def test_evaluate_segmentation_errors(manifest):
 
 def test_random_encoder_embed_fn_through_segment_exact(manifest):
     """Integration with the real encoder: labels equal argmax over directly embedded windows."""
-    from offroadlib.embed import embed_boxes
-    from offroadlib.segment import segment_exact, window_centers
+    from offroadlib.method.embed import embed_boxes
+    from offroadlib.inference.segment import segment_exact, window_centers
     from offroadlib.config import TrainConfig
 
     cfg = TrainConfig(fg_size=16, bg_scale=2.0, input_size=32, width=0.25, dim=16)
@@ -114,10 +115,10 @@ def test_random_encoder_embed_fn_through_segment_exact(manifest):
 
 def test_real_rugd_handcrafted_beats_chance(tmp_path, shared):
     """Real RUGD frames (6 class groups, simulated anchors): pixel scores against the real masks."""
-    from offroadlib.adapters.simulate import simulate_manifest_anchors
-    from offroadlib.adapters.groups import grouped_manifest
-    from offroadlib.adapters.rugd import import_rugd
-    from offroadlib.metrics import hungarian_scores
+    from offroadlib.data.adapters.simulate import simulate_manifest_anchors
+    from offroadlib.data.adapters.groups import grouped_manifest
+    from offroadlib.data.adapters.rugd import import_rugd
+    from offroadlib.evaluation.metrics import hungarian_scores
 
     root = shared("rugd_dev")
     m = import_rugd(root, tmp_path / "rugd" / "manifest.yaml",
@@ -143,8 +144,8 @@ def test_real_rugd_handcrafted_beats_chance(tmp_path, shared):
 def test_clip_background_window_and_stride_scale_with_each_manifests_width(manifest, tmp_path):
     """Two manifests of one scene at 96 and 192 px width: the model fitted at 96 px embeds the wide one
     with twice the clip and background and segments it with twice the window and stride."""
-    from offroadlib.evaluate import embed_at_width, scaled_stride, score_models
-    from offroadlib.baselines import HandcraftedEmbed
+    from offroadlib.evaluation.evaluate import embed_at_width, scaled_stride, score_models
+    from offroadlib.evaluation.baselines import HandcraftedEmbed
 
     calls: list[tuple[int, int, int]] = []
 

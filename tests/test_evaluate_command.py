@@ -13,10 +13,10 @@ def test_evaluate_matches_the_library(tiny_drive, tmp_path, capsys):
     man, run = tiny_drive
     assert main(["evaluate", "--model", str(run), "--manifest", str(man), "--json", "--stride", "4"]) == 0
     r = json.loads(capsys.readouterr().out)
-    from offroadlib.dense import exact_embed_fn
-    from offroadlib.evaluate import evaluate_anchors
-    from offroadlib.manifest import load_manifest
-    from offroadlib.run_model import load_run
+    from offroadlib.inference.exact import exact_embed_fn
+    from offroadlib.evaluation.evaluate import evaluate_anchors
+    from offroadlib.data.manifest import load_manifest
+    from offroadlib.inference.run_model import load_run
 
     m, rm = load_manifest(man), load_run(run)
     a = evaluate_anchors(exact_embed_fn(rm.model, rm.cfg), rm.centres, manifest=m, split="test")

@@ -1,10 +1,10 @@
-"""Tests of offroadlib.geometry: transforms, quaternions, projection, back-projection."""
+"""Tests of offroadlib.mapping.geometry: transforms, quaternions, projection, back-projection."""
 import numpy as np
 import pytest
 
-from offroadlib import geometry as g
-from offroadlib import transforms as tf
-from offroadlib.manifest import Calibration, Pose
+from offroadlib.mapping import geometry as g
+from offroadlib.data import transforms as tf
+from offroadlib.data.records import Calibration, Pose
 
 RNG = np.random.default_rng(0)
 

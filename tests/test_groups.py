@@ -6,12 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offroadlib.adapters.groups import grouped_manifest, load_groups, normalise_name
-from offroadlib.adapters.rellis3d import load_ontology
-from offroadlib.adapters.rugd import read_colormap
+from offroadlib.data.adapters.groups import grouped_manifest, load_groups, normalise_name
+from offroadlib.data.adapters.rellis3d import load_ontology
+from offroadlib.data.adapters.rugd import read_colormap
 from offroadlib.errors import OffroadError
 from offroadlib.io import write_png
-from offroadlib.manifest import ClassInfo, Calibration, Frame, Manifest, load_manifest, save_manifest
+from offroadlib.data.manifest import Manifest, load_manifest, save_manifest
+from offroadlib.data.records import ClassInfo, Calibration, Frame
 
 RUGD_NAMES = ["void", "dirt", "sand", "grass", "tree", "pole", "water", "sky", "vehicle", "container/generic-object",
               "asphalt", "gravel", "building", "mulch", "rock-bed", "log", "bicycle", "person", "fence", "bush",
@@ -116,7 +117,7 @@ def test_grouped_manifest_rewrites_masks_and_keeps_images_in_place(tmp_path: Pat
 
 
 def test_synthetic_world_classes_are_all_grouped():
-    from offroadlib.synth import styles  # a project module: a failing import fails the test, never skips it
+    from offroadlib.data.synth import styles  # a project module: a failing import fails the test, never skips it
     cls = [ClassInfo(id=c, name=n, color=col) for c, n, col in styles.CLASSES]
     gm = load_groups().map_for(cls)
     names = {c.id: c.name for c in cls}

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from offroadlib.cli import main
-from offroadlib.manifest import load_manifest
+from offroadlib.data.manifest import load_manifest
 
 from test_import_labelme import tiny_manifest
 

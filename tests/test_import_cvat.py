@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offroadlib.adapters.cvat import read_cvat
+from offroadlib.data.adapters.cvat import read_cvat
 from offroadlib.cli import main
 from offroadlib.errors import OffroadError
-from offroadlib.manifest import load_manifest
+from offroadlib.data.manifest import load_manifest
 
 from test_import_labelme import tiny_manifest
 

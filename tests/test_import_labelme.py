@@ -10,7 +10,8 @@ import pytest
 from offroadlib.cli import main
 from offroadlib.errors import OffroadError
 from offroadlib.io import write_png
-from offroadlib.manifest import Calibration, Frame, Manifest, load_manifest, save_manifest
+from offroadlib.data.manifest import Manifest, load_manifest, save_manifest
+from offroadlib.data.records import Calibration, Frame
 
 
 def tiny_manifest(tmp: Path) -> Path:
@@ -84,8 +85,8 @@ def test_malformed_inputs_one_error_each_and_no_output(tmp_path: Path, capsys, c
 def test_output_must_stay_in_the_manifest_folder(tmp_path: Path):
     m = tiny_manifest(tmp_path)
     f = _lm(tmp_path / "a.json", "a.png", [_rect("x", [1, 1], [5, 5])])
-    from offroadlib.adapters._anchors import attach_anchors
-    from offroadlib.adapters.labelme import read_labelme
+    from offroadlib.data.adapters._anchors import attach_anchors
+    from offroadlib.data.adapters.labelme import read_labelme
 
     with pytest.raises(OffroadError, match="must lie in the manifest's folder"):
         attach_anchors(load_manifest(m), read_labelme(f), tmp_path / "sub" / "m2.yaml")

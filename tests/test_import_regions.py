@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offroadlib.adapters._regions import polygon_boxes, rasterize_polygons
+from offroadlib.data.adapters._regions import polygon_boxes, rasterize_polygons
 from offroadlib.cli import main
 from offroadlib.errors import OffroadError
 from offroadlib.io import write_png
-from offroadlib.manifest import load_manifest
+from offroadlib.data.manifest import load_manifest
 
 W, H = 128, 96
 
@@ -115,7 +115,7 @@ def test_colour_masks_through_a_table(tmp_path: Path):
     assert ids[0, 0] == 4 and ids[0, -1] == 1 and [c.name for c in m.classes] == ["road", "grass"]
     rgb[0, 0] = (1, 2, 3)
     write_png(tmp_path / "masks" / "a.png", rgb)
-    from offroadlib.adapters.folder import import_folder
+    from offroadlib.data.adapters.folder import import_folder
 
     with pytest.raises(OffroadError, match=r"a\.png.*\[1, 2, 3\] \(1 px\)"):
         import_folder(tmp_path / "img", tmp_path / "o2" / "m.yaml", masks=tmp_path / "masks", colors=tmp_path / "t.csv")

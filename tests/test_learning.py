@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from offroadlib import evaluate as ev
-from offroadlib.baselines import random_encoder
-from offroadlib.manifest import load_manifest
-from offroadlib.synth import generate_drives
+from offroadlib.evaluation import evaluate as ev
+from offroadlib.evaluation.baselines import random_encoder
+from offroadlib.data.manifest import load_manifest
+from offroadlib.data.synth import generate_drives
 from offroadlib.config import TrainConfig
-from offroadlib.train import train
+from offroadlib.method.train import train
 
 R_MARGIN, ARI_MARGIN = 0.08, 0.2
 

@@ -1,13 +1,13 @@
-"""Tests of offroadlib.lidar: label transfer with counts, local ground, per-label height statistics."""
+"""Tests of offroadlib.mapping.lidar: label transfer with counts, local ground, per-label height statistics."""
 import matplotlib
 
 matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-from offroadlib import geometry as g
-from offroadlib import transforms as tf
-from offroadlib import lidar as L
+from offroadlib.mapping import geometry as g
+from offroadlib.data import transforms as tf
+from offroadlib.mapping import lidar as L
 from offroadlib import plots
 
 RNG = np.random.default_rng(1)
@@ -150,8 +150,8 @@ def test_plot_height_boxes_colours_and_labels():
 
 @pytest.fixture(scope="module")
 def synth_b(tmp_path_factory):
-    from offroadlib.manifest import load_manifest
-    from offroadlib.synth import generate  # a project module: a failing import fails the test, never skips it
+    from offroadlib.data.manifest import load_manifest
+    from offroadlib.data.synth import generate  # a project module: a failing import fails the test, never skips it
     return load_manifest(generate("B", 3, 0, tmp_path_factory.mktemp("synB"), 160, 90, progress=False))
 
 

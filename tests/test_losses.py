@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 
 from offroadlib.errors import OffroadError
-from offroadlib.losses import info_nce, info_nce_logits
+from offroadlib.method.losses import info_nce, info_nce_logits
 
 
 def _loop(q, p, n, tau):

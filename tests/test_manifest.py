@@ -13,7 +13,8 @@ import yaml
 
 from offroadlib.errors import OffroadError
 from offroadlib.io import write_png
-from offroadlib.manifest import load_manifest, read_lidar, save_manifest
+from offroadlib.data.manifest import load_manifest, save_manifest
+from offroadlib.data.scans import read_lidar
 
 W, H = 64, 36
 RNG = np.random.default_rng(0)

@@ -1,18 +1,18 @@
-"""Tests of offroadlib.mapping: grid, vote accumulation, flat and terrain-aware modes, outputs, scoring.
+"""Tests of offroadlib.mapping.bev: grid, vote accumulation, flat and terrain-aware modes, outputs, scoring.
 
 Hand-made worlds: a class map on the ground (stripes and patches) seen by a forward camera. The
 segmentation is *rendered forward* (dense surface points projected with ``project_points``,
 nearest point wins per pixel), so the maps are built by back-projection from images made the
-other way round. Then tiny synthetic subsets (``offroadlib.synth``) with their ground-truth masks.
+other way round. Then tiny synthetic subsets (``offroadlib.data.synth``) with their ground-truth masks.
 """
 import numpy as np
 import pytest
 
-from offroadlib import geometry as g
-from offroadlib import transforms as tf
+from offroadlib.mapping import geometry as g
+from offroadlib.data import transforms as tf
 from offroadlib.io import read_mask
-from offroadlib.map_scores import hungarian_mapping, score_map
-from offroadlib.mapping import BevGrid, SemanticMap, write_ply
+from offroadlib.mapping.scores import hungarian_mapping, score_map
+from offroadlib.mapping.bev import BevGrid, SemanticMap, write_ply
 
 W, H = 160, 90
 RES = 0.1
@@ -334,8 +334,8 @@ def test_add_frame_depth_equals_flat_on_flat_ground(worlds):
 # --- synthetic subsets ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def synth(tmp_path_factory):
-    from offroadlib.manifest import load_manifest
-    from offroadlib.synth import generate  # a project module: a failing import fails the test, never skips it
+    from offroadlib.data.manifest import load_manifest
+    from offroadlib.data.synth import generate  # a project module: a failing import fails the test, never skips it
     return {s: load_manifest(generate(s, 5, 0, tmp_path_factory.mktemp(f"syn{s}"), 160, 90, progress=False))
             for s in ("A", "C")}
 

@@ -1,4 +1,4 @@
-"""Tests for offroadlib.metrics against slow references, sklearn and hand-built confusion matrices."""
+"""Tests for offroadlib.evaluation.metrics against slow references, sklearn and hand-built confusion matrices."""
 import itertools
 
 import numpy as np
@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score, rand_score
 
 from offroadlib.errors import OffroadError
-from offroadlib.metrics import (anchor_accuracy, confusion, hungarian_from_confusion, hungarian_scores,
+from offroadlib.evaluation.metrics import (anchor_accuracy, confusion, hungarian_from_confusion, hungarian_scores,
                                 per_frame_anchor_scores)
 
 

@@ -5,7 +5,8 @@ import nbformat
 import numpy as np
 from PIL import Image
 
-from offroadlib.manifest import Calibration, Frame, Manifest, load_manifest, save_manifest
+from offroadlib.data.manifest import Manifest, load_manifest, save_manifest
+from offroadlib.data.records import Calibration, Frame
 from offroadlib.study import needs, runner
 
 

@@ -11,9 +11,9 @@ import pytest
 
 import jupytext
 
-from offroadlib.study import pairing, runner
+from offroadlib.study import pairing, plan, runner
 
-NOTEBOOKS = sorted(runner.DEFAULT_NOTEBOOKS.glob("*.ipynb"))
+NOTEBOOKS = sorted(plan.DEFAULT_NOTEBOOKS.glob("*.ipynb"))
 
 
 def problems(nb) -> list[str]:
@@ -52,7 +52,7 @@ def test_checker_catches_dirty_notebooks():
 
 def test_every_study_notebook_exists():
     names = {p.stem for p in NOTEBOOKS}
-    sources = {p.stem for p in runner.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.py")}
+    sources = {p.stem for p in plan.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.py")}
     assert names == sources, f"notebooks and their .py sources differ: {names ^ sources}"
     assert names <= set(runner.NOTEBOOKS)
 
@@ -61,7 +61,7 @@ def test_every_study_notebook_exists():
 def test_notebook_is_clean_and_matches_its_twin(path: Path):
     nb = nbformat.read(path, as_version=4)
     assert problems(nb) == []
-    params = runner.notebook_parameters(path)  # raises when a value is not a plain literal
+    params = plan.notebook_parameters(path)  # raises when a value is not a plain literal
     assert "run_dir" in params
     twin = pairing.read_source(pairing.source_of(path))
     assert nbformat.writes(twin) == nbformat.writes(nb), "the pair differs: run `make notebooks`"
@@ -72,7 +72,7 @@ def test_notebook_is_clean_and_matches_its_twin(path: Path):
         "the notebook must end with a '## Try this' cell of overrides"
     keys = re.findall(r"^- `(\w+)=", end.source, re.M)
     assert len(keys) >= 2, "'Try this' lists at least two overrides"
-    known = set(runner.load_profile("quick")["parameters"])
+    known = set(plan.load_profile("quick")["parameters"])
     assert set(keys) <= known, f"'Try this' overrides keys the profile lacks: {set(keys) - known}"
 
 
@@ -81,7 +81,7 @@ def test_pairing_config_and_round_trip(tmp_path):
     notebook written back to the percent format gives its source unchanged (no header, only tags)."""
     import tomllib
 
-    cfg = tomllib.loads((runner.DEFAULT_NOTEBOOKS / "jupytext.toml").read_text())
+    cfg = tomllib.loads((plan.DEFAULT_NOTEBOOKS / "jupytext.toml").read_text())
     assert set(cfg["formats"].split(",")) == {"ipynb", "py:percent"}
     for path in NOTEBOOKS:
         py = pairing.source_of(path).read_text()
@@ -95,7 +95,7 @@ def test_sync_takes_an_edit_made_in_the_notebook(tmp_path):
     import shutil
 
     for name in ("jupytext.toml", "01_annotations.py", "01_annotations.ipynb"):
-        shutil.copy(runner.DEFAULT_NOTEBOOKS / name, tmp_path / name)
+        shutil.copy(plan.DEFAULT_NOTEBOOKS / name, tmp_path / name)
     nb = nbformat.read(tmp_path / "01_annotations.ipynb", as_version=4)
     nb.cells[0].source += "\n\nAn edit made in the lab."
     nb.cells[2].outputs = [nbformat.v4.new_output("stream", text="hi")]

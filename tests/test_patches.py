@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from offroadlib.errors import OffroadError
-from offroadlib.patches import box_centers, compose, crop_and_resize, to_image_tensor
+from offroadlib.method.patches import box_centers, compose, crop_and_resize, to_image_tensor
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
@@ -101,7 +101,7 @@ def _grid_centres(n, size, out_size, w, h, gen):
 
 @pytest.mark.parametrize("size,out", [(8.0, 16), (32.0, 16), (12.0, 12), (6.0, 21)])
 def test_scaled_frames_equal_compose_on_their_grid(size, out):
-    from offroadlib.patches import ScaledFrames
+    from offroadlib.method.patches import ScaledFrames
 
     g = torch.Generator().manual_seed(0)
     ims = [torch.rand(3, 30, 40, generator=g), torch.rand(3, 25, 33, generator=g)]  # sizes differ
@@ -112,7 +112,7 @@ def test_scaled_frames_equal_compose_on_their_grid(size, out):
 
 
 def test_scaled_frames_move_centres_by_at_most_half_a_resized_pixel():
-    from offroadlib.patches import ScaledFrames
+    from offroadlib.method.patches import ScaledFrames
 
     g = torch.Generator().manual_seed(1)
     img = torch.rand(1, 3, 40, 50, generator=g)
@@ -130,7 +130,7 @@ def test_scaled_frames_move_centres_by_at_most_half_a_resized_pixel():
 
 
 def test_scaled_frames_errors():
-    from offroadlib.patches import ScaledFrames
+    from offroadlib.method.patches import ScaledFrames
 
     img = torch.rand(1, 3, 20, 20)
     sf = ScaledFrames(img, [8.0], 16)

@@ -5,9 +5,10 @@ import torch
 import torch.nn.functional as F
 
 from offroadlib.errors import OffroadError
-from offroadlib.pretrain import PretrainConfig, _draw, contrastive_pairs_loss, pretrain, pretrain_frames
+from offroadlib.config import AugmentConfig
+from offroadlib.method.pretrain import PretrainConfig, _draw, contrastive_pairs_loss, pretrain, pretrain_frames
 from offroadlib.config import TrainConfig
-from offroadlib.encoder import build_model
+from offroadlib.method.encoder import build_model
 from tests.test_train import make_texture_manifest
 
 TINY = TrainConfig(fg_size=12.0, bg_scale=2.0, input_size=32, dim=8, width=0.125, arch="alexnet_s2")
@@ -38,7 +39,7 @@ def test_pretrain_lowers_loss_and_is_seeded(tmp_path):
     m = make_texture_manifest(tmp_path / "t", n_train=3, n_test=1)
     frames = pretrain_frames(m, ("train",))
     assert len(frames) == 3
-    cfg = PretrainConfig(steps=30, batch_size=12, lr=3e-3, hue=0.0)
+    cfg = PretrainConfig(steps=30, batch_size=12, lr=3e-3, augment=AugmentConfig(vflip=0.0, hue=0.0))
     runs = []
     for _ in range(2):
         torch.manual_seed(0)

@@ -59,7 +59,7 @@ def _run(argv: list[str], cwd: Path) -> str:
 @pytest.mark.slow
 def test_readme_own_drive_commands(tiny_drive, tmp_path):
     from offroadlib.io import write_png
-    from offroadlib.manifest import load_manifest
+    from offroadlib.data.manifest import load_manifest
 
     from offroadlib.commands import train as train_cmd
 

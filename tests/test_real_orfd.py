@@ -14,8 +14,8 @@ import pytest
 from conftest import shared_data
 from skimage import io as skio
 
-from offroadlib import geometry as g
-from offroadlib.mapping import BevGrid, SemanticMap
+from offroadlib.mapping import geometry as g
+from offroadlib.mapping.bev import BevGrid, SemanticMap
 
 L_FROM_VEHICLE = np.array([[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
 

@@ -14,10 +14,10 @@ import yaml
 from conftest import shared_data
 from skimage import io as skio
 
-from offroadlib import geometry as g
-from offroadlib import transforms as tf
-from offroadlib import lidar as L
-from offroadlib.mapping import BevGrid, SemanticMap
+from offroadlib.mapping import geometry as g
+from offroadlib.data import transforms as tf
+from offroadlib.mapping import lidar as L
+from offroadlib.mapping.bev import BevGrid, SemanticMap
 
 DIST = [-0.134313, -0.025905, 0.002181, 0.00084, 0.0]
 GRASS, TREE, BUSH = 3, 4, 19

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 import torch
 
-from offroadlib.checkpoint import load_model
-from offroadlib.cluster import load_centres
+from offroadlib.method.checkpoint import load_model
+from offroadlib.method.cluster import load_centres
 from offroadlib.errors import OffroadError
-from offroadlib.recipe import Recipe, recipe_from_profile, train_recipe
+from offroadlib.method.recipe import Recipe, recipe_from_profile, train_recipe
 from tests.test_train import make_texture_manifest
 
 TINY = dict(clip_1920=240.0, bg_scale=2.0, jitter_1920=30.0, input_size=32, width=0.125, dim=8, steps=3,

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from offroadlib.errors import OffroadError
-from offroadlib.refine import majority_vote, refine_labels, superpixels
+from offroadlib.inference.refine import majority_vote, refine_labels, superpixels
 
 
 def test_majority_vote_known_value_and_roi_kept():

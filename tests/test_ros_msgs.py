@@ -6,7 +6,7 @@ from types import SimpleNamespace as NS
 import numpy as np
 import pytest
 
-from offroadlib.adapters import ros_msgs as rm
+from offroadlib.data.adapters import ros_msgs as rm
 
 
 def test_images_of_each_encoding_with_row_padding():

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from offroadlib.run_model import default_stride, load_run, scaled_config
+from offroadlib.inference.run_model import default_stride, load_run, scaled_config
 
 
 def test_training_width_sources(tiny_drive, tmp_path):
@@ -15,7 +15,7 @@ def test_training_width_sources(tiny_drive, tmp_path):
     assert load_run(run).train_width == 160                      # centres meta (image_width)
     r = tmp_path / "r"
     shutil.copytree(run, r, ignore=shutil.ignore_patterns("student*"))
-    from offroadlib.cluster import load_centres, save_centres
+    from offroadlib.method.cluster import load_centres, save_centres
 
     c, _ = load_centres(r / "clusters" / "centres.npz")
     save_centres(r / "clusters" / "centres.npz", c, {"K": 4})

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from offroadlib.errors import OffroadError
-from offroadlib.sampling import AnchorTable
+from offroadlib.method.sampling import AnchorTable
 
 
 def _table():

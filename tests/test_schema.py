@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 import math
 
-from offroadlib.study import runner, schema
+from offroadlib.study import plan, runner, schema
 
 
 def test_committed_docs_match_the_schema():
-    docs = runner.REPO_ROOT / "docs"
+    docs = plan.REPO_ROOT / "docs"
     assert (docs / "metrics.md").read_text() == schema.markdown(), "regenerate: python -m offroadlib.study.schema"
     assert json.loads((docs / "metrics.schema.json").read_text()) == schema.json_schema()
 

@@ -1,10 +1,10 @@
-"""Tests for offroadlib.segment: window grid, exact sliding-window labels, colouring."""
+"""Tests for offroadlib.inference.segment: window grid, exact sliding-window labels, colouring."""
 import numpy as np
 import pytest
 
 from offroadlib.errors import OffroadError
 from offroadlib.colors import cluster_palette, colorize
-from offroadlib.segment import resolve_roi, segment_exact, window_centers
+from offroadlib.inference.segment import resolve_roi, segment_exact, window_centers
 
 
 def mean_colour_embed(fg=8):

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from offroadlib.cli import main
-from offroadlib.manifest import load_manifest
-from offroadlib.segment_drive import read_label_png, read_scores, select_frames
+from offroadlib.data.manifest import load_manifest
+from offroadlib.inference.segment_drive import read_label_png, read_scores, select_frames
 
 
 
@@ -53,9 +53,9 @@ def test_exact_path_and_frame_selection(tiny_drive, tmp_path):
     assert sorted(p.stem for p in (out / "labels").glob("*.png")) == [f.id for f in m.frames[::2]]
     assert not (out / "preview.gif").exists()
     # the exact labels equal a direct segment_exact call
-    from offroadlib.dense import exact_embed_fn
-    from offroadlib.run_model import load_run
-    from offroadlib.segment import segment_exact
+    from offroadlib.inference.exact import exact_embed_fn
+    from offroadlib.inference.run_model import load_run
+    from offroadlib.inference.segment import segment_exact
 
     r = load_run(run)
     f = m.frames[0]

@@ -1,8 +1,9 @@
-"""Splits by place (offroadlib.splits): drive kinds, automatic splits of user manifests."""
+"""Splits by place (offroadlib.data.splits): drive kinds, automatic splits of user manifests."""
 import pytest
 
-from offroadlib.manifest import Anchor, Calibration, Frame, Manifest
-from offroadlib.splits import auto_split, drive_kind, frames_of, plan_split, split_counts
+from offroadlib.data.manifest import Manifest
+from offroadlib.data.records import Anchor, Calibration, Frame
+from offroadlib.data.splits import auto_split, drive_kind, frames_of, plan_split, split_counts
 
 A = [Anchor(box=(0, 0, 2, 2), label=0), Anchor(box=(4, 4, 2, 2), label=1)]
 

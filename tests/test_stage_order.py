@@ -1,11 +1,10 @@
 """Imports run one way through the pipeline's stages: a module imports its own stage, earlier stages
-and the core helpers, never a later stage (deferred imports counted, read with ``ast``).
-
-Skipped, with the reason, until the stage layout exists (``python tools/relayout.py`` applies it).
+and the core helpers, never a later stage (deferred imports counted, read with ``ast``); every stage
+is a package with a docstring, and no module is over 300 lines.
 """
 from __future__ import annotations
 
-import pytest
+import ast
 
 from test_import_graph import PKG, import_graph
 
@@ -42,7 +41,18 @@ def test_stage_rule_catches_a_backward_import():
 
 
 def test_imports_run_one_way_through_the_stages():
-    if not (PKG / "method").is_dir():
-        pytest.skip("the stage-package layout is not applied yet (python tools/relayout.py applies it)")
     bad = violations(import_graph())
     assert not bad, "a stage imports a later one:\n" + "\n".join(bad)
+
+
+def test_every_stage_is_a_documented_package():
+    for stage in STAGES[1:]:
+        init = PKG / stage / "__init__.py"
+        assert init.is_file(), f"no package {stage}/"
+        assert ast.get_docstring(ast.parse(init.read_text())), f"{stage}/__init__.py has no docstring"
+
+
+def test_no_module_is_over_300_lines():
+    long = {str(p.relative_to(PKG)): n for p in PKG.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 300}
+    assert not long, f"modules over 300 lines (split them along their seams): {long}"

@@ -17,7 +17,7 @@ import yaml
 
 from offroadlib.cli import main
 from offroadlib.errors import OffroadError
-from offroadlib.study import runner
+from offroadlib.study import plan, runner
 from offroadlib.study.rundir import RunDir
 
 BODY = """
@@ -56,36 +56,36 @@ def dummy(tmp_path):
 def _run(nbs, profile, out, sets=(), **kw):
     kw.setdefault("code_key", "pinned")  # other engineers edit the library while tests run
     logs: list[str] = []
-    prof = runner.apply_overrides(profile, sets)
+    prof = plan.apply_overrides(profile, sets)
     rc = runner.run_study(prof, out, notebooks_dir=nbs, log=logs.append, **kw)
     return rc, "\n".join(logs)
 
 
 def test_overrides_parse_yaml_scalars_and_reject_unknown_keys():
     p = {"parameters": {"steps": 10, "lr": 0.1, "name": "a", "ks": [2, 3]}, "data": {"subsets": {"A": 4}}}
-    q = runner.apply_overrides(p, ["steps=20", "lr=1e-3", "name=b", "ks=[4, 5]", "data.subsets.A=7"])
+    q = plan.apply_overrides(p, ["steps=20", "lr=1e-3", "name=b", "ks=[4, 5]", "data.subsets.A=7"])
     assert q["parameters"] == {"steps": 20, "lr": 1e-3, "name": "b", "ks": [4, 5]}
     assert q["data"]["subsets"]["A"] == 7 and p["parameters"]["steps"] == 10
     with pytest.raises(OffroadError, match="unknown key 'stepz'"):
-        runner.apply_overrides(p, ["stepz=3"])
+        plan.apply_overrides(p, ["stepz=3"])
     with pytest.raises(OffroadError, match="expected key=value"):
-        runner.apply_overrides(p, ["steps"])
+        plan.apply_overrides(p, ["steps"])
 
 
-@pytest.mark.parametrize("name", runner.PROFILES)
+@pytest.mark.parametrize("name", plan.PROFILES)
 def test_profiles_load_and_cover_the_notebook_parameters(name):
-    prof = runner.load_profile(name)
+    prof = plan.load_profile(name)
     assert prof["name"] == name and set(prof["data"]["subsets"]) == {"A", "B", "C"}
-    for nb in sorted(runner.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")):
-        declared = set(runner.notebook_parameters(nb)) - set(runner.INJECTED)
+    for nb in sorted(plan.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")):
+        declared = set(plan.notebook_parameters(nb)) - set(plan.INJECTED)
         missing = declared - set(prof["parameters"])
         assert not missing, f"{nb.name} declares parameters the {name} profile lacks: {missing}"
 
 
 def test_paper_profile_has_the_papers_settings():
-    p = runner.load_profile("paper")["parameters"]
+    p = plan.load_profile("paper")["parameters"]
     assert p["input_size"] == 224 and p["n_neg"] == 16 and p["K"] == 6 and p["stride"] == 3
-    assert runner.load_profile("paper")["data"]["train_frames"] == {"A": 50, "B": 100, "C": 80}
+    assert plan.load_profile("paper")["data"]["train_frames"] == {"A": 50, "B": 100, "C": 80}
 
 
 def test_run_resume_and_change(dummy):
@@ -163,7 +163,7 @@ def test_cli_names_the_failing_notebook_and_exits_1(dummy, tmp_path, capsys):
 def test_parameters_cell_must_hold_plain_values(tmp_path):
     _nb(tmp_path, "01_bad", 'run_dir = ""\nsteps = 2 * 3', "False", "1")
     with pytest.raises(OffroadError, match="'steps' is not a plain value"):
-        runner.notebook_parameters(tmp_path / "01_bad.ipynb")
+        plan.notebook_parameters(tmp_path / "01_bad.ipynb")
 
 
 def test_check_metrics_flags_missing_and_nan():
@@ -178,11 +178,11 @@ def test_check_metrics_flags_missing_and_nan():
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     """One full tiny study (data generation included): the run folder, the data folder, the log."""
-    if not any(runner.DEFAULT_NOTEBOOKS.glob("0[1-8]_*.ipynb")):
+    if not any(plan.DEFAULT_NOTEBOOKS.glob("0[1-8]_*.ipynb")):
         pytest.skip("no study notebooks in notebooks/")
     base = tmp_path_factory.mktemp("tiny")
     logs: list[str] = []
-    prof = runner.load_profile("tiny")
+    prof = plan.load_profile("tiny")
     rc = runner.run_study(prof, base / "run", data_dir=base / "data", log=logs.append)
     return rc, base, "\n".join(logs)
 
@@ -191,7 +191,7 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     rc, base, log = tiny_run
     assert rc == 0, log
     run = RunDir(base / "run")
-    names = [p.stem for p in runner.discover_notebooks(runner.DEFAULT_NOTEBOOKS)]
+    names = [p.stem for p in plan.discover_notebooks(plan.DEFAULT_NOTEBOOKS)]
     state = run.read_state()
     for n in names:
         assert state[n]["status"] == "ok" and run.notebook(n).is_file(), n
@@ -204,7 +204,7 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     a = m["01_annotations"]
     assert a["n_train_frames"] == 3 and a["n_same_drive_frames"] == 2 and a["n_new_drive_frames"] >= 2
     assert a["n_val_frames"] >= 2
-    prof = runner.load_profile("tiny")["parameters"]
+    prof = plan.load_profile("tiny")["parameters"]
     tr = m["02_training"]
     assert tr["steps"] == prof["steps"] and tr["seeds"] == prof["seeds"] and len(tr["final_loss_per_seed"]) == 2
     for s in prof["seeds"][1:]:
@@ -225,12 +225,12 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     assert set(px) == {"A", "B", "C"} and 0.0 <= px["A"]["new_drive"]["miou"]["mean"] <= 1.0
     assert m["04_segmentation"]["frames_drive"] == "new_drive"
     x = m["07_cross_scene"]
-    assert x["seeds"] == runner.load_profile("tiny")["parameters"]["cross_seeds"]
+    assert x["seeds"] == plan.load_profile("tiny")["parameters"]["cross_seeds"]
     for r, iv in x["intervals"].items():
         assert iv["accuracy"]["lo"] <= iv["accuracy"]["mean"] <= iv["accuracy"]["hi"], r
     assert 0.0 <= m["04_segmentation"]["miou"] <= 1.0 and 0.0 <= m["06_mapping"]["map_accuracy_lidar"] <= 1.0
     seg = m["04_segmentation"]  # the fast path is a distilled student, compared with the exact path
-    assert seg["path"] == "student" and seg["distill_steps"] == runner.load_profile("tiny")["parameters"]["distill_steps"]
+    assert seg["path"] == "student" and seg["distill_steps"] == plan.load_profile("tiny")["parameters"]["distill_steps"]
     assert 0.0 <= seg["fast_exact_agreement"] <= 1.0 and 0.0 <= seg["exact"]["miou"] <= 1.0
     assert (run.root / "student" / "student.safetensors").is_file()
     c = m["06_mapping"]["counts"]["lidar"]
@@ -240,7 +240,7 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     html = run.report.read_text()
     assert all(n in html for n in names) and html.count("<img") >= 5
     cfg = yaml.safe_load(run.config.read_text())
-    assert cfg["profile"] == "tiny" and cfg["parameters"]["K"] == runner.load_profile("tiny")["parameters"]["K"]
+    assert cfg["profile"] == "tiny" and cfg["parameters"]["K"] == plan.load_profile("tiny")["parameters"]["K"]
     prov = json.loads(run.provenance.read_text())
     assert len(prov["manifests"]) == 3 and all(len(h) == 64 for h in prov["manifests"].values())
 
@@ -261,7 +261,7 @@ def test_tiny_notebooks_show_no_reprs_and_end_with_try_this(tiny_run):
     rc, base, _ = tiny_run
     assert rc == 0
     run = RunDir(base / "run")
-    for n in [p.stem for p in runner.discover_notebooks(runner.DEFAULT_NOTEBOOKS)]:
+    for n in [p.stem for p in plan.discover_notebooks(plan.DEFAULT_NOTEBOOKS)]:
         nb = nbformat.read(run.notebook(n), as_version=4)
         for i, c in enumerate(nb.cells):
             for o in c.get("outputs", []):
@@ -278,7 +278,7 @@ def test_tiny_report_is_built_and_every_table_and_figure_is_there(tiny_run):
     run = RunDir(base / "run")
     text = run.report.read_text()
     page = check_page(text, run.root)
-    names = [p.stem for p in runner.discover_notebooks(runner.DEFAULT_NOTEBOOKS)]
+    names = [p.stem for p in plan.discover_notebooks(plan.DEFAULT_NOTEBOOKS)]
     assert {f"nb-{n[:2]}" for n in names} <= page.ids and page.tags.count("table") >= 4
     assert text.count("<table class='results") >= 2 and "Headline results" in text and "random-init" in text
     thumbs = [s for s in page.imgs if s.startswith("data:")]
@@ -297,7 +297,7 @@ def test_tiny_metrics_follow_the_documented_schema(tiny_run):
     rc, base, _ = tiny_run
     assert rc == 0
     merged = json.loads(RunDir(base / "run").metrics.read_text())
-    names = [p.stem for p in runner.discover_notebooks(runner.DEFAULT_NOTEBOOKS)]
+    names = [p.stem for p in plan.discover_notebooks(plan.DEFAULT_NOTEBOOKS)]
     assert schema.check(merged, names) == []
 
 
@@ -306,7 +306,7 @@ def test_tiny_rerun_is_deterministic_and_a_failing_notebook_is_named(tiny_run):
     assert rc == 0
     first = json.loads(RunDir(base / "run").metrics.read_text())
     logs: list[str] = []
-    prof = runner.apply_overrides(runner.load_profile("tiny"), ["K=1"])  # 02 ignores K; 03 must reject it
+    prof = plan.apply_overrides(plan.load_profile("tiny"), ["K=1"])  # 02 ignores K; 03 must reject it
     rc = runner.run_study(prof, base / "rerun", data_dir=base / "data", only=["02", "03"], log=logs.append,
                           report=False)
     log = "\n".join(logs)
@@ -323,7 +323,7 @@ def test_tiny_rerun_is_deterministic_and_a_failing_notebook_is_named(tiny_run):
 
 def test_paper_profile_starts_on_cpu(tmp_path, tiny_run):
     _, base, _ = tiny_run
-    prof = runner.apply_overrides(runner.load_profile("paper"), ["steps=2", "batch_size=2", "seeds=[0]"])
+    prof = plan.apply_overrides(plan.load_profile("paper"), ["steps=2", "batch_size=2", "seeds=[0]"])
     manifests = sorted((base / "data").glob("*/manifest.yaml"))
     logs: list[str] = []
     rc = runner.run_study(prof, tmp_path / "paper", manifests=manifests, only=["01", "02"], log=logs.append,
@@ -338,7 +338,7 @@ def test_paper_profile_starts_on_cpu(tmp_path, tiny_run):
 def test_user_manifest_without_splits_is_split_or_refused_in_one_sentence(tmp_path, tiny_run, capsys):
     """A user's manifest without splits: split by time with a gap (printed); one annotated frame: one
     error line, no traceback, nothing scored."""
-    from offroadlib.manifest import load_manifest, save_manifest
+    from offroadlib.data.manifest import load_manifest, save_manifest
     from offroadlib.study import pipeline
 
     _, base, _ = tiny_run

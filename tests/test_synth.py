@@ -1,4 +1,4 @@
-"""Tests for the synthetic world generator (offroadlib.synth), at small sizes."""
+"""Tests for the synthetic world generator (offroadlib.data.synth), at small sizes."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offroadlib.manifest import load_manifest
-from offroadlib.synth import generate, generate_from_recipe
-from offroadlib.synth.styles import CLASS_IDS, SKY_ID
+from offroadlib.data.manifest import load_manifest
+from offroadlib.data.synth import generate, generate_from_recipe
+from offroadlib.data.synth.styles import CLASS_IDS, SKY_ID
 
 KW = dict(width=160, height=90, beams=16, azimuths=360, annotated_fraction=0.4, test_fraction=0.4,
           anchors_per_frame=12, progress=False)
@@ -207,8 +207,8 @@ def test_recipes_and_errors(tmp_path):
 def test_drives_are_other_worlds_with_their_own_splits(tmp_path):
     """Splits by place: the val and test drives are other worlds; the manifest records split and drive."""
     from offroadlib.errors import OffroadError
-    from offroadlib.splits import frames_of, split_counts
-    from offroadlib.synth import generate_drives
+    from offroadlib.data.splits import frames_of, split_counts
+    from offroadlib.data.synth import generate_drives
 
     p = generate_drives("A", 6, 0, tmp_path / "a", {"val": {"seed": 1, "frames": 2}, "test": {"seed": 2, "frames": 3}},
                         width=64, height=36, annotated_fraction=2 / 6, test_fraction=2 / 6, lidar=False, progress=False)

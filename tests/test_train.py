@@ -14,10 +14,10 @@ import pytest
 import torch
 
 from offroadlib.errors import OffroadError
-from offroadlib.manifest import Manifest, load_manifest
+from offroadlib.data.manifest import Manifest, load_manifest
 from offroadlib.io import write_png, write_yaml
 from offroadlib.config import AugmentConfig, TrainConfig
-from offroadlib.train import lr_at, profile_step, train
+from offroadlib.method.train import lr_at, profile_step, train
 
 TINY = dict(fg_size=12.0, bg_scale=2.0, input_size=32, n_neg=4, jitter=3.0, batch_size=4, steps_per_epoch=3,
             steps=6, dim=8, width=0.125, num_threads=1)
@@ -166,7 +166,7 @@ def test_ema_model_is_the_average(manifest, tmp_path):
     momentum is min(ema, 1/10) (warm-up), so the average is 0.1 * w0 + 0.9 * w1."""
     cfg = {**TINY, "steps": 1, "steps_per_epoch": 1}
     torch.manual_seed(TINY.get("seed", 0))
-    from offroadlib.encoder import build_model
+    from offroadlib.method.encoder import build_model
 
     w0 = build_model(TrainConfig(**cfg)).state_dict()
     raw = train(manifest, TrainConfig(**cfg, ema=0.0), tmp_path / "raw", progress=False).model.state_dict()
@@ -183,7 +183,7 @@ def test_fast_crop_matches_bilinear_training(manifest):
     same draws, windows moved by at most half a resized pixel."""
     import numpy as np
 
-    from offroadlib.train import _step_inputs, prepare
+    from offroadlib.method.train_data import prepare, step_inputs
 
     cfg = TrainConfig(**{**TINY, "augment": None})
     data = prepare(manifest, "train")
@@ -192,7 +192,7 @@ def test_fast_crop_matches_bilinear_training(manifest):
         data.scaled = None
         if fast:
             assert data.use_scaled_frames(cfg)
-        xs.append(_step_inputs(data, cfg, np.random.default_rng(0), torch.Generator().manual_seed(0),
+        xs.append(step_inputs(data, cfg, np.random.default_rng(0), torch.Generator().manual_seed(0),
                                torch.device("cpu")))
     assert xs[0].shape == xs[1].shape == (TINY["batch_size"] * (2 + TINY["n_neg"]), 6, 32, 32)
     assert float((xs[0] - xs[1]).abs().mean()) < 0.03
@@ -223,7 +223,7 @@ def test_cli_train(manifest, tmp_path, capsys):
             args += ["--set", f"{k}={v}"]
     assert main(args) == 0
     assert "final loss" in capsys.readouterr().out
-    from offroadlib.checkpoint import load_model
+    from offroadlib.method.checkpoint import load_model
 
     model, cfg = load_model(tmp_path)
     assert cfg.bg_scale is None and model.in_channels == 3 and not cfg.augment

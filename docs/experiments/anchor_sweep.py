@@ -14,10 +14,10 @@ import json
 import sys
 import time
 
-from offroadlib import evaluate as ev
-from offroadlib.manifest import load_manifest
+from offroadlib.evaluation import evaluate as ev
+from offroadlib.data.manifest import load_manifest
 from offroadlib.study.pipeline import train_config
-from offroadlib.train import train
+from offroadlib.method.train import train
 
 
 def main() -> None:

@@ -12,10 +12,10 @@ folder (quick subsets without drives); OUT: where the test drives go (default /t
 import json
 import sys
 
-from offroadlib import evaluate as ev
-from offroadlib.checkpoint import load_model
-from offroadlib.manifest import load_manifest
-from offroadlib.synth import generate
+from offroadlib.evaluation import evaluate as ev
+from offroadlib.method.checkpoint import load_model
+from offroadlib.data.manifest import load_manifest
+from offroadlib.data.synth import generate
 
 
 def main() -> None:

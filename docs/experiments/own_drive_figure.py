@@ -19,10 +19,10 @@ def main(seg: str, mp: str, frame: str, out: str) -> None:
     import matplotlib.pyplot as plt
     from PIL import Image
 
-    from offroadlib.grid_layers import load_layers
+    from offroadlib.mapping.grid_layers import load_layers
     from offroadlib.plots import colorize, save_figure
     from offroadlib.io import read_json
-    from offroadlib.segment_drive import read_label_png
+    from offroadlib.inference.segment_drive import read_label_png
 
     seg, mp = Path(seg), Path(mp)
     pal = np.asarray(read_json(seg / "segmentation.json")["palette"], np.uint8)

@@ -1,5 +1,5 @@
 """The real-frames recipe table: rows of (data, split, recipe overrides, seeds), each trained with
-offroadlib.recipe.train_recipe (what `train --profile real` runs) and scored through offroadlib.evaluate,
+offroadlib.method.recipe.train_recipe (what `train --profile real` runs) and scored through offroadlib.evaluation.evaluate,
 beside the random-init encoder and the hand-made features of the same run.
 
 One row:
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from offroadlib.recipe import recipe_from_profile, train_recipe
+from offroadlib.method.recipe import recipe_from_profile, train_recipe
 from offroadlib.study import real_data, real_scores
 
 RUGD_VAL = ["trail-3", "trail-12", "trail-14"]

@@ -2,7 +2,7 @@
 
 ``simulate --manifest M --per-frame 20 --seed S [--groups [TABLE]] [--frames train|test|all] [--out M2]``
 draws anchors on frames with masks with the simulated annotator
-(:func:`offroadlib.adapters.simulate.simulate_manifest_anchors`), on class ids or, with ``--groups``, on
+(:func:`offroadlib.data.adapters.simulate.simulate_manifest_anchors`), on class ids or, with ``--groups``, on
 traversability groups. Box side: 32 px per 640 px of image width unless ``--box-size``. Each
 frame's draw is seeded by ``(seed, crc32(frame id))``: the same seed gives the same anchors
 whatever the frame order or selection.
@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import argparse
 
-from ..adapters._anchors import check_out_path
-from ..adapters.simulate import simulate_manifest_anchors
+from ..data.adapters._anchors import check_out_path
+from ..data.adapters.simulate import simulate_manifest_anchors
 from ..errors import fail
-from ..manifest import load_manifest, save_manifest
+from ..data.manifest import load_manifest, save_manifest
 
 __all__ = ["add_arguments", "run"]
 
@@ -49,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     m = load_manifest(args.manifest)
     if args.action == "simulate":
-        from ..adapters.groups import load_groups
+        from ..data.adapters.groups import load_groups
 
         out = check_out_path(m, args.out or args.manifest)
         table = load_groups(args.groups or None) if args.groups is not None else None
@@ -60,18 +60,18 @@ def run(args: argparse.Namespace) -> int:
               f"({'groups' if table else 'classes'}; {st.get('empty', 0)} frames got none, "
               f"{st.get('single_label', 0)} a single label)")
         return 0
-    from ..adapters._anchors import import_records
+    from ..data.adapters._anchors import import_records
 
     if args.format == "labelme":
-        from ..adapters.labelme import read_labelme_input
+        from ..data.adapters.labelme import read_labelme_input
 
         recs = read_labelme_input(args.input, args.box_size)
     elif args.format == "coco":
-        from ..adapters.coco import read_coco
+        from ..data.adapters.coco import read_coco
 
         recs = read_coco(args.input)
     else:
-        from ..adapters.cvat import read_cvat
+        from ..data.adapters.cvat import read_cvat
 
         recs = read_cvat(args.input, args.box_size)
     if args.per_polygon < 1 or not 0 < args.purity <= 1:

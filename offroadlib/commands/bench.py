@@ -1,7 +1,7 @@
 """``python -m offroadlib bench {dense,train,bev}``: measured speed and agreement, ratios from one process.
 
-The benches are library functions (:mod:`offroadlib.bench`: ``bench dense`` = :func:`~offroadlib.bench.bench_dense`,
-``bench train`` = :func:`~offroadlib.bench.bench_train`; ``bench bev`` = :func:`offroadlib.bev_bench.bench_bev`);
+The benches are library functions (:mod:`offroadlib.benches.suite`: ``bench dense`` = :func:`~offroadlib.benches.suite.bench_dense`,
+``bench train`` = :func:`~offroadlib.benches.suite.bench_train`; ``bench bev`` = :func:`offroadlib.benches.bev.bench_bev`);
 this command parses the arguments and prints the result. Without ``--manifest`` a synthetic subset
 is generated in ``--work``; without ``--teacher`` / ``--student`` they are trained there (reused on
 the next run). Every report states the hardware.
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(int(args.threads))
     work = Path(args.work)
     quick = bool(getattr(args, "quick", False))
-    from ..bench import (QUICK, bench_dense, bench_train, hardware, student_model, teacher_model,
+    from ..benches.suite import (QUICK, bench_dense, bench_train, hardware, student_model, teacher_model,
                          work_manifest)
 
     if args.what in ("segment", "map"):
@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
 
     if args.what == "bev":
-        from ..bev_bench import bench_bev
+        from ..benches.bev import bench_bev
 
         try:
             r = bench_bev(n_points=args.points, size=args.size, repeats=args.repeats, seed=args.seed)
@@ -119,8 +119,8 @@ def run(args: argparse.Namespace) -> int:
             over["batch_size"] = args.batch_size
         r = bench_train(m, steps=max(1, args.steps), variant=args.variant, seed=args.seed, **over)
     else:
-        from ..dense import exact_embed_fn
-        from ..evaluate import train_centres
+        from ..inference.exact import exact_embed_fn
+        from ..evaluation.evaluate import train_centres
 
         if args.frames < 1 or args.stride < 1 or args.k < 1:
             raise OffroadError("--frames, --stride and --k must be >= 1")

@@ -1,5 +1,5 @@
 """``python -m offroadlib bench segment|map``: the own-drive commands over a long drive
-(:mod:`offroadlib.bench_drive`). Without ``--model`` / ``--manifest`` a synthetic 640x360 subset is
+(:mod:`offroadlib.benches.drive`). Without ``--model`` / ``--manifest`` a synthetic 640x360 subset is
 generated and a BG256 encoder trained in ``--work`` (reused on the next run); the student is
 distilled on first use and kept in that run folder, as ``segment`` does."""
 from __future__ import annotations
@@ -38,15 +38,15 @@ def add_drive_arguments(sub) -> list:
 
 def _run_folder(args, work: Path, quick: bool):
     from ..errors import fail
-    from ..manifest import load_manifest
-    from ..run_model import load_run
+    from ..data.manifest import load_manifest
+    from ..inference.run_model import load_run
 
     if args.manifest:
         m = load_manifest(args.manifest)
     else:
         path = work / ("synth_quick" if quick else "synth640") / "manifest.yaml"
         if not path.is_file():
-            from ..synth import generate
+            from ..data.synth import generate
 
             w, h, n = (160, 96, 6) if quick else (640, 360, args.synth_frames)
             print(f"generating {n} synthetic frames ({w}x{h}) in {path.parent}", file=sys.stderr)
@@ -58,12 +58,12 @@ def _run_folder(args, work: Path, quick: bool):
         return load_run(args.model), m
     run = work / ("run_quick" if quick else "run640")
     if not (run / "clusters" / "centres.npz").is_file():
-        from ..checkpoint import load_model
-        from ..cluster import save_centres
-        from ..dense import exact_embed_fn
-        from ..evaluate import train_centres
-        from ..train import train
-        from ..variants import variant_config
+        from ..method.checkpoint import load_model
+        from ..method.cluster import save_centres
+        from ..inference.exact import exact_embed_fn
+        from ..evaluation.evaluate import train_centres
+        from ..method.train import train
+        from ..method.variants import variant_config
 
         if not m.frames_with_anchors("train"):
             raise fail("training the bench model needs anchors on train frames", m.path, None, "--manifest")
@@ -100,7 +100,7 @@ def _print(r: dict) -> None:
 
 def run_drive(args: argparse.Namespace) -> dict:
     """Run ``bench segment`` / ``bench map``; returns the result (printed by the caller or :func:`_print`)."""
-    from ..bench_drive import bench_map, bench_segment
+    from ..benches.drive import bench_map, bench_segment
     from ..errors import fail
 
     if args.frames < 1 or args.warm < 1:

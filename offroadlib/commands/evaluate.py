@@ -4,8 +4,8 @@ Scores a run folder (``RUN/model`` + ``RUN/clusters/centres.npz``) against the m
 annotations: anchor accuracy R (the paper's Rand index), ARI and NMI per annotated frame of the
 split and their means, and, where the frames have ground-truth masks, Hungarian pixel mIoU and
 accuracy plus pixel ARI / NMI of the exact sliding-window segmentation. The model's clip is scaled
-to the manifest's image width (:meth:`offroadlib.run_model.RunModel.config_for`). The numbers
-come from :mod:`offroadlib.evaluate`, the functions the notebooks score with.
+to the manifest's image width (:meth:`offroadlib.inference.run_model.RunModel.config_for`). The numbers
+come from :mod:`offroadlib.evaluation.evaluate`, the functions the notebooks score with.
 """
 from __future__ import annotations
 
@@ -28,11 +28,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def evaluate_run(run, m, split: str = "test", stride=None, max_frames=None) -> dict:
     """Anchor and pixel scores of a loaded run on manifest ``m`` (see the module docstring)."""
-    from ..dense import exact_embed_fn
+    from ..inference.exact import exact_embed_fn
     from ..errors import fail
-    from ..evaluate import evaluate_anchors, pixel_scores
-    from ..run_model import default_stride
-    from ..segment import segment_exact
+    from ..evaluation.evaluate import evaluate_anchors, pixel_scores
+    from ..inference.run_model import default_stride
+    from ..inference.segment import segment_exact
 
     sp = None if split == "all" else split
     if sp not in (None, "train", "val", "test"):
@@ -77,8 +77,8 @@ def _f(v) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..io import write_json
-    from ..manifest import load_manifest
-    from ..run_model import load_run
+    from ..data.manifest import load_manifest
+    from ..inference.run_model import load_run
 
     m = load_manifest(args.manifest)
     r = evaluate_run(load_run(args.model), m, args.split, args.stride, args.max_frames)

@@ -10,7 +10,7 @@ groups (shipped table, or TABLE), for scoring K = 6 clusters.
 ``import grouped --manifest M --out G [--groups TABLE]`` groups any existing manifest (synthetic too).
 ``import rosbag --bag PATH --image-topic T [--cloud-topic T] [--odom-topic T | --tf FRAME]
 [--camera-info-topic T] [--rate HZ] --out DIR`` reads a ROS 1 or ROS 2 bag
-(:mod:`offroadlib.adapters.rosbag`).
+(:mod:`offroadlib.data.adapters.rosbag`).
 """
 from __future__ import annotations
 
@@ -56,12 +56,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..adapters.groups import grouped_manifest, load_groups
+    from ..data.adapters.groups import grouped_manifest, load_groups
 
     from ..errors import fail
 
     if args.kind == "grouped":
-        from ..manifest import load_manifest
+        from ..data.manifest import load_manifest
 
         if not args.manifest:
             raise fail("'import grouped' needs --manifest M", None, None, "--manifest")
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {g.path}: {len(g.frames)} frames, classes = {len(g.classes)} groups, ignore id {g.ignore_ids[0]}")
         return 0
     if args.kind == "rosbag":
-        from ..adapters.rosbag import import_rosbag
+        from ..data.adapters.rosbag import import_rosbag
 
         for flag, v in (("--bag", args.bag), ("--image-topic", args.image_topic)):
             if not v:
@@ -89,24 +89,24 @@ def run(args: argparse.Namespace) -> int:
     tests = tuple(s for s in args.test_sequences.split(",") if s)
     common = dict(split=args.split, split_column=args.split_column, test_sequences=tests, link=not args.copy)
     if args.kind == "rugd":
-        from ..adapters.rugd import import_rugd
+        from ..data.adapters.rugd import import_rugd
 
         m = import_rugd(args.root, args.out, **common)
     elif args.kind == "rellis3d":
-        from ..adapters.rellis3d import import_rellis3d
+        from ..data.adapters.rellis3d import import_rellis3d
 
         m = import_rellis3d(args.root, args.out, keep_no_return=args.keep_no_return,
                             distortion=args.distortion, **common)
     elif args.kind == "ycor":
-        from ..adapters.ycor import import_ycor
+        from ..data.adapters.ycor import import_ycor
 
         m = import_ycor(args.root, args.out, args.val_fraction, args.test_fraction, args.seed, link=not args.copy)
     elif args.kind == "orfd":
-        from ..adapters.orfd import import_orfd
+        from ..data.adapters.orfd import import_orfd
 
         m = import_orfd(args.root, args.out, **common)
     else:
-        from ..adapters.folder import import_folder
+        from ..data.adapters.folder import import_folder
 
         m = import_folder(args.root, args.out, masks=args.masks, dataset=args.dataset, pattern=args.pattern,
                           colors=args.colors, **common)

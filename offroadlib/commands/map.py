@@ -1,7 +1,7 @@
 """``python -m offroadlib map --manifest M --segmentation DIR --out DIR [--mode flat|lidar]``.
 
 Builds the bird's-eye-view map of a drive that ``segment`` wrote to ``--segmentation``
-(:func:`offroadlib.drive_map.map_drive`): ``map.npz`` (layers ``label``, ``confidence``,
+(:func:`offroadlib.mapping.drive_map.map_drive`): ``map.npz`` (layers ``label``, ``confidence``,
 ``votes_<k>``, with LiDAR ``elevation``, ``elevation_variance``, ``point_count``; laid out as a ROS
 ``grid_map``, see ``docs/grid_map.md``), ``map_labels.png``, ``map_confidence.png``, ``map.ply``,
 and the ego-centred ``local_map.npz`` / ``.png`` of the last frame. Flat mode needs only the
@@ -30,10 +30,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..drive_map import map_drive
+    from ..mapping.drive_map import map_drive
     from ..errors import fail
-    from ..manifest import load_manifest
-    from ..segment_drive import select_frames
+    from ..data.manifest import load_manifest
+    from ..inference.segment_drive import select_frames
 
     for name, v in (("--cell", args.cell), ("--range", args.range_m), ("--local-size", args.local_size)):
         if not v > 0:

@@ -2,10 +2,10 @@
 
 Applies a trained run folder (``RUN/model`` + ``RUN/clusters/centres.npz``) to every selected frame
 of a manifest and writes, per frame, a palette label PNG, confidence / margin arrays and an overlay (JPEG, or PNG)
-(:mod:`offroadlib.segment_drive`), plus an animated preview. Only images are needed (no
+(:mod:`offroadlib.inference.segment_drive`), plus an animated preview. Only images are needed (no
 calibration, poses, LiDAR or masks). The fast path (default) runs the distilled dense student,
 distilling it on the manifest's frames the first time the model meets this clip size and saving it
-in the run folder (:func:`offroadlib.run_model.student_for`); ``--exact`` runs the exact sliding
+in the run folder (:func:`offroadlib.inference.run_model.student_for`); ``--exact`` runs the exact sliding
 window. Clip and stride scale with the manifest's image width. Rerunning resumes.
 """
 from __future__ import annotations
@@ -35,10 +35,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from ..manifest import load_manifest
-    from ..run_model import build_segmenter, load_run
+    from ..data.manifest import load_manifest
+    from ..inference.run_model import build_segmenter, load_run
     from ..colors import cluster_palette
-    from ..segment_drive import segment_drive, select_frames
+    from ..inference.segment_drive import segment_drive, select_frames
 
     if args.threads:
         torch.set_num_threads(int(args.threads))

@@ -41,9 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..study import runner
+    from ..study import plan, runner
 
-    profile = runner.apply_overrides(runner.load_profile(args.profile), args.sets)
+    profile = plan.apply_overrides(plan.load_profile(args.profile), args.sets)
     if args.only_data:
         runner.prepare_data(profile["data"], args.data)
         return 0
@@ -53,5 +53,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"report: {path} ({path.stat().st_size / 1e6:.2f} MB)")
         return 0
     return runner.run_study(profile, out, data_dir=args.data, manifests=args.manifest, resume=args.resume,
-                            only=args.only, notebooks_dir=args.notebooks or runner.DEFAULT_NOTEBOOKS,
+                            only=args.only, notebooks_dir=args.notebooks or plan.DEFAULT_NOTEBOOKS,
                             report=not args.no_report, log=lambda s: print(s, flush=True))

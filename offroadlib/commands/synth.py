@@ -25,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import fail
-    from ..synth import generate, generate_from_recipe
+    from ..data.synth import generate, generate_from_recipe
 
     kw = {k: v for k, v in dict(frames=args.frames, seed=args.seed, width=args.width, height=args.height,
                                  annotated_fraction=args.annotated_fraction, test_fraction=args.test_fraction,

@@ -1,6 +1,6 @@
 """``python -m offroadlib train``: train the patch encoder on one or more manifests' anchors.
 
-``--profile real`` runs the real-frames recipe (:func:`offroadlib.recipe.train_recipe`, exactly what
+``--profile real`` runs the real-frames recipe (:func:`offroadlib.method.recipe.train_recipe`, exactly what
 the real profile runs): self-supervised pretraining on every train frame (labelled or not),
 fine-tuning on the anchors, then K-means (``--k``) on the training anchors. It writes ``OUT/model/``
 (``checkpoint.load_model``), ``OUT/clusters/centres.npz`` and ``OUT/recipe.json``; ``--set`` then takes
@@ -31,10 +31,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..manifest import load_manifest
+    from ..data.manifest import load_manifest
     from ..config import TrainConfig
-    from ..train import train
-    from ..variants import variant_config
+    from ..method.train import train
+    from ..method.variants import variant_config
 
     sets = parse_sets(args.set)
     if args.profile:
@@ -52,8 +52,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_recipe(args: argparse.Namespace, sets: dict) -> int:
-    from ..manifest import load_manifest
-    from ..recipe import recipe_from_profile, train_recipe
+    from ..data.manifest import load_manifest
+    from ..method.recipe import recipe_from_profile, train_recipe
 
     if args.variant or args.resume:
         raise OffroadError("--profile cannot be combined with --variant or --resume")

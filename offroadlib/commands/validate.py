@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from collections import Counter
 
-from ..manifest import load_manifest
+from ..data.manifest import load_manifest
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

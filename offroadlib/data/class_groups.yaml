@@ -2,7 +2,7 @@
 # be scored against six groups. Names are matched case-insensitively after normalisation
 # (runs of non-alphanumerics -> '_': 'Rock-Bed' == 'rock_bed'); a dataset class named
 # 'a/b' (RUGD 'container/generic-object') matches when its full name or any '/'-part is listed.
-# The synthetic world (offroadlib.synth) classes are listed too (stones count as obstacles).
+# The synthetic world (offroadlib.data.synth) classes are listed too (stones count as obstacles).
 # Override with your own file of the same form (python -m offroadlib import ... --groups FILE).
 version: 1
 ignore_id: 255            # grouped masks: id of ignored pixels (manifest ignore_ids)

@@ -210,7 +210,7 @@ def scores_figure(scores: Mapping[str, Mapping[str, float]], title: str = "") ->
 
 def maps_figure(panels: Sequence[tuple[str, np.ndarray]], cols: int = 3, cbar: Sequence[bool] = ()) -> Any:
     """Top-down maps: ``(title, (H, W, 3) uint8 or (H, W) float)``; float panels (NaN = blank) get a colour bar.
-    Row 0 is the grid's lowest y (``origin="lower"``), as :class:`~offroadlib.mapping.BevGrid` stores it."""
+    Row 0 is the grid's lowest y (``origin="lower"``), as :class:`~offroadlib.mapping.bev.BevGrid` stores it."""
     fig, axes = _grid(len(panels), cols, (4.0, 4.0))
     for i, (title, m) in enumerate(panels):
         m = np.asarray(m)

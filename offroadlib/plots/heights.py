@@ -1,5 +1,5 @@
 """LiDAR height statistics as box plots per label (paper Fig. 9); the numbers come from
-:func:`offroadlib.lidar.height_stats`."""
+:func:`offroadlib.mapping.lidar.height_stats`."""
 from __future__ import annotations
 
 from typing import Any, Mapping, Optional

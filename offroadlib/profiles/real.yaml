@@ -2,7 +2,7 @@
 # Simulated annotator (20 clicks, class-groups table) on ~10 % of the frames, all of them in the
 # train groups; the other train frames are unlabelled (used by the self-supervised pretraining);
 # validation and test are other near-duplicate groups (YCOR) / sequences (RUGD).
-# `recipe` is the training vocabulary of offroadlib.recipe.Recipe (train --profile real reads it).
+# `recipe` is the training vocabulary of offroadlib.method.recipe.Recipe (train --profile real reads it).
 # Not yet a notebook profile of `make study` (issue 14 left that open): the study on these frames is
 # docs/experiments/real_recipe.py (validation sweep, then test), which runs this recipe.
 name: real

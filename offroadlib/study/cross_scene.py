@@ -19,7 +19,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from ..manifest import Manifest
+from ..data.manifest import Manifest
 from . import pipeline
 
 __all__ = ["PAPER_TABLE", "CrossSceneResult", "columns", "run_cross_scene", "table", "paper_table", "summary",
@@ -81,8 +81,8 @@ class CrossSceneResult:
 def _one_seed(row: str, tname: str, tm: Manifest, ms: dict[str, Manifest], cfg, out_dir: Path, K: int,
               ks: Sequence[int], stride: int, n_seg: int, path: str, seed: int, keep_models: bool):
     """Train (or fit) ``row`` on ``tm`` with ``cfg``; score every subset. Returns ``(scores, sweep, seconds, steps)``."""
-    from .. import evaluate as ev
-    from ..train import train
+    from ..evaluation import evaluate as ev
+    from ..method.train import train
 
     if row in PAPER_TABLE:
         result = train(tm, cfg, out_dir, progress=False)
@@ -121,7 +121,7 @@ def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_
     Models go to ``out_dir/<variant>/<subset>/seed<s>/`` (loss log and config always; the weights only
     with ``keep_models``). ``steps`` is the training length of every variant. K-means uses ``seed``.
     """
-    from ..intervals import bootstrap_mean, seed_summary
+    from ..evaluation.intervals import bootstrap_mean, seed_summary
 
     ms = {pipeline.subset_name(m): m for m in manifests}
     seeds = [int(s) for s in (seeds if seeds else [seed])]
@@ -169,7 +169,7 @@ def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_
 
 def ranking_text(res: CrossSceneResult, metric: str = "accuracy") -> str:
     """The orderings of the rows that the bootstrap intervals of the mean other-subset score support."""
-    from ..intervals import ranking
+    from ..evaluation.intervals import ranking
 
     iv = {r: res.intervals[r][metric] for r in res.rows if metric in res.intervals.get(r, {})}
     pairs = ranking(iv)
@@ -215,7 +215,7 @@ def summary(res: CrossSceneResult) -> str:
     base_DA (does context help across scenes, as in the paper?), augmentation (base_DA vs base), the
     trained models vs the baselines, and the gap between own-subset and other-subset accuracy.
     """
-    from ..intervals import separated
+    from ..evaluation.intervals import separated
 
     rows, cols, v = table(res)
     mean = dict(zip(rows, v[:, -1]))

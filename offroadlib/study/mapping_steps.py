@@ -1,6 +1,6 @@
 """Notebook-shaped wiring of notebooks 05 and 06: LiDAR height statistics per cluster, BEV maps.
 
-Built on :mod:`offroadlib.lidar`, :mod:`offroadlib.mapping` and :mod:`offroadlib.geometry`; one function
+Built on :mod:`offroadlib.mapping.lidar`, :mod:`offroadlib.mapping.bev` and :mod:`offroadlib.mapping.geometry`; one function
 per notebook step.
 """
 from __future__ import annotations
@@ -10,7 +10,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from ..manifest import Manifest, load_manifest
+from ..data.manifest import Manifest, load_manifest
 
 __all__ = ["lidar_heights", "mapping_manifest", "mapping_frames", "build_maps", "map_scores", "truth_map_crop"]
 
@@ -22,9 +22,9 @@ def lidar_heights(m: Manifest, frames: Sequence, segs: Sequence, cell: float = 0
     concatenated over frames. Returns ``clusters`` / ``classes`` ({id: stats}), the summed transfer
     ``counts``, and ``point_scores`` (Hungarian accuracy / mIoU of point clusters vs point classes).
     """
-    from ..geometry import camera_model
-    from ..lidar import height_stats, transfer_labels
-    from ..metrics import hungarian_scores
+    from ..mapping.geometry import camera_model
+    from ..mapping.lidar import height_stats, transfer_labels
+    from ..evaluation.metrics import hungarian_scores
 
     cam = camera_model(m.calibration)
     per_c: dict[int, list] = {}
@@ -85,10 +85,10 @@ def build_maps(m: Manifest, frames: Sequence, segs: Sequence, n_labels: int, cel
     """Accumulate the drive into BEV maps in flat-ground and LiDAR modes (paper III-E).
 
     The grid covers every pose plus ``margin`` metres. ``poses`` ``(F, 4, 4)`` default to the
-    manifest's. Returns ``flat`` and ``lidar`` :class:`~offroadlib.mapping.SemanticMap` objects and
+    manifest's. Returns ``flat`` and ``lidar`` :class:`~offroadlib.mapping.bev.SemanticMap` objects and
     per-mode vote ``counts`` (``lidar`` empty when no frame has a scan).
     """
-    from ..mapping import BevGrid, SemanticMap
+    from ..mapping.bev import BevGrid, SemanticMap
 
     poses = np.stack([m.pose(f) for f in frames]) if poses is None else np.asarray(poses)
     lo, hi = poses[:, :2, 3].min(0) - margin / 2, poses[:, :2, 3].max(0) + margin / 2
@@ -109,7 +109,7 @@ def map_scores(maps: dict[str, Any], m: Manifest) -> dict[str, dict[str, Any]]:
     """Score the flat and LiDAR maps against the manifest's ground-truth class map (Hungarian matching);
     NaN scores when the manifest has no ground-truth map."""
     from ..io import read_mask
-    from ..map_scores import score_map
+    from ..mapping.scores import score_map
 
     if m.ground_truth_map is None:
         return {mode: {"accuracy": math.nan, "n_cells": 0, "conf_right": math.nan, "conf_wrong": math.nan}
@@ -122,7 +122,7 @@ def map_scores(maps: dict[str, Any], m: Manifest) -> dict[str, dict[str, Any]]:
 def truth_map_crop(m: Manifest, grid) -> np.ndarray:
     """The ground-truth class map resampled onto ``grid`` ``(H, W)`` int (-1 outside the truth)."""
     from ..io import read_mask
-    from ..mapping import BevGrid
+    from ..mapping.bev import BevGrid
 
     gt = read_mask(m.resolve(m.ground_truth_map.path))
     meta = m.ground_truth_map

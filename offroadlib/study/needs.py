@@ -5,7 +5,7 @@ needs only images and anchors; the notebooks that project labels into the world 
 with one sentence in the log, the run's ``state.json`` and the report's notebook table.
 
 Examples:
-    >>> from offroadlib.manifest import Calibration, Frame, Manifest
+    >>> from offroadlib.data.manifest import Calibration, Frame, Manifest
     >>> m = Manifest(dataset="x", calibration=Calibration(image_size=(8, 8)), frames=[Frame(id="0", image="a.png")])
     >>> skip_reason("05_lidar_analysis", m)
     'the data has no camera intrinsics (calibration.K) and no LiDAR scans (frame.lidar)'
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Optional
 
-from ..manifest import Manifest
+from ..data.manifest import Manifest
 
 __all__ = ["NEEDS", "missing", "skip_reason"]
 

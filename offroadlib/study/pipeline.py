@@ -1,8 +1,8 @@
 """Notebook-shaped wiring: one function per notebook step, built on the library modules.
 
 Nothing here re-implements the method or its scoring: anchors, centres, anchor and pixel scores,
-evaluation frames and segmentation all come from :mod:`offroadlib.evaluate`; this module wires them
-with :mod:`offroadlib.train` the way the study uses them, so that a notebook cell is one call.
+evaluation frames and segmentation all come from :mod:`offroadlib.evaluation.evaluate`; this module wires them
+with :mod:`offroadlib.method.train` the way the study uses them, so that a notebook cell is one call.
 Notebooks 05-06 (LiDAR, maps): :mod:`offroadlib.study.mapping_steps`; seeds: :mod:`offroadlib.study.seeds`.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..manifest import Manifest, load_manifest
+from ..data.manifest import Manifest, load_manifest
 
 __all__ = ["load_manifests", "subset_name", "train_config", "annotation_summary", "sample_composition",
            "anchor_similarity", "fit_and_score", "distil_student", "run_student", "save_segmentations",
@@ -23,7 +23,7 @@ __all__ = ["load_manifests", "subset_name", "train_config", "annotation_summary"
 def load_manifests(paths: Sequence[str | Path], log=None) -> list[Manifest]:
     """Load every manifest of ``paths`` (the notebooks' ``manifests`` parameter), split by place.
 
-    The first manifest trains: without any split it gets one from :func:`offroadlib.splits.auto_split`
+    The first manifest trains: without any split it gets one from :func:`offroadlib.data.splits.auto_split`
     (by sequence, or by time blocks with a gap), the same in every notebook. The others only evaluate:
     without splits, their annotated frames are all test frames (they train nothing). ``log`` (e.g.
     ``print``) receives one line per manifest saying which split applies.
@@ -32,7 +32,7 @@ def load_manifests(paths: Sequence[str | Path], log=None) -> list[Manifest]:
         OffroadError: the first manifest has too few annotated frames to split (one sentence).
     """
     from ..errors import fail
-    from ..splits import auto_split, has_splits
+    from ..data.splits import auto_split, has_splits
 
     out = []
     for i, p in enumerate(paths):
@@ -78,7 +78,7 @@ def train_config(variant: str, image_width: int, fg_size_1920: float, input_size
         (32.0, 4.0, 16.0, 120, 40)
     """
     from ..config import at_width
-    from ..variants import variant_config
+    from ..method.variants import variant_config
 
     spe = max(1, min(int(steps), 50))
     while steps % spe:
@@ -94,7 +94,7 @@ def annotation_summary(manifests: Sequence[Manifest]) -> dict[str, dict[str, flo
     """Per subset: frames, annotated frames per split (train, val, test) and test drive kind
     (``n_same_drive_frames``, ``n_new_drive_frames``), anchors on train frames, anchors and labels per
     train frame."""
-    from ..splits import split_counts
+    from ..data.splits import split_counts
 
     out = {}
     for m in manifests:
@@ -121,9 +121,9 @@ def sample_composition(m: Manifest, cfg, seed: int = 0, n_neg: int = 4) -> dict[
     """
     import torch
 
-    from ..augment import AugmentConfig, apply_params, draw_params
-    from ..patches import compose, to_image_tensor
-    from ..sampling import AnchorTable
+    from ..method.augment import AugmentConfig, apply_params, draw_params
+    from ..method.patches import compose, to_image_tensor
+    from ..method.sampling import AnchorTable
 
     f = m.frames_with_anchors("train")[0]
     table = AnchorTable([f.anchor_boxes()], [f.anchor_labels()])
@@ -147,7 +147,7 @@ def anchor_similarity(model, m: Manifest, cfg, split: str = "test") -> dict[str,
         ``query``; and over every frame of ``split``: ``same_mean`` / ``diff_mean`` (mean similarity of
         pairs with the same / a different label, pairs i != j on one frame).
     """
-    from ..evaluate import embed_anchors, encoder_embed_fn
+    from ..evaluation.evaluate import embed_anchors, encoder_embed_fn
 
     s = embed_anchors(encoder_embed_fn(model, cfg), m, split)
     same, diff = [], []
@@ -174,7 +174,7 @@ def fit_and_score(model, cfg, train: Manifest, evals: Sequence[Manifest], K: int
         dict: ``centres (K, D)``, ``train`` / ``<subset>`` score dicts (``accuracy``, ``ari``, ``nmi``,
         ``n_frames``), and ``sweep``: ``{subset: [accuracy per k in ks]}`` (centres refitted for each k).
     """
-    from .. import evaluate as ev
+    from ..evaluation import evaluate as ev
 
     fn = ev.encoder_embed_fn(model, cfg)
     centres, tr = ev.train_centres(fn, train, K, seed)
@@ -197,11 +197,11 @@ def distil_student(model, cfg, m: Manifest, centres: np.ndarray, steps: int, see
     ``(None, 0.0)`` when ``steps`` is 0 (the fast path is then the batched exact encoder).
 
     The student learns the encoder's embeddings at random windows of every frame of ``m`` except the
-    test frames (no labels used; see :mod:`offroadlib.distill`) and is saved in ``out_dir``.
+    test frames (no labels used; see :mod:`offroadlib.inference.distill`) and is saved in ``out_dir``.
     """
     import time
 
-    from ..distill import DistillConfig, train_student
+    from ..inference.distill import DistillConfig, train_student
 
     if int(steps) <= 0:
         return None, 0.0
@@ -213,7 +213,7 @@ def distil_student(model, cfg, m: Manifest, centres: np.ndarray, steps: int, see
 
 def run_student(run_dir: str | Path):
     """The student that notebook 04 distilled into ``run_dir/student``, or None."""
-    from ..distill import load_student
+    from ..inference.distill import load_student
 
     p = Path(run_dir) / "student"
     return load_student(p) if (p / "student.safetensors").is_file() else None

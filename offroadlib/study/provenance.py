@@ -39,7 +39,7 @@ def package_versions(names: Iterable[str] = PACKAGES) -> dict[str, str]:
 
 def manifest_hashes(paths: Iterable[str | Path]) -> dict[str, str]:
     """``{manifest path: Manifest.data_hash()}`` (hash of the manifest and every file it names)."""
-    from ..manifest import load_manifest
+    from ..data.manifest import load_manifest
 
     return {str(p): load_manifest(p).data_hash() for p in paths}
 

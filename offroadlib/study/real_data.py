@@ -2,7 +2,7 @@
 
 The RUGD sample frames are split by sequence: frames of ``test_sequences`` are held out, the rest
 train an encoder (the main variant) on simulated anchors; class masks are first mapped to the shared
-class groups (:mod:`offroadlib.adapters.groups`) so that anchors and scores use one ontology for
+class groups (:mod:`offroadlib.data.adapters.groups`) so that anchors and scores use one ontology for
 RUGD and RELLIS. Every model (trained on RUGD, trained on the synthetic subset, random-init,
 hand-made features) is clustered on the RUGD training anchors and scored on the held-out RUGD
 sequences and the RELLIS frame: anchor accuracy R, ARI, NMI, and pixel mIoU after Hungarian matching.
@@ -15,7 +15,7 @@ import numbers
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-from ..manifest import Manifest, load_manifest, save_manifest
+from ..data.manifest import Manifest, load_manifest, save_manifest
 
 __all__ = ["available", "prepare_real", "embed_fns", "score_real", "prepare_ycor", "prepare_rugd"]
 
@@ -27,8 +27,8 @@ def available(real_dir: str | Path) -> dict[str, bool]:
 
 
 def _with_anchors(m: Manifest, out: Path, per_frame: int, seed: int, frames: str = "all") -> Manifest:
-    from ..adapters.simulate import simulate_manifest_anchors
-    from ..adapters.groups import grouped_manifest
+    from ..data.adapters.simulate import simulate_manifest_anchors
+    from ..data.adapters.groups import grouped_manifest
 
     g = grouped_manifest(m, None, out / "grouped")
     new, _ = simulate_manifest_anchors(g, per_frame, seed, None, frames)
@@ -41,8 +41,8 @@ def prepare_real(real_dir: str | Path, out_dir: str | Path, test_sequences: Sequ
                  seed: int = 0) -> dict[str, Manifest]:
     """Import RUGD (sequences ``test_sequences`` -> split ``test``) and RELLIS, group their masks, simulate
     anchors on every frame. Returns ``{"rugd": manifest, "rellis": manifest}`` (those available)."""
-    from ..adapters.rellis3d import import_rellis3d
-    from ..adapters.rugd import import_rugd
+    from ..data.adapters.rellis3d import import_rellis3d
+    from ..data.adapters.rugd import import_rugd
 
     root, out = Path(real_dir), Path(out_dir)
     have = available(root)
@@ -60,7 +60,7 @@ def embed_fns(rugd_model, rugd_cfg, synth_model, synth_cfg, synth_width: int, wi
               train: Manifest, seed: int) -> dict[str, tuple[Any, Any]]:
     """``{name: (embed_fn, cfg)}``: RUGD-trained, synthetic-trained (clip rescaled to ``width`` so it covers
     the same share of the image), random-init and hand-made features."""
-    from .. import evaluate as ev
+    from ..evaluation import evaluate as ev
 
     scfg = dataclasses.replace(synth_cfg, fg_size=synth_cfg.fg_size * width / synth_width)
     base = ev.fitted_baselines(rugd_cfg, train, K, seed)
@@ -73,7 +73,7 @@ def score_real(fns: dict[str, tuple[Any, Any]], train: Manifest, evals: dict[str
                K: int, seed: int, stride_1920: int = 24, segmentation_path: str = "fast") -> dict[str, dict]:
     """Per model and eval set: K-means on ``train``'s training anchors, then R / ARI / NMI of the eval
     anchors and Hungarian pixel mIoU / accuracy of the eval frames' segmentations
-    (:func:`offroadlib.evaluate.score_models`).
+    (:func:`offroadlib.evaluation.evaluate.score_models`).
 
     Args:
         evals: ``{name: (manifest, split)}`` (split None: every annotated frame).
@@ -82,7 +82,7 @@ def score_real(fns: dict[str, tuple[Any, Any]], train: Manifest, evals: dict[str
     Returns:
         ``{model: {eval set: {accuracy, ari, nmi, n_frames, miou, pixel_accuracy, segs, frames}}}``.
     """
-    from .. import evaluate as ev
+    from ..evaluation import evaluate as ev
 
     models = {name: (fn, ev.train_centres(fn, train, K, seed)[0]) for name, (fn, _cfg) in fns.items()}
     strides = {e: max(1, int(round(stride_1920 * m.calibration.width / 1920))) for e, (m, _s) in evals.items()}
@@ -108,7 +108,7 @@ def _annotate(g: Manifest, per_frame: int, seed: int, annotated_fraction: Option
     from the train split (None: every train frame); the other train frames stay unlabelled."""
     import numpy as np
 
-    from ..adapters.simulate import simulate_manifest_anchors
+    from ..data.adapters.simulate import simulate_manifest_anchors
 
     new, _ = simulate_manifest_anchors(g, per_frame, seed, None, "all")
     train = [f for f in new.frames if f.split == "train"]
@@ -127,8 +127,8 @@ def prepare_ycor(real_dir: str | Path, out_dir: str | Path, annotated_fraction: 
     """YCOR (``real_dir/ycor_dev``) as a grouped, annotated manifest: train / val / test by near-duplicate
     group, simulated anchors (20 clicks) on ``annotated_fraction`` of the frames (all from train) and
     on every val / test frame. None when the folder is absent."""
-    from ..adapters.groups import grouped_manifest
-    from ..adapters.ycor import import_ycor
+    from ..data.adapters.groups import grouped_manifest
+    from ..data.adapters.ycor import import_ycor
 
     root = Path(real_dir) / "ycor_dev"
     if not (root / "images").is_dir():
@@ -142,8 +142,8 @@ def prepare_rugd(real_dir: str | Path, out_dir: str | Path, val_sequences: Seque
                  test_sequences: Sequence[str], per_frame: int = 20, seed: int = 0) -> Optional[Manifest]:
     """RUGD (``real_dir/rugd_dev``) as a grouped manifest split by sequence (val / test / the rest train),
     simulated anchors on every frame (the sample has too few frames to leave any unlabelled)."""
-    from ..adapters.groups import grouped_manifest
-    from ..adapters.rugd import import_rugd
+    from ..data.adapters.groups import grouped_manifest
+    from ..data.adapters.rugd import import_rugd
 
     if not available(real_dir)["rugd"]:
         return None

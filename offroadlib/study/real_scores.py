@@ -1,9 +1,9 @@
-"""Scores of the real-frames recipe through the one evaluation API (:mod:`offroadlib.evaluate`).
+"""Scores of the real-frames recipe through the one evaluation API (:mod:`offroadlib.evaluation.evaluate`).
 
 Per model (the recipe's trained encoder, the random-init encoder of the same architecture, the
 hand-made Lab + LBP features): K-means centres on the TRAINING anchors of the training manifest,
 then on the frames of an evaluation split, anchor R / ARI / NMI (mean per frame) and Hungarian pixel
-mIoU / accuracy on the grouped masks, without and with superpixel refinement (:mod:`offroadlib.refine`).
+mIoU / accuracy on the grouped masks, without and with superpixel refinement (:mod:`offroadlib.inference.refine`).
 """
 from __future__ import annotations
 
@@ -12,15 +12,15 @@ from typing import Any, Optional
 
 import numpy as np
 
-from ..manifest import Manifest
+from ..data.manifest import Manifest
 
 __all__ = ["model_fns", "score_split"]
 
 
 def model_fns(model, cfg, seed: int, train: Manifest, K: int, baselines: bool = True) -> dict[str, tuple[Any, Any]]:
     """``{name: (embed_fn, centres (K, D))}``, centres on ``train``'s training anchors: ``ours`` (``model``),
-    and with ``baselines`` ``random_init`` and ``handcrafted`` (:func:`offroadlib.evaluate.fitted_baselines`)."""
-    from ..evaluate import encoder_embed_fn, fitted_baselines, train_centres
+    and with ``baselines`` ``random_init`` and ``handcrafted`` (:func:`offroadlib.evaluation.evaluate.fitted_baselines`)."""
+    from ..evaluation.evaluate import encoder_embed_fn, fitted_baselines, train_centres
 
     fn = encoder_embed_fn(model, cfg)
     out = {"ours": (fn, train_centres(fn, train, K, seed)[0])}
@@ -33,11 +33,11 @@ def score_split(models: dict[str, tuple[Any, Any]], evals: dict[str, tuple[Manif
                 pixels: bool = True, stride_1920: int = 24, superpixel: str = "slic",
                 train_width: Optional[int] = None) -> dict[str, dict]:
     """``{model: {eval name: {accuracy, ari, nmi, n_frames, miou, pixel_accuracy, miou_sp, pixel_accuracy_sp}}}``
-    through :func:`offroadlib.evaluate.score_models` (exact sliding window on the bottom half, stride
+    through :func:`offroadlib.evaluation.evaluate.score_models` (exact sliding window on the bottom half, stride
     ``stride_1920`` at 1920 px width), then the same segmentations refined by superpixels and rescored."""
-    from ..evaluate import score_models
-    from ..pixel_eval import masks_of, pixel_scores
-    from ..refine import refine_labels
+    from ..evaluation.evaluate import score_models
+    from ..evaluation.pixel_eval import masks_of, pixel_scores
+    from ..inference.refine import refine_labels
 
     strides = {e: max(1, int(round(stride_1920 * m.calibration.width / 1920))) for e, (m, _) in evals.items()}
     res = score_models(models, evals, K, n_seg=None if pixels else 0, stride=strides, path="exact", seed=seed,

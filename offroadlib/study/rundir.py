@@ -158,7 +158,7 @@ RUN_FILES: tuple[tuple[str, str], ...] = (
     ("notebooks/*.ipynb", "the executed notebook (outputs included); open in JupyterLab"),
     ("figures/*.png", "a key figure, as saved by its notebook (the report shows them)"),
     ("model/*", "the main encoder (notebook 02): weights, config, loss log, checkpoints; "
-                "offroadlib.checkpoint.load_model reads the folder"),
+                "offroadlib.method.checkpoint.load_model reads the folder"),
     ("models/*", "encoders of the other training seeds (models/seed<s>/, each laid out like model/)"),
     ("clusters/centres.npz", "the K-means centres fitted on the training anchors (notebook 03; cluster.load_centres)"),
     ("clusters/*", "clustering artefacts (notebook 03)"),

@@ -218,7 +218,7 @@ def write_docs(root: str | Path) -> list[Path]:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from .runner import REPO_ROOT
+    from .plan import REPO_ROOT
 
     for path in write_docs(sys.argv[1] if len(sys.argv) > 1 else REPO_ROOT):
         print(path)

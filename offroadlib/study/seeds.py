@@ -1,11 +1,11 @@
 """The main model over several training seeds: train, cluster and score each, report mean and spread.
 
-Scores are per subset and per evaluation set, named by place (:mod:`offroadlib.splits`):
+Scores are per subset and per evaluation set, named by place (:mod:`offroadlib.data.splits`):
 ``val`` (validation drive: every choice reads it), ``same_drive`` (held-out frames of the training
 drive, the paper's kind of score: near-duplicates of training frames) and ``new_drive`` (test drive
 through another world: the honest held-out score). Metric keys: ``accuracy`` (anchor R), ``ari``,
 ``nmi``, and ``miou`` / ``pixel_accuracy`` where frames are segmented. Each number is summarised over
-seeds by :func:`offroadlib.intervals.seed_summary` (``mean``, ``std``, ``min``, ``max``, ``n``, ``values``).
+seeds by :func:`offroadlib.evaluation.intervals.seed_summary` (``mean``, ``std``, ``min``, ``max``, ``n``, ``values``).
 
 Run-folder layout: the first seed's model and centres are ``model/`` and ``clusters/centres.npz`` (the
 run-folder contract); seed ``s`` of the others: ``models/seed<s>/`` and ``clusters/seed<s>.npz``.
@@ -18,7 +18,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from ..manifest import Manifest
+from ..data.manifest import Manifest
 from . import pipeline
 
 __all__ = ["EVAL_SETS", "model_dir", "centres_file", "train_seeds", "load_seed_models", "load_seed_centres",
@@ -40,7 +40,7 @@ def centres_file(run_dir: str | Path, s: int, seeds: Sequence[int]) -> Path:
 def train_seeds(m: Manifest, seeds: Sequence[int], run_dir: str | Path, variant: str, **cfg: Any) -> dict[int, Any]:
     """Train one encoder per seed of ``seeds`` on ``m``'s training frames (``cfg``: the other
     :func:`~offroadlib.study.pipeline.train_config` arguments). Returns ``{seed: TrainResult}``."""
-    from ..train import train
+    from ..method.train import train
 
     out = {}
     for s in seeds:  # one training run per seed
@@ -51,26 +51,26 @@ def train_seeds(m: Manifest, seeds: Sequence[int], run_dir: str | Path, variant:
 
 def load_seed_models(run_dir: str | Path, seeds: Sequence[int]) -> dict[int, tuple[Any, Any]]:
     """``{seed: (model, cfg)}`` of the models :func:`train_seeds` wrote."""
-    from ..checkpoint import load_model
+    from ..method.checkpoint import load_model
 
     return {int(s): load_model(model_dir(run_dir, s, seeds)) for s in seeds}
 
 
 def load_seed_centres(run_dir: str | Path, seeds: Sequence[int]) -> dict[int, np.ndarray]:
     """``{seed: centres (K, D)}`` written by notebook 03."""
-    from ..cluster import load_centres
+    from ..method.cluster import load_centres
 
     return {int(s): load_centres(centres_file(run_dir, s, seeds))[0] for s in seeds}
 
 
 def eval_sets(m: Manifest) -> dict[str, tuple]:
-    """``{set: (manifest, split, drive)}`` for :func:`offroadlib.evaluate.score_models`."""
+    """``{set: (manifest, split, drive)}`` for :func:`offroadlib.evaluation.evaluate.score_models`."""
     return {"val": (m, "val", None), "same_drive": (m, "test", "same_drive"), "new_drive": (m, "test", "new_drive")}
 
 
 def world_seeds(m: Manifest, drive: str = "new_drive") -> list[int]:
     """World seeds of the synthetic drives of ``drive`` test frames (sequence ``<subset><seed>``); [] else."""
-    from ..splits import frames_of
+    from ..data.splits import frames_of
 
     frames = frames_of(m, "val") if drive == "val" else frames_of(m, "test", drive)
     seqs = sorted({f.sequence for f in frames if f.sequence})
@@ -80,7 +80,7 @@ def world_seeds(m: Manifest, drive: str = "new_drive") -> list[int]:
 
 def summarize(per_seed: dict[int, dict[str, dict[str, dict[str, float]]]]) -> dict[str, dict[str, dict]]:
     """``{subset: {set: {metric: seed_summary}}}`` of ``{seed: {subset: {set: {metric: value}}}}``."""
-    from ..intervals import seed_summary
+    from ..evaluation.intervals import seed_summary
 
     first = next(iter(per_seed.values()))
     return {sub: {es: {k: seed_summary([per_seed[s][sub][es][k] for s in per_seed]) for k in v}
@@ -99,8 +99,8 @@ def score_seeds(models: dict[int, tuple[Any, Any]], train: Manifest, subsets: Se
         (saved to :func:`centres_file` when ``run_dir`` is given) and ``random_init``: the same scores of
         the untrained encoder (``{subset: {set: {...}}}``, the floor training must clear).
     """
-    from .. import evaluate as ev
-    from ..cluster import save_centres
+    from ..evaluation import evaluate as ev
+    from ..method.cluster import save_centres
 
     per_seed, sweeps, centres_all = {}, [], {}
     seeds = list(models)
@@ -140,7 +140,7 @@ def pixel_seeds(models: dict[int, tuple[Any, Any]], centres: dict[int, np.ndarra
     batched exact path (the same for every seed). ``stride`` is in pixels of the first subset's width
     and scales with each subset's (as clip and background do). Returns ``per_seed`` and ``subsets``
     (:func:`summarize`)."""
-    from .. import evaluate as ev
+    from ..evaluation import evaluate as ev
 
     per_seed = {}
     w0 = subsets[0].calibration.width

@@ -23,13 +23,13 @@ def _writers():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from offroadlib.checkpoint import save_checkpoint, save_model
-    from offroadlib.cluster import save_centres
-    from offroadlib.mapping import BevGrid, SemanticMap
+    from offroadlib.method.checkpoint import save_checkpoint, save_model
+    from offroadlib.method.cluster import save_centres
+    from offroadlib.mapping.bev import BevGrid, SemanticMap
     from offroadlib.plots import save_figure
     from offroadlib.study.rundir import RunDir, write_metrics
     from offroadlib.config import TrainConfig
-    from offroadlib.encoder import build_model
+    from offroadlib.method.encoder import build_model
 
     def semantic_map(d):
         m = SemanticMap(BevGrid((2.0, 2.0), 1.0), 2, keep_points=True)
@@ -65,7 +65,7 @@ def _writers():
 
 def _save_manifest(d: Path):
     from .faultkit import make_dataset
-    from offroadlib.manifest import load_manifest, save_manifest
+    from offroadlib.data.manifest import load_manifest, save_manifest
 
     m = load_manifest(make_dataset(d / "ds", n_frames=1))
     save_manifest(m, d / "ds" / "m.yaml")

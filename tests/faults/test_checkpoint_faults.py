@@ -14,10 +14,10 @@ import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-from offroadlib.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, load_model, save_checkpoint, save_model
-from offroadlib.cluster import load_centres, save_centres
+from offroadlib.method.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, load_model, save_checkpoint, save_model
+from offroadlib.method.cluster import load_centres, save_centres
 from offroadlib.config import TrainConfig
-from offroadlib.encoder import build_model
+from offroadlib.method.encoder import build_model
 
 TINY = dict(dim=8, width=0.0625, input_size=32)
 

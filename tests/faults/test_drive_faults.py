@@ -110,7 +110,7 @@ def test_segment_refused(run_copy, fault, tmp_path):
         fault.cli_refuses([*base, "--model", run, what, val], names, watch=[tmp_path], name=f"segment: bad {what}")
     c = run / "clusters" / "centres.npz"
     saved = c.read_bytes()
-    from offroadlib.cluster import save_centres
+    from offroadlib.method.cluster import save_centres
 
     save_centres(c, np.ones((3, 5), np.float32))
     fault.cli_refuses([*base, "--model", run], ["centres.npz", "centres", "dimension"], watch=[tmp_path],
@@ -193,7 +193,7 @@ def test_map_bad_label_files_refused(segmented, fault, tmp_path):
     lab.write_bytes(b"\x89PNG broken")
     fault.cli_refuses(["map", "--manifest", man, "--segmentation", seg, "--out", tmp_path / "m", "--no-progress"],
                       [lab.name, "label PNG"], watch=[tmp_path], name="map: label PNG corrupt")
-    from offroadlib.segment_drive import write_label_png
+    from offroadlib.inference.segment_drive import write_label_png
 
     write_label_png(lab, np.zeros((10, 10), np.int64), np.zeros((4, 3), np.uint8))
     fault.cli_refuses(["map", "--manifest", man, "--segmentation", seg, "--out", tmp_path / "m", "--no-progress"],
@@ -242,7 +242,7 @@ def test_colour_masks_refused(fault, tmp_path):
 
 
 def test_manifest_source_refused(dataset, fault):
-    from offroadlib.manifest import load_manifest
+    from offroadlib.data.manifest import load_manifest
 
     from .faultkit import read_doc, write_doc
 

@@ -35,7 +35,7 @@ def _run_import(fault, dataset, fmt, payload, names, case, out="anchors.yaml", r
 def test_valid_imports_pass(dataset, fmt, payload):
     """The control: each valid file imports (2 anchors, 2 labels on frame 000000)."""
     from offroadlib.cli import main
-    from offroadlib.manifest import load_manifest
+    from offroadlib.data.manifest import load_manifest
 
     ann = dataset.parent.parent / f"ann.{'xml' if fmt == 'cvat' else 'json'}"
     ann.write_text(payload if fmt == "cvat" else json.dumps(payload))

@@ -18,7 +18,7 @@ import yaml
 from safetensors.torch import load_file
 
 from .faultkit import PY, REPO, make_dataset
-from offroadlib.checkpoint import load_checkpoint
+from offroadlib.method.checkpoint import load_checkpoint
 
 SETS = {"steps": 180, "steps_per_epoch": 60, "batch_size": 4, "n_neg": 2, "fg_size": 4, "bg_scale": 2,
         "input_size": 32, "dim": 8, "width": 0.0625, "num_threads": 1, "device": "cpu", "seed": 7}

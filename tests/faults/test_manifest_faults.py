@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from .faultkit import H, W, read_doc, write_doc
-from offroadlib.manifest import load_manifest
+from offroadlib.data.manifest import load_manifest
 
 NAN, INF = float("nan"), float("inf")
 

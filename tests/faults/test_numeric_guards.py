@@ -11,11 +11,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from offroadlib.cluster import assign, fit_centres
-from offroadlib.map_scores import score_map
-from offroadlib.mapping import BevGrid, SemanticMap
-from offroadlib.metrics import confusion, hungarian_scores
-from offroadlib.segment import segment_exact, window_centers
+from offroadlib.method.cluster import assign, fit_centres
+from offroadlib.mapping.scores import score_map
+from offroadlib.mapping.bev import BevGrid, SemanticMap
+from offroadlib.evaluation.metrics import confusion, hungarian_scores
+from offroadlib.inference.segment import segment_exact, window_centers
 
 
 # --- K-means ---------------------------------------------------------------------------------------------

@@ -1,0 +1,3 @@
+"""Benchmarks of the pipeline's speed and agreement (the ``bench`` command prints them).
+Imports every stage before it.
+"""

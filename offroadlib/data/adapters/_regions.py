@@ -1,0 +1,83 @@
+"""Polygons drawn in an annotation tool -> anchor boxes placed inside them.
+
+A polygon marks one terrain region (LabelMe ``polygon``, COCO ``segmentation``, CVAT ``<polygon>``).
+The polygons of one image are rasterised in drawing order (a later polygon covers an earlier one,
+as the tools display them), clipped to the image; inside each region the simulated annotator's
+purity rule places the boxes (:func:`offroadlib.data.annotate.simulate_anchors`): a box lies where at
+least ``purity`` of it is this region, boxes of one region overlap little, and the bottom half is
+preferred. A region too small
+or too thin for one box gives none (reported by the caller, never an error for the whole file).
+
+Examples:
+    >>> import numpy as np
+    >>> sq = np.array([[0, 0], [40, 0], [40, 30], [0, 30]], float)
+    >>> boxes = polygon_boxes([sq], (64, 48), box_size=8, per_polygon=3, seed=0)
+    >>> len(boxes[0]), bool(all(b[0] + b[2] <= 41 and b[1] + b[3] <= 31 for b in boxes[0]))
+    (3, True)
+"""
+from __future__ import annotations
+
+import zlib
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["rasterize_polygons", "polygon_boxes", "clip_polygon_share"]
+
+
+def rasterize_polygons(polygons: Sequence[np.ndarray], size: tuple[int, int]) -> np.ndarray:
+    """``(H, W)`` int32 region index (0-based, drawing order; -1 = no polygon) of polygons ``(n_i, 2)`` [x, y].
+
+    Pixel (i, j) belongs to a polygon when its centre (u, v) = (i, j) lies inside (scikit-image's
+    scan-line fill), parts outside the ``size = (W, H)`` image are cut off.
+    """
+    from skimage.draw import polygon as fill
+
+    w, h = size
+    out = np.full((h, w), -1, np.int32)
+    for k, p in enumerate(polygons):  # one fill per polygon (a handful per image)
+        p = np.asarray(p, np.float64)
+        rr, cc = fill(p[:, 1], p[:, 0], shape=(h, w))
+        out[rr, cc] = k
+    return out
+
+
+def clip_polygon_share(polygon: np.ndarray, size: tuple[int, int]) -> float:
+    """Share of the polygon's area (shoelace) that lies outside the ``(W, H)`` image (0 = fully inside)."""
+    from skimage.draw import polygon as fill
+
+    p = np.asarray(polygon, np.float64)
+    area = 0.5 * abs(np.dot(p[:, 0], np.roll(p[:, 1], 1)) - np.dot(p[:, 1], np.roll(p[:, 0], 1)))
+    if area <= 0:
+        return 0.0
+    rr, _ = fill(p[:, 1], p[:, 0], shape=(size[1], size[0]))
+    return float(max(0.0, 1.0 - len(rr) / area))
+
+
+def polygon_boxes(polygons: Sequence[np.ndarray], size: tuple[int, int], box_size: int, per_polygon: int = 4,
+                  purity: float = 0.9, seed: int = 0, key: str = "") -> list[np.ndarray]:
+    """Boxes ``(n_k, 4)`` float32 ``[x, y, w, h]`` inside each polygon of one image (``n_k <= per_polygon``).
+
+    Args:
+        polygons: ``(n_i, 2)`` vertex arrays ``[x, y]`` in pixels, in drawing order.
+        size: image ``(W, H)``.
+        box_size: box side (px).
+        per_polygon: boxes wanted per polygon.
+        purity: minimum share of the box inside its polygon.
+        seed, key: the draw is seeded by ``(seed, crc32(key), polygon index)`` (same file, same boxes).
+    """
+    from ..annotate import simulate_anchors
+
+    region = rasterize_polygons(polygons, size)
+    out = []
+    for k in range(len(polygons)):  # one annotator call per polygon
+        mask = (region == k).astype(np.int32)  # 1 this region, 0 anything else (ignored)
+        if not mask.any():
+            out.append(np.zeros((0, 4), np.float32))
+            continue
+        rng = np.random.default_rng([int(seed), zlib.crc32(key.encode()), k])
+        # the one class is this region: a box is >= purity inside it, the rest (<= 1 - purity) anything else
+        boxes, _ = simulate_anchors(mask, n=int(per_polygon), box_size=int(box_size), purity=purity, rng=rng,
+                                    ignore_ids=(0,), min_per_class=int(per_polygon), max_ignored=1.0 - purity)
+        out.append(boxes.astype(np.float32).reshape(-1, 4))
+    return out

@@ -1,0 +1,105 @@
+"""COCO JSON -> anchors: ``images`` (id, file_name, width, height), ``categories`` (id, name),
+``annotations`` (image_id, category_id, ``bbox`` = ``[x, y, w, h]`` pixels, optional
+``segmentation``). Label text = the category name. An annotation with a polygon ``segmentation``
+(a list of ``[x0, y0, x1, y1, ...]`` rings) marks a terrain region: each ring becomes a polygon and
+boxes are placed inside it (:mod:`offroadlib.data.adapters._regions`) instead of using the ``bbox``;
+run-length (``{"counts", "size"}``) masks are skipped and reported.
+
+Examples:
+    >>> import json, tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "c.json"
+    >>> _ = p.write_text(json.dumps({"images": [{"id": 1, "file_name": "a.png", "width": 64, "height": 48}],
+    ...     "categories": [{"id": 7, "name": "dirt"}],
+    ...     "annotations": [{"id": 1, "image_id": 1, "category_id": 7, "bbox": [1, 2, 30, 20]}]}))
+    >>> r = read_coco(p)[0]
+    >>> r.image, r.label, r.box
+    ('a.png', 'dirt', (1.0, 2.0, 30.0, 20.0))
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import fail
+from ...io import read_json
+from ._anchors import BoxRecord
+
+__all__ = ["read_coco"]
+
+
+def _list(d: dict, key: str, path: Path) -> list:
+    v = d.get(key)
+    if not isinstance(v, list):
+        raise fail(f"'{key}' must be a list", path, None, key)
+    return v
+
+
+def read_coco(path: str | Path) -> list[BoxRecord]:
+    """Box records of a COCO detection file.
+
+    Raises:
+        OffroadError: malformed JSON, missing lists, duplicate ids, an annotation naming an unknown
+            image or category, a bbox that is not 4 numbers; each naming file, record and field.
+    """
+    path = Path(path)
+    d = read_json(path)
+    if not isinstance(d, dict):
+        raise fail("a COCO file is a JSON object", path)
+    images: dict = {}
+    for i, im in enumerate(_list(d, "images", path)):
+        rec = f"images[{i}]"
+        if not isinstance(im, dict) or "id" not in im or not isinstance(im.get("file_name"), str):
+            raise fail("an image needs 'id' and 'file_name'", path, rec, "file_name")
+        if im["id"] in images:
+            raise fail(f"duplicate image id {im['id']!r}", path, rec, "id")
+        size = None
+        if "width" in im and "height" in im:
+            try:
+                size = (int(im["width"]), int(im["height"]))
+            except (TypeError, ValueError):
+                raise fail("'width'/'height' must be integers", path, rec, "width") from None
+        images[im["id"]] = (im["file_name"], size)
+    cats: dict = {}
+    for i, c in enumerate(_list(d, "categories", path)):
+        if not isinstance(c, dict) or "id" not in c or not isinstance(c.get("name"), str) or not c["name"].strip():
+            raise fail("a category needs 'id' and a non-empty 'name'", path, f"categories[{i}]", "name")
+        cats[c["id"]] = c["name"].strip()
+    out: list[BoxRecord] = []
+    for i, a in enumerate(_list(d, "annotations", path)):
+        rec = f"annotations[{i}]" + (f" (id {a.get('id')})" if isinstance(a, dict) and "id" in a else "")
+        if not isinstance(a, dict):
+            raise fail("an annotation must be an object", path, rec)
+        if a.get("image_id") not in images:
+            raise fail(f"image_id {a.get('image_id')!r} is not in 'images'", path, rec, "image_id")
+        if a.get("category_id") not in cats:
+            raise fail(f"category_id {a.get('category_id')!r} is not in 'categories'", path, rec, "category_id")
+        name, size = images[a["image_id"]]
+        seg = a.get("segmentation")
+        if isinstance(seg, list) and seg:
+            for k, ring in enumerate(seg):
+                try:
+                    v = np.asarray(ring, np.float64).reshape(-1, 2)
+                    if len(ring) % 2 or len(v) < 3:
+                        raise ValueError
+                except (TypeError, ValueError):
+                    raise fail(f"segmentation[{k}] must be [x0, y0, x1, y1, ...] with >= 3 points, got {str(ring)[:80]}",
+                               path, rec, f"segmentation[{k}]") from None
+                lo, hi = v.min(0), v.max(0)
+                out.append(BoxRecord(name, cats[a["category_id"]], (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path,
+                                     f"{rec}, image '{name}'", f"segmentation[{k}]", size, "file_name",
+                                     kind="polygon", points=v))
+            continue
+        if isinstance(seg, dict):
+            out.append(BoxRecord(name, cats[a["category_id"]], (0.0, 0.0, 1.0, 1.0), path, f"{rec}, image '{name}'",
+                                 "segmentation", size, "file_name", kind="unsupported:RLE mask"))
+            continue
+        bb = a.get("bbox")
+        try:
+            if not isinstance(bb, (list, tuple)) or len(bb) != 4:
+                raise ValueError
+            box = tuple(float(v) for v in bb)
+        except (TypeError, ValueError):
+            raise fail(f"'bbox' must be 4 numbers [x, y, w, h], got {bb!r}", path, rec, "bbox") from None
+        out.append(BoxRecord(name, cats[a["category_id"]], box, path, f"{rec}, image '{name}'", "bbox", size, "file_name"))
+    return out

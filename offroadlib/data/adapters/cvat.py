@@ -1,0 +1,131 @@
+"""CVAT "for images" XML -> anchors: ``<image name width height>`` elements holding
+``<box label xtl ytl xbr ybr>``, single-click ``<points points="x,y">`` (boxed like LabelMe
+points) and ``<polygon points="x,y;x,y;...">`` regions (boxes placed inside, as for LabelMe
+polygons). Shapes that mark no region (polyline, mask, cuboid, ...) are skipped and reported;
+image-level ``<tag>`` s ignored.
+
+XML is parsed with ``defusedxml`` when installed (it is, as an nbconvert dependency), which
+refuses entity declarations (billion laughs, external entities); without it, any document with a
+DOCTYPE or ENTITY declaration is refused before parsing.
+
+Examples:
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "a.xml"
+    >>> _ = p.write_text('<annotations><image id="0" name="a.png" width="64" height="48">'
+    ...                  '<box label="rock" xtl="1" ytl="2" xbr="11" ybr="22"/></image></annotations>')
+    >>> r = read_cvat(p)[0]
+    >>> r.image, r.label, r.box, r.size
+    ('a.png', 'rock', (1.0, 2.0, 10.0, 20.0), (64, 48))
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from ...errors import fail
+from ._anchors import BoxRecord, default_box_size, point_box
+
+__all__ = ["read_cvat", "parse_xml"]
+
+SHAPES_SKIPPED = ("polyline", "mask", "cuboid", "ellipse", "skeleton")
+
+
+def parse_xml(path: Path):
+    """Parse ``path`` safely and return the root element (errors name the file and line)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise fail("file not found", path) from None
+    try:
+        import defusedxml.ElementTree as ET
+        from defusedxml import DefusedXmlException
+    except ImportError:  # pragma: no cover - defusedxml ships with nbconvert
+        import xml.etree.ElementTree as ET
+
+        DefusedXmlException = ()
+        if re.search(rb"<!\s*(DOCTYPE|ENTITY)", data, re.I):
+            raise fail("DOCTYPE/ENTITY declarations are refused (entity expansion)", path) from None
+    import xml.etree.ElementTree as std
+
+    try:
+        return ET.fromstring(data)
+    except std.ParseError as exc:
+        line = getattr(exc, "position", (None,))[0]
+        raise fail(f"line {line}: malformed XML ({exc})", path) from None
+    except DefusedXmlException as exc:
+        raise fail(f"refused: {type(exc).__name__} (entity declarations are not allowed)", path) from None
+
+
+def _float(el, key: str, path: Path, rec: str) -> float:
+    try:
+        return float(el.attrib[key])
+    except KeyError:
+        raise fail(f"missing attribute '{key}'", path, rec, key) from None
+    except ValueError:
+        raise fail(f"'{key}' = {el.attrib[key]!r} is not a number", path, rec, key) from None
+
+
+def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRecord]:
+    """Box records of a CVAT-for-images XML file.
+
+    Raises:
+        OffroadError: malformed XML, entity declarations, a root that is not ``<annotations>``,
+            images without ``name``, boxes with missing/non-numeric corners, polygons of < 3 points.
+    """
+    path = Path(path)
+    root = parse_xml(path)
+    if root.tag != "annotations":
+        raise fail(f"root element is <{root.tag}>, expected <annotations> (CVAT for images 1.1)", path)
+    out: list[BoxRecord] = []
+    for i, im in enumerate(root.iter("image")):
+        name = im.attrib.get("name")
+        if not name:
+            raise fail("<image> without 'name'", path, f"image[{i}]", "name")
+        size = None
+        if "width" in im.attrib and "height" in im.attrib:
+            size = (int(_float(im, "width", path, f"image '{name}'")), int(_float(im, "height", path, f"image '{name}'")))
+        for j, el in enumerate(im):
+            rec = f"image '{name}', <{el.tag}> {j}"
+            if el.tag in ("tag",):
+                continue
+            label = el.attrib.get("label", "").strip()
+            if el.tag in SHAPES_SKIPPED:
+                out.append(BoxRecord(name, label or "?", (0.0, 0.0, 1.0, 1.0), path, rec, el.tag, size, "name",
+                                     kind=f"unsupported:{el.tag}"))
+                continue
+            if el.tag not in ("box", "points", "polygon"):
+                continue  # unknown child elements (attributes, metadata) carry no box
+            if not label:
+                raise fail("missing or empty 'label'", path, rec, "label")
+            if el.tag == "polygon":
+                try:
+                    v = np.asarray([[float(t) for t in p.split(",")] for p in el.attrib["points"].split(";") if p],
+                                   np.float64)
+                    if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
+                        raise ValueError
+                except (KeyError, ValueError):
+                    raise fail(f"'points' must be 'x,y;x,y;x,y[;...]' (>= 3 points), got {el.attrib.get('points')!r}",
+                               path, rec, "points") from None
+                lo, hi = v.min(0), v.max(0)
+                out.append(BoxRecord(name, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "points",
+                                     size, "name", kind="polygon", points=v))
+                continue
+            if el.tag == "box":
+                x0, y0, x1, y1 = (_float(el, k, path, rec) for k in ("xtl", "ytl", "xbr", "ybr"))
+                out.append(BoxRecord(name, label, (x0, y0, x1 - x0, y1 - y0), path, rec, "xtl/ytl/xbr/ybr", size, "name"))
+            else:
+                try:
+                    pts = [tuple(float(v) for v in p.split(",")) for p in el.attrib["points"].split(";") if p]
+                except (KeyError, ValueError):
+                    raise fail("'points' must be 'x,y[;x,y...]'", path, rec, "points") from None
+                if not pts or any(len(p) != 2 for p in pts):
+                    raise fail(f"'points' must be 'x,y[;x,y...]', got {el.attrib['points']!r}", path, rec, "points")
+                if size is None:
+                    raise fail("points need the image's width/height to fit their boxes", path, rec, "width")
+                side = box_size or default_box_size(size[0])
+                out += [BoxRecord(name, label, point_box(p[0], p[1], side, *size), path, f"{rec}, point {k}", "points", size,
+                                  "name", kind="point", points=np.asarray(p, np.float64)) for k, p in enumerate(pts)]
+    return out

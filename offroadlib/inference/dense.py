@@ -1,0 +1,237 @@
+"""Fast dense segmentation (issue 7) and the fastest batched exact path, both giving a :class:`Segmentation`.
+
+Fast path (:func:`segment_fast`): the ROI plus a ``margin`` of context (reflected at the image
+border exactly as the teacher's windows are, about pixel edges) goes once through the
+fully-convolutional :class:`~offroadlib.inference.dense_encoder.DenseStudent`; the embedding of every
+stride-3 window is read from the stride-8 map by bilinear interpolation at the window's centre,
+L2-normalised and labelled with the most similar K-means centre (argmax cosine), the same
+centres and the same window/block geometry as :func:`offroadlib.inference.segment.segment_exact`. Its cost
+depends on the ROI's area only: ~2 GMAC for 640x180 + margin, against ~10,000 windows x 27 MMAC
+for the exact path.
+
+Design decision: the student is distilled from the exact early-fusion teacher
+(:mod:`offroadlib.inference.distill`): its targets are the teacher's embeddings at random window centres,
+so the K-means centres fitted on the teacher's anchor embeddings stay valid for the student and
+the student is scored both against the teacher's labels (agreement) and the ground truth (mIoU).
+Early fusion cannot be made dense (the 6-channel first layer sees two differently resampled
+windows; nothing after it is shared), so the student's own fusion is late (see
+:mod:`offroadlib.inference.dense_encoder`).
+
+The batched exact path and the frozen TorchScript copies are :mod:`offroadlib.inference.exact`'s.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Optional
+
+import numpy as np
+import torch
+
+from ..checks import check_shape
+from .dense_encoder import MULTIPLE, DenseStudent, sample_map
+from ..errors import fail
+from ..method.patches import to_image_tensor
+from .exact import autocast_ctx, image_key, exact_embed_fn, frozen
+from .segment import Roi, Segmentation, resolve_roi, window_centers
+
+__all__ = ["reflect_index", "region_input", "dense_map", "DenseEmbed", "dense_embed_fn", "segment_fast",
+           "attach_student", "segment_dense"]
+
+
+def reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
+    """Indices reflected about the edges of ``[0, n)`` (-1 -> 0, n -> n - 1; grid_sample's reflection).
+
+    Examples:
+        >>> reflect_index(np.arange(-3, 7), 4).tolist()
+        [2, 1, 0, 0, 1, 2, 3, 3, 2, 1]
+    """
+    j = np.mod(np.asarray(idx), 2 * n)
+    return np.where(j >= n, 2 * n - 1 - j, j)
+
+
+def region_input(image: torch.Tensor | np.ndarray, box: tuple[int, int, int, int], margin: int,
+                 device: torch.device | str | None = None) -> tuple[torch.Tensor, tuple[int, int]]:
+    """The student's input for the pixel box ``(x0, y0, x1, y1)``: the box plus ``margin`` on every side
+    (reflected outside the image), padded up to multiples of 16 on the right and bottom.
+
+    Args:
+        image: ``(3, H, W)`` float tensor in [0, 1], or an ``(H, W, 3)`` uint8 array (gathered as
+            bytes first, then converted: cheaper, and the result is channels-last already).
+        device: where a numpy image goes (default CPU).
+    Returns:
+        ``(1, 3, Hp, Wp)`` float32 and the image coordinates ``(ox, oy)`` of its pixel (0, 0).
+    """
+    x0, y0, x1, y1 = (int(v) for v in box)
+    if isinstance(image, np.ndarray):
+        check_shape(image, ("H", "W", 3), "image")
+        h, w = image.shape[:2]
+    else:
+        check_shape(image, (3, "H", "W"), "image")
+        h, w = image.shape[1:]
+    hp = -(-(y1 - y0 + 2 * margin) // MULTIPLE) * MULTIPLE
+    wp = -(-(x1 - x0 + 2 * margin) // MULTIPLE) * MULTIPLE
+    rows = reflect_index(np.arange(y0 - margin, y0 - margin + hp), h)
+    cols = reflect_index(np.arange(x0 - margin, x0 - margin + wp), w)
+    if isinstance(image, np.ndarray):
+        a = torch.from_numpy(np.ascontiguousarray(image[rows[:, None], cols[None, :]])).to(device or "cpu")
+        x = a.permute(2, 0, 1)[None].float()  # (1, 3, Hp, Wp), channels-last strides
+        return (x / 255.0 if image.dtype == np.uint8 else x), (x0 - margin, y0 - margin)
+    r, c = torch.from_numpy(rows).to(image.device), torch.from_numpy(cols).to(image.device)
+    return image.index_select(1, r).index_select(2, c)[None], (x0 - margin, y0 - margin)
+
+
+@torch.inference_mode()
+def dense_map(student: DenseStudent, image: np.ndarray | torch.Tensor, box: tuple[int, int, int, int],
+              bf16: bool = False, jit: bool = True) -> tuple[torch.Tensor, tuple[int, int], tuple[int, int]]:
+    """Run the student once over ``box`` (+ margin): ``(map (1, D, h, w), origin (ox, oy), in_hw (Hp, Wp))``.
+
+    ``jit``: run the :func:`frozen` TorchScript copy (same numbers to float rounding, ~2x faster on CPU).
+    """
+    dev = next(student.parameters()).device
+    img = image if isinstance(image, np.ndarray) and image.dtype == np.uint8 else to_image_tensor(image, dev)
+    x, origin = region_input(img, box, student.cfg.margin, dev)
+    x = x.contiguous(memory_format=torch.channels_last)
+    student.eval()
+    net = frozen(student, x, bf16) if jit else student
+    with autocast_ctx(dev, bf16):
+        fmap = net(x)
+    return fmap.float(), origin, (x.shape[2], x.shape[3])
+
+
+class DenseEmbed:
+    """:data:`~offroadlib.inference.segment.EmbedFn` of a student: ``(image (H, W, 3), centers (N, 2)) -> (N, D)``.
+
+    The map is computed over the union of ``roi`` and the centres' bounding box, once per image:
+    later calls on the same image whose centres lie inside the computed region reuse it (so
+    ``segment_exact(dense_embed_fn(s), ...)`` runs the student once per frame, whatever its batch).
+    """
+
+    def __init__(self, student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True) -> None:
+        self.student, self.roi, self.bf16, self.jit = student, roi, bool(bf16), bool(jit)
+        self.fg_size = int(round(student.cfg.fg_size))
+        self._key = None
+        self._cache = None
+
+    def _region(self, image: np.ndarray, centers: np.ndarray) -> tuple:
+        h, w = image.shape[:2]
+        key = image_key(image)
+        if len(centers):
+            lo, hi = np.floor(centers.min(0)).astype(int), np.ceil(centers.max(0)).astype(int) + 1
+        else:
+            lo, hi = np.array([0, 0]), np.array([1, 1])
+        if self._key == key:
+            bx = self._cache[3]
+            if lo[0] >= bx[0] and lo[1] >= bx[1] and hi[0] <= bx[2] and hi[1] <= bx[3]:
+                return self._cache
+        r = resolve_roi(h, w, self.roi)
+        box = (min(r[0], lo[0]), min(r[1], lo[1]), max(r[2], hi[0]), max(r[3], hi[1]))
+        fmap, origin, in_hw = dense_map(self.student, image, box, self.bf16, self.jit)
+        self._key, self._cache = key, (fmap, origin, in_hw, box)
+        return self._cache
+
+    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        image = np.asarray(image)
+        centers = np.asarray(centers, np.float32).reshape(-1, 2)
+        fmap, (ox, oy), in_hw, _ = self._region(image, centers)
+        uv = torch.from_numpy(centers - np.array([ox, oy], np.float32)).to(fmap.device)[None]
+        with torch.inference_mode():
+            return sample_map(fmap, uv, in_hw)[0].cpu().numpy().astype(np.float32, copy=False)
+
+
+def dense_embed_fn(student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True
+                   ) -> DenseEmbed:
+    """Wrap a student as an :data:`~offroadlib.inference.segment.EmbedFn` (anchors, centres, ``evaluate_*``).
+
+    Examples:
+        >>> from offroadlib.inference.dense_encoder import DenseConfig
+        >>> _ = torch.manual_seed(0)
+        >>> fn = dense_embed_fn(DenseStudent(DenseConfig(dim=8, widths=(8, 8, 8, 8), fg_size=8)))
+        >>> z = fn(np.zeros((40, 48, 3), np.uint8), np.array([[10.0, 30.0], [40.0, 22.0]]))
+        >>> z.shape, fn.fg_size, bool(np.allclose(np.linalg.norm(z, axis=1), 1, atol=1e-5))
+        ((2, 8), 8, True)
+    """
+    return DenseEmbed(student, roi, bf16, jit)
+
+
+def _assign_columns(z: torch.Tensor, centres: torch.Tensor):
+    """:func:`offroadlib.method.cluster.assign` for columns: ``z (D, M)`` (not normalised), ``centres (K, D)`` ->
+    ``labels, best cosine, margin`` ``(M,)`` each; the ``(K, M)`` cosines avoid normalising ``z`` itself."""
+    c = torch.nn.functional.normalize(centres.float(), dim=1)
+    cos = (c @ z.float()) / torch.linalg.vector_norm(z.float(), dim=0).clamp_min(1e-12)  # (K, M)
+    if c.shape[0] >= 2:
+        top = torch.topk(cos, 2, dim=0)
+        return top.indices[0], top.values[0], top.values[0] - top.values[1]
+    return torch.zeros(cos.shape[1], dtype=torch.int64, device=z.device), cos[0], cos[0] + 1.0
+
+
+def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
+                 stride: int = 3, fg_size: Optional[int] = None, border: str = "clamp",
+                 bf16: bool = False, jit: bool = True) -> Segmentation:
+    """Segment one image with one student pass over the ROI (same windows and blocks as ``segment_exact``).
+
+    Args:
+        student: a trained :class:`~offroadlib.inference.dense_encoder.DenseStudent` (any device).
+        image: ``(H, W, 3)`` uint8.
+        centres: ``(K, D)`` cluster centres (the teacher's, for a distilled student).
+        roi, stride, border: see :func:`offroadlib.inference.segment.window_centers`.
+        fg_size: window side for border clamping (default the student's ``fg_size``).
+        bf16: bf16 autocast of the student pass.
+        jit: use the frozen TorchScript copy (:func:`frozen`).
+    Returns:
+        :class:`~offroadlib.inference.segment.Segmentation` (``n_windows`` = windows read from the map).
+    """
+    t0 = time.perf_counter()
+    image = np.asarray(image)
+    check_shape(image, ("H", "W", 3), "image")
+    centres = np.asarray(centres, np.float32)
+    check_shape(centres, ("K", student.dim), "centres")
+    h, w = image.shape[:2]
+    fg_size = int(round(student.cfg.fg_size)) if fg_size is None else int(fg_size)
+    _, grid = window_centers(h, w, roi, stride, fg_size, border)
+    m = grid.n_windows
+    if m == 0:
+        warnings.warn(f"no window of {fg_size} px fits the ROI {grid.roi} of a {w}x{h} image: nothing segmented",
+                      RuntimeWarning, stacklevel=2)
+        lab, sim, mar = np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)
+    else:
+        fmap, (ox, oy), in_hw = dense_map(student, image, grid.roi, bf16, jit)
+        dev = fmap.device
+        gx = torch.as_tensor(grid.xs - ox, dtype=torch.float32, device=dev)
+        gy = torch.as_tensor(grid.ys - oy, dtype=torch.float32, device=dev)
+        uv = torch.stack(torch.broadcast_tensors(gx[None, :], gy[:, None]), dim=-1)[None]  # (1, gh, gw, 2)
+        with torch.inference_mode():
+            z = sample_map(fmap, uv, in_hw, raw=True)[0].reshape(fmap.shape[1], -1)  # (D, gh * gw), row-major
+            lab_t, sim_t, mar_t = _assign_columns(z, torch.as_tensor(centres, device=dev))
+        lab, sim, mar = lab_t.cpu().numpy(), sim_t.cpu().numpy(), mar_t.cpu().numpy()
+    return Segmentation(labels=grid.fill(lab, -1), similarity=grid.fill(sim, 0.0), margin=grid.fill(mar, 0.0),
+                        valid=grid.fill(np.ones(m, bool), False), roi=grid.roi, stride=grid.stride, n_windows=m,
+                        seconds=time.perf_counter() - t0)
+
+
+def attach_student(model: torch.nn.Module, student: Optional[DenseStudent]) -> torch.nn.Module:
+    """Attach a distilled ``student`` to its teacher ``model`` (None detaches): :func:`segment_dense` then
+    takes the fast path for this model. Returns ``model``."""
+    model.__dict__["_offroad_student"] = student
+    return model
+
+
+def segment_dense(model: torch.nn.Module, cfg, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
+                  stride: int = 3, path: str = "fast", student: Optional[DenseStudent] = None,
+                  **kw) -> Segmentation:
+    """Segment with a teacher ``model`` (its ``TrainConfig`` ``cfg``): the fast path through its student
+    (``student=`` or the one :func:`attach_student` attached), the exact batched path when
+    ``path="exact"`` or when the model has no student (with a warning: distil one with
+    :func:`offroadlib.inference.distill.train_student`)."""
+    if path not in ("fast", "exact"):
+        raise fail(f"path must be 'fast' or 'exact', got '{path}'")
+    student = student if student is not None else model.__dict__.get("_offroad_student")
+    if path == "fast" and student is not None:
+        return segment_fast(student, image, centres, roi=roi, stride=stride, **kw)
+    if path == "fast":
+        warnings.warn("segment_dense: this model has no distilled student; using the exact batched path",
+                      RuntimeWarning, stacklevel=2)
+    from .segment import segment_exact
+
+    return segment_exact(exact_embed_fn(model, cfg, bf16=kw.get("bf16", False)), image, centres, roi=roi,
+                         stride=stride, batch=4096)

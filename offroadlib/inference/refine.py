@@ -1,0 +1,82 @@
+"""Superpixel refinement of a segmentation: every superpixel takes the majority label of its pixels.
+
+Sliding-window labels are blocky (one label per stride block) and blur along region borders. Real
+region borders follow colour edges, which superpixels (scikit-image SLIC or Felzenszwalb) find.
+Refinement: one superpixel map per image, then for each superpixel the most frequent label among
+its segmented pixels (one ``np.bincount`` over ``superpixel * K + label``), written back to those
+pixels. Pixels outside the region of interest (``-1``) stay ``-1``.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from ..checks import check_shape
+from ..errors import OffroadError
+
+__all__ = ["METHODS", "superpixels", "majority_vote", "refine_labels"]
+
+METHODS = ("slic", "felzenszwalb")
+
+
+def superpixels(image: np.ndarray, method: str = "slic", n_segments: int = 600, compactness: float = 10.0,
+                scale: float = 100.0, seed: int = 0) -> np.ndarray:
+    """Superpixel ids ``(H, W)`` int64 (0..S-1) of an ``(H, W, 3)`` uint8 image.
+
+    Args:
+        method: ``"slic"`` (``n_segments``, ``compactness``) or ``"felzenszwalb"`` (``scale``).
+        n_segments: SLIC's target count, scaled by the caller to the image size if wanted.
+    Raises:
+        OffroadError: unknown method or a bad image shape.
+    """
+    from skimage.segmentation import felzenszwalb, slic
+
+    check_shape(image, ("H", "W", 3), "image")
+    if method == "slic":
+        sp = slic(image, n_segments=int(n_segments), compactness=float(compactness), start_label=0)
+    elif method == "felzenszwalb":
+        sp = felzenszwalb(image, scale=float(scale), sigma=0.8, min_size=20)
+    else:
+        raise OffroadError(f"superpixel method must be one of {METHODS}, got {method!r}")
+    return np.asarray(sp, np.int64)
+
+
+def majority_vote(labels: np.ndarray, segments: np.ndarray, n_labels: Optional[int] = None) -> np.ndarray:
+    """Majority label per superpixel, written back: ``labels`` ``(H, W)`` int (``-1`` = not segmented),
+    ``segments`` ``(H, W)`` int superpixel ids -> ``(H, W)`` int64.
+
+    A superpixel without any segmented pixel keeps its ``-1``; ties go to the smaller label.
+
+    Examples:
+        >>> lab = np.array([[0, 0, 1], [1, 1, -1]])
+        >>> seg = np.array([[0, 0, 0], [1, 1, 1]])
+        >>> majority_vote(lab, seg).tolist()
+        [[0, 0, 0], [1, 1, -1]]
+    """
+    lab = np.asarray(labels, np.int64)
+    seg = np.asarray(segments, np.int64)
+    if lab.shape != seg.shape or lab.ndim != 2:
+        raise OffroadError(f"labels and segments must be one (H, W) shape, got {lab.shape} and {seg.shape}")
+    if seg.size and seg.min() < 0:
+        raise OffroadError("superpixel ids must be >= 0")
+    k = int(n_labels if n_labels is not None else max(int(lab.max(initial=-1)) + 1, 1))
+    s = int(seg.max(initial=0)) + 1
+    valid = lab >= 0
+    votes = np.bincount(seg[valid] * k + lab[valid], minlength=s * k).reshape(s, k)  # (S, K)
+    winner = votes.argmax(1)
+    out = np.where(valid, winner[seg], -1)
+    return out.astype(np.int64)
+
+
+def refine_labels(image: np.ndarray, labels: np.ndarray, method: str = "slic", n_segments: Optional[int] = None,
+                  **kw) -> np.ndarray:
+    """Superpixel-refined labels ``(H, W)`` int64 of one image ``(H, W, 3)`` and its segmentation ``(H, W)``.
+
+    ``n_segments`` defaults to one superpixel per 32 x 32 pixels.
+    """
+    check_shape(image, ("H", "W", 3), "image")
+    if labels.shape != image.shape[:2]:
+        raise OffroadError(f"labels {labels.shape} do not match the image {image.shape[:2]}")
+    n = n_segments if n_segments is not None else max(16, image.shape[0] * image.shape[1] // 1024)
+    return majority_vote(labels, superpixels(image, method, n_segments=n, **kw))

@@ -1,0 +1,199 @@
+"""The real-frames recipe: pretrain on every frame of the drive, fine-tune on anchors, K-means centres.
+
+One function, :func:`train_recipe`, is what ``python -m offroadlib train --profile real`` and the
+real profile's notebooks run, so that a user and an outside evaluation get the same model from
+the same data. Sizes are given at 1920 px image width and scaled to the manifest's width
+(``clip_1920``: the foreground clip side; background = ``bg_scale`` x clip; ``jitter_1920``), so any
+camera resolution gets windows that cover the same share of the image.
+
+Run folder written (the project's run-folder contract):
+``RUN/model/`` (``model.safetensors`` + ``model.json``, loadable by
+:func:`offroadlib.method.checkpoint.load_model`), ``RUN/clusters/centres.npz``
+(:func:`offroadlib.method.cluster.save_centres`: K-means on the TRAINING anchors, embedded through
+:func:`offroadlib.method.embed.embed_anchors`), ``RUN/pretrain.json`` and ``RUN/recipe.json``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+import torch
+
+from ..checks import check_config_keys
+from ..errors import OffroadError
+from ..io import write_json
+from ..data.manifest import Manifest
+
+__all__ = ["Recipe", "recipe_from_profile", "train_recipe", "bf16_supported"]
+
+
+def bf16_supported() -> bool:
+    """Whether this CPU runs bf16 matrix products natively (AMX or AVX512-BF16), per ``/proc/cpuinfo``."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+@dataclass
+class Recipe:
+    """The real profile's training vocabulary (``profiles/real.yaml`` keys; ``train --set KEY=VALUE``).
+
+    Defaults are the recipe chosen on validation frames (README, "Real frames": one row per choice).
+    """
+
+    clip_1920: float = 96.0       # foreground clip side at 1920 px width (the simulated annotator's box)
+    bg_scale: Optional[float] = 4.0
+    jitter_1920: float = 30.0
+    input_size: int = 32
+    arch: str = "alexnet_s2"
+    width: float = 0.5
+    dim: int = 64
+    steps: int = 300
+    batch_size: int = 16
+    n_neg: int = 8
+    lr: float = 1e-3
+    tau: float = 0.07
+    pretrain_steps: int = 300
+    pretrain_batch: int = 64
+    pretrain_tau: float = 0.1
+    pretrain_shift: float = 0.5
+    hue: float = 0.05
+    K: int = 6
+    seed: int = 0
+    bf16: str = "auto"            # auto: on where the CPU has native bf16 (AMX / AVX512-BF16), else off
+    device: str = "auto"
+    num_threads: Optional[int] = None
+
+    def __post_init__(self) -> None:
+        if self.bf16 not in ("auto", True, False, "on", "off"):
+            raise OffroadError(f"recipe bf16 must be auto, on or off, got {self.bf16!r}")
+        if int(self.K) < 2 or int(self.steps) < 1 or int(self.pretrain_steps) < 0 or not self.clip_1920 > 0:
+            raise OffroadError(f"recipe needs K >= 2, steps >= 1, pretrain_steps >= 0, clip_1920 > 0; got "
+                               f"{self.K}, {self.steps}, {self.pretrain_steps}, {self.clip_1920}")
+
+    def use_bf16(self, device: torch.device) -> bool:
+        if self.bf16 in (True, "on"):
+            return True
+        if self.bf16 in (False, "off"):
+            return False
+        return device.type == "cpu" and bf16_supported()
+
+    def train_config(self, image_width: int, device: Optional[torch.device] = None):
+        """The :class:`~offroadlib.method.train.TrainConfig` for frames ``image_width`` px wide."""
+        from ..config import AugmentConfig, TrainConfig, at_width
+        from ..device import resolve_device
+
+        dev = device if device is not None else resolve_device(self.device)
+        return TrainConfig(fg_size=max(4.0, at_width(self.clip_1920, image_width)), bg_scale=self.bg_scale,
+                           jitter=at_width(self.jitter_1920, image_width), input_size=self.input_size,
+                           arch=self.arch, width=self.width, dim=self.dim, n_neg=self.n_neg,
+                           batch_size=self.batch_size, steps=int(self.steps), steps_per_epoch=min(50, int(self.steps)),
+                           lr=self.lr, tau=self.tau, augment=AugmentConfig(hue=self.hue), seed=self.seed,
+                           device=str(dev), bf16=self.use_bf16(dev), num_threads=self.num_threads)
+
+    def pretrain_config(self):
+        from .pretrain import PretrainConfig
+
+        from ..config import AugmentConfig
+
+        return PretrainConfig(steps=self.pretrain_steps, batch_size=self.pretrain_batch, lr=self.lr,
+                              tau=self.pretrain_tau, shift=self.pretrain_shift,
+                              augment=AugmentConfig(vflip=0.0, hue=self.hue))
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Recipe":
+        check_config_keys(cls, d, "recipe")
+        try:
+            return cls(**d)
+        except TypeError as exc:
+            raise OffroadError(f"recipe: {exc}") from None
+
+
+def recipe_from_profile(profile: str = "real", overrides: Optional[dict[str, Any]] = None) -> Recipe:
+    """The :class:`Recipe` of a profile's ``recipe`` mapping (shipped ``offroadlib/profiles/<name>.yaml``, or a
+    YAML file path) plus ``overrides``.
+
+    Raises:
+        OffroadError: no such profile, or one without a ``recipe`` mapping.
+    """
+    from importlib import resources
+
+    from ..io import read_yaml
+
+    path = Path(str(resources.files("offroadlib") / "profiles" / f"{profile}.yaml"))
+    if not path.is_file():
+        path = Path(profile)
+    if not path.is_file():
+        raise OffroadError(f"unknown profile '{profile}' (a shipped profile name such as 'real', or a YAML file)")
+    prof = read_yaml(path) or {}
+    base = dict(prof.get("recipe") or {}) if isinstance(prof, dict) else {}
+    if not base:
+        raise OffroadError(f"profile '{profile}' has no 'recipe' mapping (the real profile has one)")
+    return Recipe.from_dict({**base, **(overrides or {})})
+
+
+def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_dir: str | Path,
+                 progress: bool = False) -> dict[str, Any]:
+    """Pretrain (all frames of the ``train`` split, labelled or not; every frame of a manifest without
+    splits), fine-tune on the training anchors, fit K-means centres on them; write the run folder.
+
+    Returns:
+        ``{"model", "config" (TrainConfig), "centres" (K, D), "paths", "pretrain" (log), "train" (log),
+        "seconds"}``.
+    Raises:
+        OffroadError: no frames, no annotated training frames, bad recipe.
+    """
+    from .cluster import fit_centres, save_centres
+    from ..device import resolve_device
+    from .embed import embed_anchors, encoder_embed_fn
+    from .pretrain import pretrain, pretrain_frames
+    from .encoder import build_model
+    from .train import train
+
+    ms = [manifests] if isinstance(manifests, Manifest) else list(manifests)
+    if not ms:
+        raise OffroadError("train_recipe needs at least one manifest")
+    out = Path(out_dir)
+    t0 = time.perf_counter()
+    dev = resolve_device(recipe.device)
+    if recipe.num_threads:
+        torch.set_num_threads(int(recipe.num_threads))
+    cfg = recipe.train_config(ms[0].calibration.width, dev)
+    torch.manual_seed(cfg.seed)
+    model = build_model(cfg).to(dev)
+    pcfg = recipe.pretrain_config()
+    frames = pretrain_frames(ms, ("train", None), pcfg.max_frames, recipe.seed)
+    plog = pretrain(model, frames, cfg, pcfg, seed=recipe.seed, progress=progress)
+    state = {k: v.detach().clone() for k, v in model.state_dict().items()} if pcfg.steps else None
+    split = "train" if any(f.split for m in ms for f in m.frames) else None
+    res = train(ms, cfg, out / "model", split=split or "train", progress=progress, init_state=state)
+    anchors = embed_anchors(encoder_embed_fn(res.model, cfg), ms, split)
+    centres = fit_centres(anchors.features, k=recipe.K, seed=recipe.seed)
+    paths = {"model": out / "model", "centres": out / "clusters" / "centres.npz",
+             "pretrain": out / "pretrain.json", "recipe": out / "recipe.json"}
+    save_centres(paths["centres"], centres, {"K": recipe.K, "seed": recipe.seed, "n_anchors": len(anchors),
+                                             "fitted_on": "training anchors",
+                                             "image_width": int(ms[0].calibration.width)})
+    write_json(paths["pretrain"], {k: v for k, v in plog.items() if k != "history"} |
+               {"loss_first": plog["history"][0] if plog["history"] else None,
+                "loss_last": float(np.mean(plog["history"][-20:])) if plog["history"] else None})
+    secs = time.perf_counter() - t0
+    write_json(paths["recipe"], {"recipe": recipe.to_dict(), "train_config": cfg.to_dict(), "seconds": secs,
+                                 "pretrain_frames": len(frames),
+                                 "train_frames": int(len(np.unique(anchors.frame_index)))})
+    return {"model": res.model, "config": cfg, "centres": centres, "paths": paths, "pretrain": plog,
+            "train": res.log, "seconds": secs}
+
+
+def replace(recipe: Recipe, **kw) -> Recipe:
+    """A copy of ``recipe`` with some fields changed (validated)."""
+    return dataclasses.replace(recipe, **kw)

@@ -1,0 +1,116 @@
+"""The README's results tables, written from a run folder's ``metrics.json`` (Markdown).
+
+``python -m offroadlib.study.readme_results RUN`` prints them: the run's setting, the headline table
+(ours vs random-init vs hand-made, mean +- sd over seeds; same drive vs new drive), Table II's
+"mean on other subsets" column with its bootstrap intervals and the orderings they support, and the
+real-data table. The README's section is this output pasted as it is, so every figure in it can be
+traced to one run (and checked by rerunning this on that run).
+
+Examples:
+    >>> md_cell(Val(0.9, 0.88, 0.92, 3, "sd")), md_cell(Val(0.5)), md_cell(None)
+    ('0.900 ± 0.020', '0.500', 'not measured')
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+from ..io import read_yaml
+from .readout import METHODS, REAL_MODELS, REAL_SETS, Val, headline_rows, lookup, real_scores, value
+
+__all__ = ["md_cell", "headline_markdown", "table2_markdown", "real_markdown", "results_markdown", "main"]
+
+
+def md_cell(v: Optional[Val], digits: int = 3) -> str:
+    """A value as ``mean ± sd`` (seeds), ``mean [lo, hi]`` (interval or range), or the mean alone."""
+    if v is None:
+        return "not measured"
+    if v.lo is None:
+        return f"{v.mean:.{digits}f}"
+    if v.kind == "sd":
+        return f"{v.mean:.{digits}f} ± {(v.hi - v.lo) / 2:.{digits}f}"
+    return f"{v.mean:.{digits}f} [{v.lo:.{digits}f}, {v.hi:.{digits}f}]"
+
+
+def headline_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> str:
+    rows = headline_rows(metrics, config)
+    out = ["| metric | measured on | " + " | ".join(label for _, label in METHODS) + " |",
+           "|---|---|" + "---|" * len(METHODS)]
+    for r in rows:
+        out.append(f"| {r.metric} | {r.on} | " + " | ".join(md_cell(r.values[m]) for m, _ in METHODS) + " |")
+    return "\n".join(out)
+
+
+def table2_markdown(metrics: Mapping[str, Any]) -> str:
+    """Per cross-scene variant: mean anchor R and ARI on the other subsets' new drives, with intervals."""
+    from .cross_scene import PAPER_TABLE
+
+    iv = lookup(metrics, "07_cross_scene.intervals") or {}
+    if not iv:
+        return "(notebook 07 recorded no intervals)"
+    out = ["| variant | mean R on other subsets [95 % interval] | mean ARI [95 % interval] | paper mean R |",
+           "|---|---|---|---|"]
+    for row, d in iv.items():
+        pm = PAPER_TABLE.get(row, {}).get("mean")
+        out.append(f"| {row} | {md_cell(value(lookup(d, 'accuracy')))} | {md_cell(value(lookup(d, 'ari')))} | "
+                   f"{pm:.3f} |" if pm else
+                   f"| {row} | {md_cell(value(lookup(d, 'accuracy')))} | {md_cell(value(lookup(d, 'ari')))} | - |")
+    rank = lookup(metrics, "07_cross_scene.ranking")
+    if isinstance(rank, str) and rank.strip():
+        out += ["", rank.strip()]
+    return "\n".join(out)
+
+
+def real_markdown(metrics: Mapping[str, Any]) -> str:
+    m = metrics.get("08_real_data") or {}
+    if not m or not m.get("available", 1):
+        return "(no real frames in this run)"
+    scores = real_scores(m)
+    sets = [s for s in REAL_SETS if any(s in d for d in scores.values())]
+    sets += sorted({s for d in scores.values() for s in d} - set(sets))
+    out = ["| model | " + " | ".join(f"{REAL_SETS.get(s, s)} R / ARI / mIoU" for s in sets) + " |",
+           "|---|" + "---|" * len(sets)]
+    labels = dict(REAL_MODELS)
+    for mo in sorted(scores, key=lambda x: list(labels).index(x) if x in labels else len(labels)):
+        cells = []
+        for s in sets:
+            r = scores[mo].get(s, {})
+            cells.append(" / ".join(md_cell(value(r.get(k)), 3) for k in ("accuracy", "ari", "miou")))
+        out.append(f"| {labels.get(mo, mo)} | " + " | ".join(cells) + " |")
+    n = {s: next((r[s].get("n_frames") for r in scores.values() if s in r and r[s].get("n_frames")), None) for s in sets}
+    out += ["", "Frames scored: " + ", ".join(f"{REAL_SETS.get(s, s)} {int(v)}" for s, v in n.items() if v) + "."]
+    return "\n".join(out)
+
+
+def results_markdown(run: str | Path) -> str:
+    run = Path(run)
+    metrics = json.loads((run / "metrics.json").read_text())
+    config = read_yaml(run / "config.yaml") or {}
+    prov = json.loads((run / "provenance.json").read_text()) if (run / "provenance.json").is_file() else {}
+    state = json.loads((run / "state.json").read_text()) if (run / "state.json").is_file() else {}
+    secs = sum(float(v.get("seconds", 0)) for v in (state.get("notebooks") or {}).values() if isinstance(v, dict))
+    p = config.get("parameters") or {}
+    head = (f"Run `{run.name}`: profile `{config.get('profile', config.get('name', '?'))}`, commit "
+            f"`{str(prov.get('git_commit', '?'))[:7]}`, seeds {p.get('seeds', [p.get('seed')])} "
+            f"(cross-scene {p.get('cross_seeds', '?')}), notebooks {secs / 60:.1f} min.")
+    return "\n\n".join([head, "**Headline** (mean ± sd over training seeds):", headline_markdown(metrics, config),
+                        "**Table II, mean on the other subsets' new drives** (bootstrap over frames and seeds):",
+                        table2_markdown(metrics), "**Real frames** (notebook 08):", real_markdown(metrics)])
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m offroadlib.study.readme_results", description=__doc__.splitlines()[0])
+    ap.add_argument("run", help="a run folder with metrics.json and config.yaml")
+    a = ap.parse_args(argv)
+    if not (Path(a.run) / "metrics.json").is_file():
+        print(f"error: {a.run}: no metrics.json (run the study first)", file=sys.stderr)
+        return 1
+    print(results_markdown(a.run))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
