@@ -40,7 +40,7 @@ def frames_of(m: Manifest, split: Optional[str] = "test", drive: Optional[str] =
     and only those with anchors.
 
     Examples:
-        >>> from offroadlib.data.manifest import Calibration
+        >>> from offroadlib.data.records import Calibration
         >>> fr = [Frame(id=str(i), image="x.png", sequence=s, split=p) for i, (s, p) in
         ...       enumerate([("a", "train"), ("a", "test"), ("b", "val"), ("c", "test")])]
         >>> m = Manifest(dataset="x", calibration=Calibration(image_size=(8, 8)), frames=fr)
@@ -76,10 +76,11 @@ def plan_split(m: Manifest, val_fraction: float = 0.2, test_fraction: float = 0.
     least one sequence each). One or two: the frames, in time order, are cut into three blocks
     (train first, then val, then test) of annotated frames, and the frames between the last
     annotated frame of a block and the first of the next, plus ``gap`` annotated frames at each cut,
-    are dropped. Each split needs at least ``min_frames`` annotated frames.
+    are dropped (fewer annotated frames when they lie so far apart that every cut still drops at
+    least ``gap`` frames of the drive). Each split needs at least ``min_frames`` annotated frames.
 
     Examples:
-        >>> from offroadlib.data.manifest import Anchor, Calibration
+        >>> from offroadlib.data.records import Anchor, Calibration
         >>> a = [Anchor(box=(0, 0, 2, 2), label=0)]
         >>> fr = [Frame(id=str(i), image="x.png", timestamp=float(i), anchors=a) for i in range(14)]
         >>> m = Manifest(dataset="x", calibration=Calibration(image_size=(8, 8)), frames=fr)
@@ -87,6 +88,11 @@ def plan_split(m: Manifest, val_fraction: float = 0.2, test_fraction: float = 0.
         ['train', 'train', 'train', 'train', 'train', 'train', None, None, 'val', 'val', None, None, 'test', 'test']
         >>> plan_split(m, min_frames=4) is None
         True
+        >>> sparse = [Frame(id=str(i), image="x.png", timestamp=float(i), anchors=a if i % 10 == 0 else [])
+        ...           for i in range(40)]  # 4 annotated frames, 10 frames apart
+        >>> p = plan_split(Manifest(dataset="x", calibration=Calibration(image_size=(8, 8)), frames=sparse))
+        >>> [p.assign[i] for i in (0, 10, 20, 30)], p.assign[11:20].count(None)
+        (['train', 'train', 'val', 'test'], 9)
     """
     ann = [i for i, f in enumerate(m.frames) if f.anchors]
     seqs = list(dict.fromkeys(m.frames[i].sequence for i in ann))
@@ -103,23 +109,41 @@ def plan_split(m: Manifest, val_fraction: float = 0.2, test_fraction: float = 0.
         order = sorted(range(len(m.frames)), key=lambda i: (m.frames[i].timestamp if m.frames[i].timestamp
                                                              is not None else i, i))
         pos = [k for k, i in enumerate(order) if m.frames[i].anchors]  # positions of annotated frames
-        n = len(pos)
-        n_val = max(min_frames, int(round(val_fraction * (n - 2 * gap))))
-        n_test = max(min_frames, int(round(test_fraction * (n - 2 * gap))))
-        n_tr = n - 2 * gap - n_val - n_test
-        if n_tr < min_frames:
+        cut = _cut(pos, len(order), val_fraction, test_fraction, gap, min_frames)
+        if cut is None:
             return None
-        # block k spans order positions [start, end): train from the first frame, test to the last one
-        blocks = [("train", 0, pos[n_tr - 1] + 1), ("val", pos[n_tr + gap], pos[n_tr + gap + n_val - 1] + 1),
-                  ("test", pos[n - n_test], len(order))]
+        blocks, (n_tr, n_val, n_test), g = cut
         assign = [None] * len(m.frames)
         for name, a, b in blocks:
             for i in order[a:b]:
                 assign[i] = name
         note = (f"split by time along {'one sequence' if len(seqs) <= 1 else 'two sequences'}: train {n_tr}, "
                 f"val {n_val}, test {n_test} annotated frames; {assign.count(None)} frames between the blocks "
-                "dropped")
+                "dropped" + (f" (at least {gap} at each cut; {g} annotated frames dropped per cut instead of {gap}, "
+                             "as the annotated frames lie that far apart)" if g < gap else ""))
     return SplitPlan(assign, note)
+
+
+def _cut(pos: list[int], n_order: int, val_fraction: float, test_fraction: float, gap: int, min_frames: int):
+    """Train / val / test blocks of time-ordered positions: ``(blocks, counts, g)`` or None.
+
+    ``g`` annotated frames are dropped at each cut: ``gap`` when there are enough annotated frames; else
+    the largest smaller ``g`` whose cuts still drop at least ``gap`` frames of the drive (annotated
+    frames far apart in time are not near-duplicates of each other)."""
+    n = len(pos)
+    for g in range(int(gap), -1, -1):
+        n_val = max(min_frames, int(round(val_fraction * (n - 2 * g))))
+        n_test = max(min_frames, int(round(test_fraction * (n - 2 * g))))
+        n_tr = n - 2 * g - n_val - n_test
+        if n_tr < min_frames:
+            continue
+        # block k spans order positions [start, end): train from the first frame, test to the last one
+        blocks = [("train", 0, pos[n_tr - 1] + 1), ("val", pos[n_tr + g], pos[n_tr + g + n_val - 1] + 1),
+                  ("test", pos[n - n_test], n_order)]
+        dropped = [blocks[1][1] - blocks[0][2], blocks[2][1] - blocks[1][2]]
+        if g == gap or min(dropped) >= gap:
+            return blocks, (n_tr, n_val, n_test), g
+    return None
 
 
 def auto_split(m: Manifest, **kw) -> tuple[Optional[Manifest], str]:

@@ -49,7 +49,8 @@ def select_frames(m, spec: Optional[str] = None) -> list:
     a Python slice of the frame order (``0:100``, ``::10``, ``-50:``); or comma-separated frame ids.
 
     Examples:
-        >>> from offroadlib.data.manifest import Manifest, Calibration, Frame
+        >>> from offroadlib.data.manifest import Manifest
+        >>> from offroadlib.data.records import Calibration, Frame
         >>> m = Manifest(dataset="x", calibration=Calibration(image_size=(4, 4)),
         ...              frames=[Frame(id=str(i), image=f"{i}.png") for i in range(6)])
         >>> [f.id for f in select_frames(m, "::2")], [f.id for f in select_frames(m, "4,1")]

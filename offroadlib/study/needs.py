@@ -5,7 +5,8 @@ needs only images and anchors; the notebooks that project labels into the world 
 with one sentence in the log, the run's ``state.json`` and the report's notebook table.
 
 Examples:
-    >>> from offroadlib.data.manifest import Calibration, Frame, Manifest
+    >>> from offroadlib.data.manifest import Manifest
+    >>> from offroadlib.data.records import Calibration, Frame
     >>> m = Manifest(dataset="x", calibration=Calibration(image_size=(8, 8)), frames=[Frame(id="0", image="a.png")])
     >>> skip_reason("05_lidar_analysis", m)
     'the data has no camera intrinsics (calibration.K) and no LiDAR scans (frame.lidar)'

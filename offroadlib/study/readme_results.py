@@ -94,7 +94,7 @@ def results_markdown(run: str | Path) -> str:
     secs = sum(float(v.get("seconds", 0)) for v in (state.get("notebooks") or {}).values() if isinstance(v, dict))
     p = config.get("parameters") or {}
     head = (f"Run `{run.name}`: profile `{config.get('profile', config.get('name', '?'))}`, commit "
-            f"`{str(prov.get('git_commit', '?'))[:7]}`, seeds {p.get('seeds', [p.get('seed')])} "
+            f"`{str((prov.get('git') or {}).get('commit', '?'))[:7]}`, seeds {p.get('seeds', [p.get('seed')])} "
             f"(cross-scene {p.get('cross_seeds', '?')}), notebooks {secs / 60:.1f} min.")
     return "\n\n".join([head, "**Headline** (mean ± sd over training seeds):", headline_markdown(metrics, config),
                         "**Table II, mean on the other subsets' new drives** (bootstrap over frames and seeds):",

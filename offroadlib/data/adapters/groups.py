@@ -6,7 +6,7 @@ be scored against groups instead of RUGD's 25 / RELLIS' 20 classes.
 
 Examples:
     >>> import numpy as np
-    >>> from offroadlib.data.manifest import ClassInfo
+    >>> from offroadlib.data.records import ClassInfo
     >>> t = load_groups()
     >>> cls = [ClassInfo(id=0, name="void", color=(0, 0, 0)), ClassInfo(id=3, name="Grass", color=(0, 1, 0)),
     ...        ClassInfo(id=14, name="rock-bed", color=(1, 1, 0))]

@@ -8,7 +8,7 @@ a neighbour. No calibration, LiDAR or poses exist: ``calibration.image_size`` on
 
 Examples:
     >>> import numpy as np
-    >>> from offroadlib.data.manifest import ClassInfo
+    >>> from offroadlib.data.records import ClassInfo
     >>> cls = [ClassInfo(id=0, name="void", color=(0, 0, 0)), ClassInfo(id=3, name="grass", color=(0, 102, 0))]
     >>> rgb = np.array([[[0, 102, 0], [0, 0, 0]], [[9, 9, 9], [0, 102, 0]]], np.uint8)
     >>> ids, unknown = colors_to_ids(rgb, cls)
