@@ -34,14 +34,16 @@ models = seed_runs.load_seed_models(run_dir, seeds)
 # %% [markdown]
 # ## K-means and anchor scores, per seed
 # Centres of each seed's model are fitted on the training anchors of the first subset; the other
-# subsets are scored with the same centres (cross-scene). The random-init encoder is the floor.
+# subsets are scored with the same centres (cross-scene). The random-init encoder is the floor; the
+# hand-made Lab colour + LBP texture features (fitted on the same training anchors) are the classic baseline.
 
 # %%
 res = seed_runs.score_seeds(models, subsets[0], subsets, K, seed, ks=k_sweep, run_dir=run_dir)
-S, rnd = res["subsets"], res["random_init"]
+S, rnd, hand = res["subsets"], res["random_init"], res["handcrafted"]
 present.table({f"{n}, {es}": {"R": S[n][es]["accuracy"]["mean"], "R sd": S[n][es]["accuracy"]["std"],
                               "ARI": S[n][es]["ari"]["mean"], "ARI sd": S[n][es]["ari"]["std"],
                               "NMI": S[n][es]["nmi"]["mean"], "random-init R": rnd[n][es]["accuracy"],
+                              "hand-made R": hand[n][es]["accuracy"],
                               "frames": res["per_seed"][seeds[0]][n][es]["n_frames"]}
                for n in names for es in seed_runs.EVAL_SETS}, index="subset, frames",
               caption=f"Anchor scores, K = {K}: mean and sd over training seeds {list(seeds)}. new_drive: another "
@@ -68,6 +70,7 @@ write_metrics(run_dir, "03_clustering", {
     "anchor_accuracy_test": mean(names[0], "new_drive"), "anchor_accuracy_same_drive": mean(names[0], "same_drive"),
     "anchor_accuracy_other": float(np.mean([mean(n, "new_drive") for n in names[1:]])) if names[1:] else float("nan"),
     "subsets": {n: S[n] for n in names}, "train": S["train"]["train"], "random_init": {n: rnd[n] for n in names},
+    "handcrafted": {n: hand[n] for n in names},
     "new_drive_world_seeds": {n: seed_runs.world_seeds(m) for n, m in zip(names, subsets)},
     "val_world_seeds": {n: seed_runs.world_seeds(m, "val") for n, m in zip(names, subsets)},
     "k_sweep": {"ks": list(k_sweep), "split": "val", **res["sweep"]}});

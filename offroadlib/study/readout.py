@@ -174,11 +174,14 @@ OTHER = "held-out frames of subsets {others} (cross-scene)"
 
 def _anchor_rows(name: str, key: str, unit: str, old_same: list, old_other: list) -> tuple:
     """Same drive, new drive and cross-scene rows of one anchor score (``key``: accuracy or ari)."""
-    sub, rnd = "03_clustering.subsets.{train}", "03_clustering.random_init.{train}"
-    return ((name, SAME, unit, {"ours": [f"{sub}.same_drive.{key}", *old_same], "random_init": [f"{rnd}.same_drive.{key}"]}),
-            (name, NEW, unit, {"ours": [f"{sub}.new_drive.{key}"], "random_init": [f"{rnd}.new_drive.{key}"]}),
+    sub, rnd, hand = "03_clustering.subsets.{train}", "03_clustering.random_init.{train}", "03_clustering.handcrafted.{train}"
+    return ((name, SAME, unit, {"ours": [f"{sub}.same_drive.{key}", *old_same], "random_init": [f"{rnd}.same_drive.{key}"],
+                                "handcrafted": [f"{hand}.same_drive.{key}"]}),
+            (name, NEW, unit, {"ours": [f"{sub}.new_drive.{key}"], "random_init": [f"{rnd}.new_drive.{key}"],
+                               "handcrafted": [f"{hand}.new_drive.{key}"]}),
             (name, OTHER, unit, {"ours": [_other("03_clustering.subsets", "new_drive", key), *old_other],
-                                 "random_init": [_other("03_clustering.random_init", "new_drive", key)]}))
+                                 "random_init": [_other("03_clustering.random_init", "new_drive", key)],
+                                 "handcrafted": [_other("03_clustering.handcrafted", "new_drive", key)]}))
 
 
 # (metric, measured on, unit, {method: candidate paths or functions}); "{train}" etc. filled by context()
@@ -186,7 +189,7 @@ HEADLINE: tuple[tuple[str, str, str, dict[str, Any]], ...] = (
     *_anchor_rows("anchor accuracy R", "accuracy", R_UNIT, [_old("03_clustering.anchor_accuracy_test")],
                   [_old("03_clustering.anchor_accuracy_other")]),
     *_anchor_rows("anchor ARI", "ari", ARI_UNIT, [_old("03_clustering.scores.{train}.ari")], [_old_other]),
-    ("pixel mIoU", "{n_seg} test frames of {train} ({seg_drive}), same K, window, stride for all", MIOU_UNIT,
+    ("pixel mIoU", "first seed, beside the baselines: {n_seg} test frames of {train} ({seg_drive}), same K, window, stride", MIOU_UNIT,
      {m: [f"04_segmentation.methods.{m}.miou", f"04_segmentation.miou_{m}"] for m, _ in METHODS}
      | {"ours": ["04_segmentation.methods.ours.miou", "04_segmentation.miou"]}),
     ("pixel mIoU", SAME, MIOU_UNIT, {"ours": ["04_segmentation.subsets.{train}.same_drive.miou"]}),

@@ -65,6 +65,8 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("subsets", O, FRAC, "{subset: {val | same_drive | new_drive: {accuracy | ari | nmi: {mean, std, min, max, n, values} over training seeds}}}"),
         ("train", O, FRAC, "{accuracy | ari | nmi: {mean, std, min, max, n, values} over training seeds}: on the training anchors"),
         ("random_init", O, FRAC, "{subset: {set: {accuracy, ari, nmi, n_frames}}}: the untrained encoder (the floor)"),
+        ("handcrafted", O, FRAC, "{subset: {set: {accuracy, ari, nmi, n_frames}}}: the hand-made Lab + LBP features, "
+                                 "clustered on the same training anchors"),
         ("seeds", A, "", "[seed]: training seeds scored"),
         ("k_best_val", I, "clusters", "K with the best mean validation R on the first subset (the study keeps K)"),
         ("new_drive_world_seeds", O, "", "{subset: [world seed]}: synthetic worlds of the new test drives"),

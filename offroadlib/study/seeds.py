@@ -96,8 +96,9 @@ def score_seeds(models: dict[int, tuple[Any, Any]], train: Manifest, subsets: Se
         ``per_seed`` ``{seed: {subset: {set: {accuracy, ari, nmi, n_frames}}}}`` (plus ``train``),
         ``subsets`` (:func:`summarize` of it), ``sweep`` ``{subset: [val accuracy per k, mean over seeds]}``,
         ``k_best_val`` (the k of the best mean validation accuracy), ``centres`` ``{seed: (K, D)}``
-        (saved to :func:`centres_file` when ``run_dir`` is given) and ``random_init``: the same scores of
-        the untrained encoder (``{subset: {set: {...}}}``, the floor training must clear).
+        (saved to :func:`centres_file` when ``run_dir`` is given), ``random_init`` and ``handcrafted``: the
+        same scores of the untrained encoder (the floor training must clear) and of the hand-made Lab + LBP
+        features (``{subset: {set: {...}}}``; both clustered on the same training anchors).
     """
     from ..evaluation import evaluate as ev
     from ..method.cluster import save_centres
@@ -121,16 +122,17 @@ def score_seeds(models: dict[int, tuple[Any, Any]], train: Manifest, subsets: Se
         val = {k.split("/")[0]: r["anchors"] for k, r in sc.items() if k.endswith("/val") and r["anchors"] is not None}
         sweeps.append(ev.k_sweep(tr.features, val, ks, kmeans_seed) if ks else {})
     sweep = {n: [float(np.mean([sw[n][i] for sw in sweeps])) for i in range(len(ks))] for n in sweeps[0]} if ks else {}
-    rnd = ev.fitted_baselines(next(iter(models.values()))[1], train, K, kmeans_seed)["random_init"]
+    baselines = ev.fitted_baselines(next(iter(models.values()))[1], train, K, kmeans_seed)  # fitted on train anchors
     evals = {f"{pipeline.subset_name(m)}/{es}": spec for m in subsets for es, spec in eval_sets(m).items()}
-    base: dict[str, dict[str, dict[str, float]]] = {}
-    for key, r in ev.score_models({"r": rnd}, evals, K, n_seg=0, train_width=train.calibration.width)["r"].items():
-        sub, es = key.split("/")
-        base.setdefault(sub, {})[es] = {k: r[k] for k in ev.SCORE_KEYS}
+    base: dict[str, dict[str, dict[str, dict[str, float]]]] = {name: {} for name in baselines}
+    for name, scored in ev.score_models(baselines, evals, K, n_seg=0, train_width=train.calibration.width).items():
+        for key, r in scored.items():
+            sub, es = key.split("/")
+            base[name].setdefault(sub, {})[es] = {k: r[k] for k in ev.SCORE_KEYS}
     first = pipeline.subset_name(train)
     best = int(ks[int(np.nanargmax(sweep[first]))]) if ks and sweep.get(first) else None
     return {"per_seed": per_seed, "subsets": summarize(per_seed), "sweep": sweep, "k_best_val": best,
-            "centres": centres_all, "random_init": base}
+            "centres": centres_all, "random_init": base["random_init"], "handcrafted": base["handcrafted"]}
 
 
 def pixel_seeds(models: dict[int, tuple[Any, Any]], centres: dict[int, np.ndarray], subsets: Sequence[Manifest],
