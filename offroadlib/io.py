@@ -135,15 +135,20 @@ def write_png(dest: str | Path, image: np.ndarray) -> Path:
     return Path(dest)
 
 
-def read_yaml(path: str | Path) -> Any:
-    """Read YAML safely (``yaml.safe_load``); errors name the file and the line."""
-    path = Path(path)
+def _read_text(path: Path) -> str:
+    """A text file's contents as UTF-8; a missing or unreadable file is one error naming it."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise fail("file not found", path) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise fail(f"cannot read ({exc})", path) from None
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read YAML safely (``yaml.safe_load``); errors name the file and the line."""
+    path = Path(path)
+    text = _read_text(path)
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -156,12 +161,7 @@ def read_yaml(path: str | Path) -> Any:
 def read_json(path: str | Path) -> Any:
     """Read JSON; errors name the file and the line."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise fail("file not found", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise fail(f"cannot read ({exc})", path) from None
+    text = _read_text(path)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
