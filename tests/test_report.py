@@ -116,7 +116,7 @@ def test_headline_reads_the_per_seed_layout_same_drive_new_drive_cross_scene():
     cross = got[("anchor accuracy R", "cross-scene)")]  # B and C averaged per seed: the spread survives
     assert cross.mean == pytest.approx(0.9) and cross.kind == "sd" and cross.hi - cross.lo == pytest.approx(0.02)
     assert got[("pixel mIoU", "new drive)")].kind == "sd"
-    seg = next(x for x in rows if x.metric == "pixel mIoU" and "for all" in x.on)
+    seg = next(x for x in rows if x.metric == "pixel mIoU" and "beside the baselines" in x.on)
     assert "new drive" in seg.on and seg.values["handcrafted"].mean == 0.3
     own = {"03_clustering": {"anchor_accuracy_test": 0.5, "subsets": {"gd": SEEDS["03_clustering"]["subsets"]["A"]}}}
     rows = readout.headline_rows(own, CONFIG)  # a user's manifest: subsets named from the metrics, not the profile
