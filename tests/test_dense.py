@@ -213,3 +213,37 @@ def test_load_student_refuses_foreign_and_corrupt_files(tmp_path):
 def test_train_student_needs_teacher_cfg(tiny_manifest):
     with pytest.raises(OffroadError, match="teacher_cfg"):
         train_student(random_encoder(TCFG, seed=0), tiny_manifest, DistillConfig(steps=1), progress=False)
+
+
+def test_reflected_crop_equals_the_reflect_index_gather():
+    """The fast crop (slice + symmetric pad) is the slow reference's gather, pixel for pixel, on random
+    sizes, offsets and pads, including pads wider than the image (the gather fallback)."""
+    from offroadlib.inference.dense import _reflected_crop
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        h, w = (int(v) for v in rng.integers(1, 40, 2))
+        img = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
+        top, left = (int(v) for v in rng.integers(-50, 50, 2))
+        hp, wp = (int(v) for v in rng.integers(1, 90, 2))
+        rows, cols = reflect_index(np.arange(top, top + hp), h), reflect_index(np.arange(left, left + wp), w)
+        assert np.array_equal(_reflected_crop(img, top, left, hp, wp), img[rows[:, None], cols[None, :]])
+
+
+def test_block_fill_matches_the_per_block_rule():
+    """BlockGrid.fill (one take through the cached pixel-to-window index) against a loop over blocks."""
+    from offroadlib.inference.segment import window_centers
+
+    for border in ("clamp", "drop"):
+        _, g = window_centers(37, 50, (3, 10, 47, 37), 4, 9, border)
+        vals = np.arange(g.n_windows, dtype=np.float32) + 1
+        got = g.fill(vals, -5.0)
+        ref = np.full((37, 50), -5.0, np.float32)
+        x0, y0, x1, y1 = g.roi
+        for y in range(y0, y1):
+            for x in range(x0, x1):
+                r, c = g.row_of_block[(y - y0) // g.stride], g.col_of_block[(x - x0) // g.stride]
+                if r >= 0 and c >= 0:
+                    ref[y, x] = vals[r * len(g.xs) + c]
+        assert np.array_equal(got, ref)
+        assert np.array_equal(g.fill(vals, -5.0), got)  # second call through the cached index

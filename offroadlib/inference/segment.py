@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
-from typing import Sequence, Union
+from dataclasses import dataclass, field
+from typing import Optional, Sequence, Union
 
 import numpy as np
 
@@ -92,25 +92,33 @@ class BlockGrid:
     col_of_block: np.ndarray
     row_of_block: np.ndarray
     shape: tuple[int, int]  # image (H, W)
+    _pixel_windows: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
 
     @property
     def n_windows(self) -> int:
         return int(len(self.xs) * len(self.ys))
+
+    def pixel_windows(self) -> np.ndarray:
+        """``(y1 - y0, x1 - x0)`` int64: the window index (row-major over ``(gh, gw)``) of every ROI pixel,
+        -1 where its block has none. Computed once per grid."""
+        if self._pixel_windows is None:
+            x0, y0, x1, y1 = self.roi
+            r = self.row_of_block[(np.arange(y0, y1) - y0) // self.stride]  # window row of every ROI row
+            c = self.col_of_block[(np.arange(x0, x1) - x0) // self.stride]
+            ok = (r[:, None] >= 0) & (c[None, :] >= 0)
+            self._pixel_windows = np.where(ok, r[:, None] * len(self.xs) + c[None, :], -1).astype(np.int64)
+        return self._pixel_windows
 
     def fill(self, values: np.ndarray, fill_value=0) -> np.ndarray:
         """Spread per-window ``values (M,)`` (row-major over ``(gh, gw)``) to an ``(H, W)`` map."""
         h, w = self.shape
         values = np.asarray(values)
         out = np.full((h, w), fill_value, dtype=values.dtype)
-        x0, y0, x1, y1 = self.roi
-        by = (np.arange(y0, y1) - y0) // self.stride          # block row of every ROI row
-        bx = (np.arange(x0, x1) - x0) // self.stride
-        r, c = self.row_of_block[by], self.col_of_block[bx]   # window row/col, -1 = none
         if values.size == 0:
             return out
-        grid = values.reshape(len(self.ys), len(self.xs))
-        ok = (r[:, None] >= 0) & (c[None, :] >= 0)
-        out[y0:y1, x0:x1] = np.where(ok, grid[np.maximum(r, 0)[:, None], np.maximum(c, 0)[None, :]], fill_value)
+        x0, y0, x1, y1 = self.roi
+        ext = np.append(values.ravel(), np.asarray(fill_value, values.dtype))  # index -1 -> fill_value
+        out[y0:y1, x0:x1] = ext[self.pixel_windows()]
         return out
 
 

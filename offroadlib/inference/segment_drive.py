@@ -20,8 +20,10 @@ renamed (nothing half-written); ``labels/F.png`` is written last, so a frame cou
 when it exists. A rerun with the same settings skips the frames done; with other settings (another
 model, path, stride, ROI) it refuses rather than mixing two segmentations in one folder.
 
-Frames are read one ahead and written one behind in worker threads (decoding and PNG compression
-release the GIL), so the model's pass, the reading and the writing overlap.
+Each frame is read in the calling thread and written one behind in a worker thread, so the model's pass
+and the writing overlap. Reading ahead in a second thread was slower: on 2 cores it ran at 17.9
+frames/s against 21.3 without it (640x360 PNG frames, fast path, 200 frames each, one session). The decoding competes with the model for the cores and the GIL, and the writing costs
+about as much as the reading.
 """
 from __future__ import annotations
 
@@ -248,12 +250,10 @@ def segment_drive(m, frames: Sequence, out: str | Path, segment_fn: Callable[[np
     write_json(out / "segmentation.json", record)
     t0 = time.perf_counter()
     bar = tqdm(total=len(todo), unit="frame", desc="segment", disable=not progress, dynamic_ncols=True)
-    with ThreadPoolExecutor(1) as reader, ThreadPoolExecutor(1) as writer:
-        nxt = reader.submit(_load, m, todo[0][0]) if todo else None
+    with ThreadPoolExecutor(1) as writer:
         pending = None
-        for i, (f, stem) in enumerate(todo):  # one frame at a time; the next is read meanwhile
-            img = nxt.result()
-            nxt = reader.submit(_load, m, todo[i + 1][0]) if i + 1 < len(todo) else None
+        for f, stem in todo:  # one frame at a time, read here; the previous one is written meanwhile
+            img = _load(m, f)
             t1 = time.perf_counter()
             seg = segment_fn(img)
             res.model_seconds += time.perf_counter() - t1
