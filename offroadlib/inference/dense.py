@@ -111,7 +111,8 @@ def dense_map(student: DenseStudent, image: np.ndarray | torch.Tensor, box: tupl
     img = image if isinstance(image, np.ndarray) and image.dtype == np.uint8 else to_image_tensor(image, dev)
     x, origin = region_input(img, box, student.cfg.margin, dev)
     x = x.contiguous(memory_format=torch.channels_last)
-    student.eval()
+    if student.training:
+        student.eval()
     net = frozen(student, x, bf16) if jit else student
     with autocast_ctx(dev, bf16):
         fmap = net(x)
