@@ -77,6 +77,8 @@ def map_drive(m, seg_dir: str | Path, out: str | Path, mode: str = "flat", cell:
 
     t0 = time.perf_counter()
     check_mappable(m, mode)
+    import open3d  # noqa: F401  (map.ply's writer, loaded before the frames: a broken install fails here, not
+    # after the whole drive, and its ~50 MB are part of the memory from the first frame on, not a late jump)
     seg_dir, out = Path(seg_dir), Path(out)
     rec = read_json(seg_dir / "segmentation.json")
     if not isinstance(rec, dict) or not isinstance(rec.get("palette"), list) or not rec["palette"]:
