@@ -247,3 +247,29 @@ def test_block_fill_matches_the_per_block_rule():
                     ref[y, x] = vals[r * len(g.xs) + c]
         assert np.array_equal(got, ref)
         assert np.array_equal(g.fill(vals, -5.0), got)  # second call through the cached index
+
+
+def test_assign_grid_equals_sampling_the_map_and_scoring_every_column():
+    """The fast path's scoring against the slow reference: read the map at every grid point with
+    ``sample_map`` (grid_sample) and take the cosine to the normalised centres column by column."""
+    from offroadlib.inference.grid_scores import assign_grid
+
+    rng = np.random.default_rng(0)
+    torch.manual_seed(0)
+    for _ in range(100):
+        d, h, w = (int(v) for v in (rng.integers(2, 40), rng.integers(1, 12), rng.integers(1, 15)))
+        big_h, big_w = 8 * h, 8 * w
+        f = torch.randn(1, d, h, w)
+        us = np.sort(rng.uniform(-5, big_w + 5, int(rng.integers(1, 30))))
+        vs = np.sort(rng.uniform(-5, big_h + 5, int(rng.integers(1, 20))))
+        c = torch.randn(int(rng.integers(1, 7)), d)
+        gx, gy = torch.as_tensor(us, dtype=torch.float32), torch.as_tensor(vs, dtype=torch.float32)
+        uv = torch.stack(torch.broadcast_tensors(gx[None, :], gy[:, None]), dim=-1)[None]
+        z = sample_map(f, uv, (big_h, big_w), raw=True)[0].reshape(d, -1)
+        cos = torch.nn.functional.normalize(c, dim=1) @ (z / torch.linalg.vector_norm(z, dim=0))
+        lab, sim, mar = assign_grid(f[0], us, vs, (big_h, big_w), c)
+        assert torch.equal(lab, cos.argmax(0))
+        assert torch.allclose(sim, cos.max(0).values, atol=1e-4)
+        if c.shape[0] >= 2:
+            top = torch.topk(cos, 2, dim=0).values
+            assert torch.allclose(mar, top[0] - top[1], atol=1e-4)
