@@ -13,12 +13,12 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-from ..io import read_yaml
+from ..io import read_json, read_yaml
+from .rundir import RunDir
 from .readout import METHODS, REAL_MODELS, REAL_SETS, Val, headline_rows, lookup, real_scores, value
 
 __all__ = ["md_cell", "headline_markdown", "table2_markdown", "real_markdown", "results_markdown", "main"]
@@ -56,8 +56,7 @@ def table2_markdown(metrics: Mapping[str, Any]) -> str:
     for row, d in iv.items():
         pm = PAPER_TABLE.get(row, {}).get("mean")
         out.append(f"| {row} | {md_cell(value(lookup(d, 'accuracy')))} | {md_cell(value(lookup(d, 'ari')))} | "
-                   f"{pm:.3f} |" if pm else
-                   f"| {row} | {md_cell(value(lookup(d, 'accuracy')))} | {md_cell(value(lookup(d, 'ari')))} | - |")
+                   f"{f'{pm:.3f}' if pm else '-'} |")
     rank = lookup(metrics, "07_cross_scene.ranking")
     if isinstance(rank, str) and rank.strip():
         out += ["", rank.strip()]
@@ -86,14 +85,13 @@ def real_markdown(metrics: Mapping[str, Any]) -> str:
 
 
 def results_markdown(run: str | Path) -> str:
-    run = Path(run)
-    metrics = json.loads((run / "metrics.json").read_text())
-    config = read_yaml(run / "config.yaml") or {}
-    prov = json.loads((run / "provenance.json").read_text()) if (run / "provenance.json").is_file() else {}
-    state = json.loads((run / "state.json").read_text()) if (run / "state.json").is_file() else {}
-    secs = sum(float(v.get("seconds", 0)) for v in (state.get("notebooks") or {}).values() if isinstance(v, dict))
+    run = RunDir(run)
+    metrics = read_json(run.metrics)
+    config = read_yaml(run.config) or {}
+    prov = read_json(run.provenance) if run.provenance.is_file() else {}
+    secs = sum(float(v.get("seconds", 0)) for v in run.read_state().values() if isinstance(v, dict))
     p = config.get("parameters") or {}
-    head = (f"Run `{run.name}`: profile `{config.get('profile', config.get('name', '?'))}`, commit "
+    head = (f"Run `{run.root.name}`: profile `{config.get('profile', config.get('name', '?'))}`, commit "
             f"`{str((prov.get('git') or {}).get('commit', '?'))[:7]}`, seeds {p.get('seeds', [p.get('seed')])} "
             f"(cross-scene {p.get('cross_seeds', '?')}), notebooks {secs / 60:.1f} min.")
     return "\n\n".join([head, "**Headline** (mean ± sd over training seeds):", headline_markdown(metrics, config),
@@ -105,7 +103,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m offroadlib.study.readme_results", description=__doc__.splitlines()[0])
     ap.add_argument("run", help="a run folder with metrics.json and config.yaml")
     a = ap.parse_args(argv)
-    if not (Path(a.run) / "metrics.json").is_file():
+    if not RunDir(a.run).metrics.is_file():
         print(f"error: {a.run}: no metrics.json (run the study first)", file=sys.stderr)
         return 1
     print(results_markdown(a.run))
