@@ -6,6 +6,11 @@
 # the training frames of the first subset. One encoder is trained per seed of `seeds` (the same data,
 # another initialisation and sampling): every headline number of the study is a mean over them, with
 # its spread. The first seed's model is `run_dir/model/`, the others `run_dir/models/seed<s>/`.
+#
+# With `recipe` set (the real profile: `recipe = "real"`) each seed instead runs the recipe of that
+# profile, exactly what `python -m offroadlib train --profile real` runs: self-supervised pretraining
+# on every training frame, labelled or not, then the anchor InfoNCE (`recipe_overrides` changes its
+# values, as `train --set` does); `variant` and the sizes below are then not used.
 
 # %% tags=["parameters"]
 run_dir = "runs/dev"
@@ -21,6 +26,8 @@ steps = 100
 lr = 0.001
 tau = 0.07
 dim = 128
+recipe = ""
+recipe_overrides = {}
 
 # %%
 import numpy as np
@@ -31,7 +38,15 @@ from offroadlib.study import pipeline, present, seeds as seed_runs, write_metric
 main = pipeline.load_manifests(manifests)[0]
 hyper = dict(fg_size_1920=fg_size_1920, input_size=input_size, n_neg=n_neg, batch_size=batch_size, steps=steps,
              lr=lr, tau=tau, dim=dim, device=device)
-cfg = pipeline.train_config(variant, main.calibration.width, seed=seeds[0], **hyper)
+if recipe:
+    from offroadlib.method.recipe import recipe_from_profile
+
+    rec = recipe_from_profile(recipe, {**recipe_overrides, "seed": seeds[0]})
+    cfg, n_neg = rec.train_config(main.calibration.width), rec.n_neg
+    present.settings(rec.pretrain_config(), f"Pretraining of the '{recipe}' recipe ({rec.pretrain_steps} steps "
+                     "on every training frame, labelled or not)")
+else:
+    cfg = pipeline.train_config(variant, main.calibration.width, seed=seeds[0], **hyper)
 present.settings(cfg, "Training configuration (sizes in pixels of the source frames)")
 
 # %% [markdown]
@@ -39,7 +54,7 @@ present.settings(cfg, "Training configuration (sizes in pixels of the source fra
 # Each model, a checkpoint per epoch, the loss log and the config go to its folder.
 
 # %%
-results = seed_runs.train_seeds(main, seeds, run_dir, variant, **hyper)
+results = seed_runs.train_seeds(main, seeds, run_dir, variant, recipe=recipe, recipe_overrides=recipe_overrides, **hyper)
 result = results[seeds[0]]
 present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)}) of {len(result.history)} steps each "
              f"in {sum(r.log['total_s'] for r in results.values()):.1f} s on {result.log['device']}, from "
@@ -52,7 +67,7 @@ present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)
 
 # %%
 loss = np.array([h["loss"] for h in result.history])
-fig = plots.loss_figure({f"{variant} seed {s}": [h["loss"] for h in r.history] for s, r in results.items()})
+fig = plots.loss_figure({f"{recipe or variant} seed {s}": [h["loss"] for h in r.history] for s, r in results.items()})
 present.figure(fig, run_dir, "02_loss", f"InfoNCE loss per step. Chance level log(1 + n) = "
                f"{np.log(1 + n_neg):.3f}; the mean of the last 10 % of steps is "
                f"{loss[-max(1, len(loss) // 10):].mean():.3f}. A curve still falling at the end means more steps would help.")
@@ -75,7 +90,8 @@ tail = max(1, len(loss) // 10)
 write_metrics(run_dir, "02_training", {
     "first_loss": float(loss[:tail].mean()), "final_loss": float(loss[-tail:].mean()), "steps": len(loss),
     "train_seconds": float(sum(r.log["total_s"] for r in results.values())), "query_pos_sim": sim["same_mean"],
-    "query_neg_sim": sim["diff_mean"], "chance_loss": float(np.log(1 + n_neg)), "variant": variant,
+    "query_neg_sim": sim["diff_mean"], "chance_loss": float(np.log(1 + n_neg)),
+    "variant": f"recipe {recipe}" if recipe else variant,
     "seeds": list(seeds), "similarity_split": sim["split"],
     "final_loss_per_seed": {str(s): float(np.mean([h["loss"] for h in r.history][-tail:])) for s, r in results.items()},
     "train_seconds_per_seed": {str(s): float(r.log["total_s"]) for s, r in results.items()}});

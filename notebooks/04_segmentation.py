@@ -25,6 +25,7 @@ stride = 6
 segmentation_path = "fast"
 distill_steps = 300
 n_seg_frames = 6
+superpixels = ""
 
 # %%
 import numpy as np
@@ -98,8 +99,18 @@ present.figure(fig, run_dir, "04_segmentations", "Held-out frames, bottom half s
 # %%
 scores = {name: evaluate.pixel_scores(segs[name], masks, main.ignore_ids, n_pred=K, seed=seed) for name in methods}
 exact_scores = evaluate.pixel_scores(exact, masks, main.ignore_ids, n_pred=K, seed=seed)
-present.table({**scores, "ours, exact path": exact_scores}, index="method",
-              caption=f"Pixel scores on {len(frames)} {drive} test frames (0-1; mIoU and accuracy after Hungarian matching)")
+refined = {}
+if superpixels:  # every superpixel takes the majority label of its pixels (offroadlib.inference.refine)
+    from offroadlib.inference.refine import refine_segmentations
+
+    images = [main.load_image(f) for f in frames]
+    refined = {f"{name} + {superpixels}": evaluate.pixel_scores(refine_segmentations(images, segs[name], superpixels),
+                                                                 masks, main.ignore_ids, n_pred=K, seed=seed)
+               for name in methods}
+present.table({**scores, "ours, exact path": exact_scores, **refined}, index="method",
+              caption=f"Pixel scores on {len(frames)} {drive} test frames (0-1; mIoU and accuracy after Hungarian "
+                      "matching)" + (f"; '+ {superpixels}': the same labels refined by {superpixels} superpixels "
+                                     "(majority label per superpixel)" if superpixels else ""))
 fig = plots.scores_figure(scores, f"{len(frames)} {drive} frames, K = {K}")
 present.figure(fig, run_dir, "04_scores", "The same scores as bars: the gap between ours and the two baselines "
                "is what training on anchors buys; all three use the same K, window and stride.")
@@ -126,6 +137,8 @@ write_metrics(run_dir, "04_segmentation", dict(
     path="student" if student is not None else "batched_exact", distill_steps=distill_steps if student is not None else 0,
     distill_seconds=distill_s, exact=exact_scores, exact_seconds_per_frame=float(np.mean([x.seconds for x in exact])),
     fast_exact_agreement=agreement, frames_drive=drive, seeds=list(seeds), subsets=px["subsets"],
+    **({"superpixels": superpixels, "miou_superpixel": refined[f"ours + {superpixels}"]["miou"],
+        "superpixel_methods": {k.split(" + ")[0]: v for k, v in refined.items()}} if superpixels else {}),
     miou_new_drive=px["subsets"][pipeline.subset_name(main)]["new_drive"]["miou"]["mean"],
     miou_same_drive=px["subsets"][pipeline.subset_name(main)]["same_drive"]["miou"]["mean"]));
 

@@ -5,8 +5,12 @@
 # sample folder (`real_data_dir`, by default `../shared/data`) is present. RUGD and RELLIS masks are
 # mapped to shared class groups, anchors are simulated on the grouped masks (as an annotator would
 # click them), and an encoder is trained on the RUGD training sequences. We score it on **other**
-# RUGD sequences and on the RELLIS frame, beside the model trained on the synthetic subset and the
-# two baselines, all clustered on the same RUGD training anchors.
+# RUGD sequences and on the RELLIS frame, beside the study's main model (notebook 02, trained on the
+# first manifest: the synthetic subset, or YCOR in the real profile) and the two baselines, all
+# clustered on the same RUGD training anchors. When the main model was trained on real frames (the
+# real profile), the RUGD encoder is also scored on that dataset's test frames: the cross-dataset
+# part of the study, trained on one real dataset and tested on the other, both ways. With `recipe`
+# set, the RUGD encoder is trained by that recipe (pretraining included), as notebook 02's was.
 
 # %% tags=["parameters"]
 run_dir = "runs/dev"
@@ -27,6 +31,8 @@ segmentation_path = "fast"
 real_data_dir = "../shared/data"
 real_test_sequences = ["trail-6", "trail-9", "village", "park-2"]
 real_stride_1920 = 24
+recipe = ""
+recipe_overrides = {}
 
 # %%
 import numpy as np
@@ -59,9 +65,15 @@ if ms:
     from offroadlib.method.train import train
 
     rugd = ms["rugd"]
-    cfg = pipeline.train_config(variant, rugd.calibration.width, fg_size_1920, input_size, n_neg, batch_size,
-                                real_steps, lr, tau, dim, seed, device)
-    result = train(rugd, cfg, RunDir(run_dir).real / "model", progress=False)
+    if recipe:
+        from offroadlib.method.recipe import recipe_from_profile, train_recipe
+
+        run = train_recipe(rugd, recipe_from_profile(recipe, {**recipe_overrides, "seed": seed}), RunDir(run_dir).real)
+        result, cfg = run["result"], run["config"]
+    else:
+        cfg = pipeline.train_config(variant, rugd.calibration.width, fg_size_1920, input_size, n_neg, batch_size,
+                                    real_steps, lr, tau, dim, seed, device)
+        result = train(rugd, cfg, RunDir(run_dir).real / "model", progress=False)
     fig = plots.loss_figure({"RUGD": [h["loss"] for h in result.history]})
     present.figure(fig, None, None, f"Loss of the RUGD encoder: {len(result.history)} steps in "
                    f"{result.log['total_s']:.0f} s. A curve still falling means the real-data model is under-trained.")
@@ -76,13 +88,16 @@ else:
 # %%
 scores = {}
 if ms:
-    synth_model, synth_cfg = load_model(RunDir(run_dir).model)
-    synth_width = pipeline.load_manifests(manifests)[0].calibration.width
-    fns = real_data.embed_fns(result.model, cfg, synth_model, synth_cfg, synth_width, rugd.calibration.width, K,
-                              rugd, seed)
+    main_model, main_cfg = load_model(RunDir(run_dir).model)
+    main = pipeline.load_manifests(manifests)[0]
+    main_name = real_data.main_name(main)
+    fns = real_data.embed_fns(result.model, cfg, main_model, main_cfg, main.calibration.width, rugd.calibration.width,
+                              K, rugd, seed, main_name=main_name)
     evals = {"rugd_test": (rugd, "test")}
     if "rellis" in ms:
         evals["rellis"] = (ms["rellis"], None)
+    if main.dataset != "synthetic" and main.frames_with_anchors("test"):  # the other way: RUGD-trained on it
+        evals[f"{main_name.removesuffix('_trained')}_test"] = (main, "test")
     scores = real_data.score_real(fns, rugd, evals, K, seed, real_stride_1920, segmentation_path)
     rows = list(scores)
     cols = [f"{e} {k}" for e in evals for k in ("accuracy", "ari", "nmi", "miou")]

@@ -67,3 +67,24 @@ def test_cli_train_profile(manifest, tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
     assert main(["train", "--manifest", str(manifest.path), "--profile", "real", "--set", "stepz=1",
                  "--out", str(tmp_path / "x")]) != 0
+
+
+def test_bench_train_precision_prints_both_rates_and_scores(manifest, tmp_path, capsys):
+    """bench train --precision trains the recipe twice (fp32, bf16) in one process and prints both rates
+    and both models' scores on the manifest's held-out anchors."""
+    from offroadlib.cli import main
+
+    sets = [f"--set={k}={v}" for k, v in TINY.items() if k != "bf16"]
+    rc = main(["bench", "train", "--precision", "--manifest", str(manifest.path), "--work", str(tmp_path),
+               "--json", "--out", str(tmp_path / "r.json"), *sets])
+    assert rc == 0
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert r["split"] == "test" and r["recipe"]["steps"] == TINY["steps"]
+    for name in ("fp32", "bf16"):
+        assert r[name]["train_samples_per_s"] > 0 and r[name]["pretrain_samples_per_s"] > 0
+        assert 0.0 <= r[name]["accuracy"] <= 1.0 and -1.0 <= r[name]["ari"] <= 1.0
+    assert r["speedup_train"] == pytest.approx(r["bf16"]["train_samples_per_s"] / r["fp32"]["train_samples_per_s"])
+    assert list(tmp_path.glob("tmp*")) == []  # the two trainings' folders are removed
+    capsys.readouterr()
+    assert main(["bench", "train", "--precision", "--work", str(tmp_path)]) == 1
+    assert "needs --manifest" in capsys.readouterr().err

@@ -75,7 +75,11 @@ def test_overrides_parse_yaml_scalars_and_reject_unknown_keys():
 @pytest.mark.parametrize("name", plan.PROFILES)
 def test_profiles_load_and_cover_the_notebook_parameters(name):
     prof = plan.load_profile(name)
-    assert prof["name"] == name and set(prof["data"]["subsets"]) == {"A", "B", "C"}
+    assert prof["name"] == name
+    if name == "real":  # real camera-only frames, not synthetic subsets
+        assert prof["data"]["source"] == "real" and prof["parameters"]["recipe"] == "real"
+    else:
+        assert set(prof["data"]["subsets"]) == {"A", "B", "C"} and prof["parameters"]["recipe"] == ""
     for nb in sorted(plan.DEFAULT_NOTEBOOKS.glob("[0-9][0-9]_*.ipynb")):
         declared = set(plan.notebook_parameters(nb)) - set(plan.INJECTED)
         missing = declared - set(prof["parameters"])

@@ -42,6 +42,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--batch-size", type=int, default=None)
     t.add_argument("--synth-frames", type=int, default=40)
     t.add_argument("--quick", action="store_true")
+    t.add_argument("--precision", action="store_true",
+                   help="train the --profile recipe in fp32 and in bf16 on --manifest: rates and validation scores of both")
+    t.add_argument("--profile", default="real", help="recipe profile for --precision (default real)")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="recipe override for --precision (e.g. steps=100, pretrain_steps=0)")
     b = sub.add_parser("bev", help="BEV vote accumulation (5 M points into 200 x 200)")
     b.add_argument("--points", type=int, default=5_000_000)
     b.add_argument("--size", type=int, default=200)
@@ -83,6 +88,39 @@ def _print_dense(r: dict) -> None:
     print("paper: ~30 ms per patch on an NVIDIA TITAN X (exact windows)")
 
 
+def _precision(args: argparse.Namespace, work: Path) -> dict:
+    from ..benches.precision import bench_precision
+    from ..data.manifest import load_manifest
+    from ..method.recipe import recipe_from_profile
+    from ..overrides import parse_set
+
+    if not args.manifest:
+        raise OffroadError("bench train --precision needs --manifest (frames with training and val/test anchors)")
+    over = dict(parse_set(s) for s in args.set)
+    over.setdefault("seed", args.seed)
+    if args.threads:
+        over.setdefault("num_threads", int(args.threads))
+    work.mkdir(parents=True, exist_ok=True)
+    return bench_precision(load_manifest(args.manifest), recipe_from_profile(args.profile, over), work)
+
+
+def _print_precision(r: dict) -> None:
+    hw = r["hardware"]
+    print(f"bench train --precision: recipe {r['recipe']['arch']} {r['recipe']['input_size']} px, "
+          f"{r['recipe']['pretrain_steps']} pretraining + {r['recipe']['steps']} anchor steps, seed {r['recipe']['seed']}")
+    print(f"hardware: {hw['cpu']}, {hw['cores']} core(s), {hw['torch_threads']} torch thread(s), "
+          f"load {hw['load_average_1min']}, torch {hw['torch']}" + (f", GPU {hw['gpu']}" if hw["gpu"] else ""))
+    print(f"{'':6} {'train samples/s':>16} {'pretrain samples/s':>19} {'seconds':>8} "
+          f"{r['split'] + ' R':>7} {'ARI':>6} {'NMI':>6}")
+    for name in ("fp32", "bf16"):
+        s = r[name]
+        print(f"{name:6} {_fmt(s['train_samples_per_s']):>16} {_fmt(s['pretrain_samples_per_s']):>19} "
+              f"{s['seconds']:8.1f} {s['accuracy']:7.4f} {s['ari']:6.4f} {s['nmi']:6.4f}")
+    sp = r["speedup_pretrain"]
+    print(f"bf16 / fp32: training rate x{r['speedup_train']:.2f}" + (f", pretraining x{sp:.2f}" if sp else "")
+          + f"; ARI difference {r['ari_difference']:+.4f} (one seed: compare with the seed spread before choosing)")
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
@@ -112,6 +150,8 @@ def run(args: argparse.Namespace) -> int:
             r = bench_bev(n_points=args.points, size=args.size, repeats=args.repeats, seed=args.seed)
         except ValueError as exc:
             raise OffroadError(str(exc)) from None
+    elif args.what == "train" and args.precision:
+        r = _precision(args, work)
     elif args.what == "train":
         m = work_manifest(args.manifest, work, quick, args.synth_frames, args.seed)
         over = dict(QUICK["teacher"]) if quick else {}
@@ -143,6 +183,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(r, indent=1, default=float))
     elif args.what == "dense":
         _print_dense(r)
+    elif args.what == "train" and args.precision:
+        _print_precision(r)
     else:
         hw = r["hardware"]
         print(f"bench {args.what} on {hw['cpu']}, {hw['cores']} core(s), {hw['torch_threads']} torch thread(s), "

@@ -8,14 +8,14 @@ pixels. Pixels outside the region of interest (``-1``) stay ``-1``.
 """
 from __future__ import annotations
 
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
 from ..checks import check_shape
 from ..errors import OffroadError
 
-__all__ = ["METHODS", "superpixels", "majority_vote", "refine_labels"]
+__all__ = ["METHODS", "superpixels", "majority_vote", "refine_labels", "refine_segmentations"]
 
 METHODS = ("slic", "felzenszwalb")
 
@@ -80,3 +80,13 @@ def refine_labels(image: np.ndarray, labels: np.ndarray, method: str = "slic", n
         raise OffroadError(f"labels {labels.shape} do not match the image {image.shape[:2]}")
     n = n_segments if n_segments is not None else max(16, image.shape[0] * image.shape[1] // 1024)
     return majority_vote(labels, superpixels(image, method, n_segments=n, **kw))
+
+
+def refine_segmentations(images: Sequence[np.ndarray], segs: Sequence, method: str = "slic") -> list:
+    """Copies of ``segs`` (:class:`~offroadlib.inference.segment.Segmentation`, one per image ``(H, W, 3)``)
+    whose ``labels`` are refined by :func:`refine_labels`; every other field (``valid``, scores) is kept."""
+    import dataclasses
+
+    if len(images) != len(segs):
+        raise OffroadError(f"{len(images)} images but {len(segs)} segmentations")
+    return [dataclasses.replace(s, labels=refine_labels(im, s.labels, method)) for im, s in zip(images, segs)]

@@ -64,6 +64,10 @@ class Recipe:
     pretrain_tau: float = 0.1
     pretrain_shift: float = 0.5
     hue: float = 0.05
+    brightness: float = 0.4       # colour jitter strengths and the greyscale probability (AugmentConfig)
+    contrast: float = 0.4
+    saturation: float = 0.4
+    grey: float = 0.2
     K: int = 6
     seed: int = 0
     bf16: str = "auto"            # auto: on where the CPU has native bf16 (AMX / AVX512-BF16), else off
@@ -86,7 +90,7 @@ class Recipe:
 
     def train_config(self, image_width: int, device: Optional[torch.device] = None):
         """The :class:`~offroadlib.method.train.TrainConfig` for frames ``image_width`` px wide."""
-        from ..config import AugmentConfig, TrainConfig, at_width
+        from ..config import TrainConfig, at_width
         from ..device import resolve_device
 
         dev = device if device is not None else resolve_device(self.device)
@@ -94,17 +98,21 @@ class Recipe:
                            jitter=at_width(self.jitter_1920, image_width), input_size=self.input_size,
                            arch=self.arch, width=self.width, dim=self.dim, n_neg=self.n_neg,
                            batch_size=self.batch_size, steps=int(self.steps), steps_per_epoch=min(50, int(self.steps)),
-                           lr=self.lr, tau=self.tau, augment=AugmentConfig(hue=self.hue), seed=self.seed,
+                           lr=self.lr, tau=self.tau, augment=self._augment(), seed=self.seed,
                            device=str(dev), bf16=self.use_bf16(dev), num_threads=self.num_threads)
+
+    def _augment(self, **kw):
+        from ..config import AugmentConfig
+
+        return AugmentConfig(hue=self.hue, brightness=self.brightness, contrast=self.contrast,
+                             saturation=self.saturation, grey=self.grey, **kw)
 
     def pretrain_config(self):
         from .pretrain import PretrainConfig
 
-        from ..config import AugmentConfig
-
         return PretrainConfig(steps=self.pretrain_steps, batch_size=self.pretrain_batch, lr=self.lr,
                               tau=self.pretrain_tau, shift=self.pretrain_shift,
-                              augment=AugmentConfig(vflip=0.0, hue=self.hue))
+                              augment=self._augment(vflip=0.0))
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -142,15 +150,18 @@ def recipe_from_profile(profile: str = "real", overrides: Optional[dict[str, Any
 
 
 def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_dir: str | Path,
-                 progress: bool = False) -> dict[str, Any]:
+                 progress: bool = False, model_dir: Optional[str | Path] = None) -> dict[str, Any]:
     """Pretrain (all frames of the ``train`` split, labelled or not; every frame of a manifest without
     splits), fine-tune on the training anchors, fit K-means centres on them; write the run folder.
 
     Returns:
         ``{"model", "config" (TrainConfig), "centres" (K, D), "paths", "pretrain" (log), "train" (log),
-        "seconds"}``.
+        "history" (per-step losses of the fine-tuning), "result" (its
+        :class:`~offroadlib.method.train.TrainResult`), "seconds"}``.
     Raises:
         OffroadError: no frames, no annotated training frames, bad recipe.
+
+    ``model_dir`` puts the model elsewhere than ``out_dir/model`` (the study's per-seed model folders).
     """
     from .cluster import fit_centres, save_centres
     from ..device import resolve_device
@@ -175,10 +186,12 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
     plog = pretrain(model, frames, cfg, pcfg, seed=recipe.seed, progress=progress)
     state = {k: v.detach().clone() for k, v in model.state_dict().items()} if pcfg.steps else None
     split = "train" if any(f.split for m in ms for f in m.frames) else None
-    res = train(ms, cfg, out / "model", split=split or "train", progress=progress, init_state=state)
+    mdir = Path(model_dir) if model_dir is not None else out / "model"
+    res = train(ms, cfg, mdir, split=split or "train", progress=progress, init_state=state)
+    res.log["pretrain"] = {k: v for k, v in plog.items() if k != "history"}
     anchors = embed_anchors(encoder_embed_fn(res.model, cfg), ms, split)
     centres = fit_centres(anchors.features, k=recipe.K, seed=recipe.seed)
-    paths = {"model": out / "model", "centres": out / "clusters" / "centres.npz",
+    paths = {"model": mdir, "centres": out / "clusters" / "centres.npz",
              "pretrain": out / "pretrain.json", "recipe": out / "recipe.json"}
     save_centres(paths["centres"], centres, {"K": recipe.K, "seed": recipe.seed, "n_anchors": len(anchors),
                                              "fitted_on": "training anchors",
@@ -191,7 +204,7 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
                                  "pretrain_frames": len(frames),
                                  "train_frames": int(len(np.unique(anchors.frame_index)))})
     return {"model": res.model, "config": cfg, "centres": centres, "paths": paths, "pretrain": plog,
-            "train": res.log, "seconds": secs}
+            "train": res.log, "history": res.history, "result": res, "seconds": secs}
 
 
 def replace(recipe: Recipe, **kw) -> Recipe:

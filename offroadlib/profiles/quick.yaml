@@ -44,3 +44,6 @@ parameters:                 # names and defaults: offroadlib/config.py, StudyPar
   real_steps: 200           # was 300 (budget)
   real_test_sequences: [trail-6, trail-9, village, park-2]   # RUGD sequences held out (the rest train)
   real_stride_1920: 24       # segmentation stride on real frames, at 1920 px width
+  recipe: ""                # notebooks 02 and 08: "" trains `variant` with the sizes above; a profile name (real) runs its recipe
+  recipe_overrides: {}      # values of that recipe changed (as `train --set` does)
+  superpixels: ""           # notebook 04: "" off, slic or felzenszwalb: pixel scores also after superpixel refinement

@@ -1,12 +1,23 @@
-# real: the study on real camera-only frames (default ycor_dev, RUGD beside it, from real_data_dir).
-# Simulated annotator (20 clicks, class-groups table) on ~10 % of the frames, all of them in the
-# train groups; the other train frames are unlabelled (used by the self-supervised pretraining);
-# validation and test are other near-duplicate groups (YCOR) / sequences (RUGD).
+# real: `make study PROFILE=real`, the study on real camera-only frames: YCOR (default; train / val /
+# test by near-duplicate group), RUGD beside it (by sequence), both from data.real_data_dir.
+# Simulated annotator (20 clicks, class-groups table) on ~10 % of the YCOR frames, all of them in the
+# train groups; the other train frames are unlabelled (used by the self-supervised pretraining).
+# Notebook 02 trains the `recipe` below for each seed (what `train --profile real` runs); 03 scores
+# YCOR's and RUGD's validation and test frames against K-means on the YCOR training anchors; 04
+# segments YCOR test frames (with and without superpixels); 05 and 06 are skipped (no calibration,
+# no LiDAR); 07 trains the paper's base and BG256 variants on each dataset and tests on the other;
+# 08 trains the recipe on RUGD and tests it on RUGD, RELLIS and YCOR (the cross-dataset part).
 # `recipe` is the training vocabulary of offroadlib.method.recipe.Recipe (train --profile real reads it).
-# Not yet a notebook profile of `make study` (issue 14 left that open): the study on these frames is
-# docs/experiments/real_recipe.py (validation sweep, then test), which runs this recipe.
 name: real
-description: "real camera-only frames: YCOR (train / val / test by near-duplicate group, 10 % of frames annotated), RUGD beside it (by sequence); pretraining on all train frames, anchors fine-tuning, K = 6."
+description: "real camera-only frames: YCOR (train / val / test by near-duplicate group, 10 % of frames annotated), RUGD beside it (by sequence); recipe training per seed (pretraining on all train frames, anchor fine-tuning), K = 6; cross-dataset variants and RUGD-trained recipe."
+data:
+  source: real
+  real_data_dir: ../shared/data
+  annotated_fraction: 0.1
+  per_frame: 20
+  seed: 0
+  rugd_val_sequences: [trail-3, trail-12, trail-14]
+  rugd_test_sequences: [trail-6, trail-9, village, park-2]
 recipe:
   clip_1920: 96.0          # clip side at 1920 px width (the simulated annotator's box; paper 64)
   bg_scale: 4.0
@@ -30,11 +41,37 @@ recipe:
   bf16: auto
   device: auto
   num_threads: 2
-real:                      # the real-frames data (offroadlib.study.real_data.prepare_ycor / prepare_rugd)
-  real_data_dir: ../shared/data
-  annotated_fraction: 0.1
-  per_frame: 20
+parameters:                 # plain values handed to the notebooks (names and defaults: offroadlib/config.py, StudyParameters)
+  seed: 0
   seeds: [0, 1, 2]
-  rugd_val_sequences: [trail-3, trail-12, trail-14]
-  rugd_test_sequences: [trail-6, trail-9, village, park-2]
+  device: auto
+  recipe: real              # notebooks 02 and 08 train the recipe above (the sizes below are then for 07's variants)
+  recipe_overrides: {}
+  variant: BG256
+  fg_size_1920: 96
+  input_size: 32
+  n_neg: 8
+  batch_size: 16
+  steps: 200
+  lr: 0.001
+  tau: 0.07
+  dim: 64
+  K: 6
+  k_sweep: [2, 3, 4, 5, 6, 7, 8, 9, 10]
+  stride: 6                 # in pixels of the YCOR frames (1024 wide)
+  segmentation_path: fast
+  distill_steps: 300
+  n_seg_frames: 6
+  superpixels: slic
+  map_cell_m: 0.5
+  map_size_m: 60.0
+  cross_variants: [base, BG256]
+  cross_steps: 100
+  cross_seeds: [0, 1]
+  cross_n_neg: 8
+  cross_batch_size: 16
+  cross_seg_frames: 1
+  real_data_dir: ../shared/data
+  real_steps: 200
+  real_test_sequences: [trail-6, trail-9, village, park-2]
   real_stride_1920: 24

@@ -20,7 +20,7 @@ __all__ = ["REPO_ROOT", "DEFAULT_NOTEBOOKS", "PROFILES", "INJECTED", "load_profi
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_NOTEBOOKS = REPO_ROOT / "notebooks"
-PROFILES = ("quick", "paper", "tiny")
+PROFILES = ("quick", "paper", "tiny", "real")
 INJECTED = ("run_dir", "manifests")  # parameters the runner sets itself
 
 

@@ -13,11 +13,13 @@ import dataclasses
 import math
 import numbers
 from pathlib import Path
-from typing import Any, Optional, Sequence
+import time
+from typing import Any, Callable, Optional, Sequence
 
 from ..data.manifest import Manifest, load_manifest, save_manifest
+from ..errors import OffroadError
 
-__all__ = ["available", "prepare_real", "embed_fns", "score_real", "prepare_ycor", "prepare_rugd"]
+__all__ = ["available", "prepare_real", "main_name", "embed_fns", "score_real", "prepare_ycor", "prepare_rugd", "prepare_profile_data"]
 
 
 def available(real_dir: str | Path) -> dict[str, bool]:
@@ -56,16 +58,24 @@ def prepare_real(real_dir: str | Path, out_dir: str | Path, test_sequences: Sequ
     return res
 
 
+def main_name(m: Manifest) -> str:
+    """The score key of the study's main model trained on ``m``: ``synthetic_trained``, ``ycor_trained``, ..."""
+    import re
+
+    return re.sub(r"[^a-z0-9]+", "_", str(m.dataset or "main").lower()).strip("_") + "_trained"
+
+
 def embed_fns(rugd_model, rugd_cfg, synth_model, synth_cfg, synth_width: int, width: int, K: int,
-              train: Manifest, seed: int) -> dict[str, tuple[Any, Any]]:
-    """``{name: (embed_fn, cfg)}``: RUGD-trained, synthetic-trained (clip rescaled to ``width`` so it covers
-    the same share of the image), random-init and hand-made features."""
+              train: Manifest, seed: int, main_name: str = "synthetic_trained") -> dict[str, tuple[Any, Any]]:
+    """``{name: (embed_fn, cfg)}``: RUGD-trained, the main model (``main_name``; trained on frames
+    ``synth_width`` wide, its clip rescaled to ``width`` so it covers the same share of the image),
+    random-init and hand-made features."""
     from ..evaluation import evaluate as ev
 
     scfg = dataclasses.replace(synth_cfg, fg_size=synth_cfg.fg_size * width / synth_width)
     base = ev.fitted_baselines(rugd_cfg, train, K, seed)
     return {"rugd_trained": (ev.encoder_embed_fn(rugd_model, rugd_cfg), rugd_cfg),
-            "synthetic_trained": (ev.encoder_embed_fn(synth_model, scfg), scfg),
+            main_name: (ev.encoder_embed_fn(synth_model, scfg), scfg),
             "random_init": (base["random_init"][0], rugd_cfg), "handcrafted": (base["handcrafted"][0], rugd_cfg)}
 
 
@@ -126,7 +136,8 @@ def prepare_ycor(real_dir: str | Path, out_dir: str | Path, annotated_fraction: 
                  val_fraction: float = 0.2, test_fraction: float = 0.2, seed: int = 0) -> Optional[Manifest]:
     """YCOR (``real_dir/ycor_dev``) as a grouped, annotated manifest: train / val / test by near-duplicate
     group, simulated anchors (20 clicks) on ``annotated_fraction`` of the frames (all from train) and
-    on every val / test frame. None when the folder is absent."""
+    on every val / test frame, written to ``out_dir/grouped/ycor/`` (the study names it ``ycor``). None
+    when the folder is absent."""
     from ..data.adapters.groups import grouped_manifest
     from ..data.adapters.ycor import import_ycor
 
@@ -134,7 +145,7 @@ def prepare_ycor(real_dir: str | Path, out_dir: str | Path, annotated_fraction: 
     if not (root / "images").is_dir():
         return None
     m = import_ycor(root, Path(out_dir) / "ycor", val_fraction, test_fraction, seed)
-    return _annotate(grouped_manifest(m, None, Path(out_dir) / "ycor" / "grouped"), per_frame, seed,
+    return _annotate(grouped_manifest(m, None, Path(out_dir) / "grouped" / "ycor"), per_frame, seed,
                      annotated_fraction)
 
 
@@ -153,5 +164,34 @@ def prepare_rugd(real_dir: str | Path, out_dir: str | Path, val_sequences: Seque
         if f.sequence in set(val_sequences):
             f.split = "val"
     save_manifest(m, Path(m.path))
-    return _annotate(grouped_manifest(load_manifest(Path(m.path)), None, Path(out_dir) / "rugd" / "grouped"),
+    return _annotate(grouped_manifest(load_manifest(Path(m.path)), None, Path(out_dir) / "grouped" / "rugd"),
                      per_frame, seed, None)
+
+
+def prepare_profile_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Callable[[str], None] = print) -> list[Path]:
+    """The real profile's manifests (``data.source: real``): YCOR split by near-duplicate group with the
+    simulated annotator on ``annotated_fraction`` of its frames, then RUGD split by sequence, both
+    imported from ``data.real_data_dir`` into ``data_dir/real/`` (:mod:`offroadlib.study.real_data`).
+
+    Returns:
+        ``[ycor manifest, rugd manifest]`` (RUGD only when its sample folder exists).
+    Raises:
+        OffroadError: the YCOR sample folder is absent (one sentence naming where it was looked for).
+    """
+    real_dir = Path(str(data_cfg.get("real_data_dir", "../shared/data"))).resolve()
+    out_dir = Path(data_dir) / "real"
+    t0 = time.perf_counter()
+    seed = int(data_cfg.get("seed", 0))
+    ycor = prepare_ycor(real_dir, out_dir, float(data_cfg.get("annotated_fraction", 0.1)),
+                                  int(data_cfg.get("per_frame", 20)), seed=seed)
+    if ycor is None:
+        raise OffroadError(f"the real profile needs the YCOR sample folder {real_dir / 'ycor_dev'} (images/, masks/, "
+                   "split.csv); set data.real_data_dir to where it lies")
+    paths = [Path(ycor.path)]
+    rugd = prepare_rugd(real_dir, out_dir, data_cfg.get("rugd_val_sequences") or [],
+                                  data_cfg.get("rugd_test_sequences") or [], int(data_cfg.get("per_frame", 20)), seed)
+    if rugd is not None:
+        paths.append(Path(rugd.path))
+    log(f"data real: {'ycor, rugd' if rugd is not None else 'ycor'} from {real_dir} in {time.perf_counter() - t0:.1f} s"
+        + ("" if rugd is not None else " (no RUGD sample folder: cross-dataset scores on YCOR only)"))
+    return paths

@@ -37,7 +37,7 @@ def score_split(models: dict[str, tuple[Any, Any]], evals: dict[str, tuple[Manif
     ``stride_1920`` at 1920 px width), then the same segmentations refined by superpixels and rescored."""
     from ..evaluation.evaluate import score_models
     from ..evaluation.pixel_eval import masks_of, pixel_scores
-    from ..inference.refine import refine_labels
+    from ..inference.refine import refine_segmentations
 
     strides = {e: max(1, int(round(stride_1920 * m.calibration.width / 1920))) for e, (m, _) in evals.items()}
     res = score_models(models, evals, K, n_seg=None if pixels else 0, stride=strides, path="exact", seed=seed,
@@ -49,19 +49,11 @@ def score_split(models: dict[str, tuple[Any, Any]], evals: dict[str, tuple[Manif
             row = {k: r[k] for k in ("accuracy", "ari", "nmi", "n_frames", "miou", "pixel_accuracy") if k in r}
             if pixels and r.get("segs"):
                 m = evals[e][0]
-                ref = [_Refined(refine_labels(m.load_image(f), s.labels, superpixel), s.valid)
-                       for f, s in zip(r["frames"], r["segs"])]
+                ref = refine_segmentations([m.load_image(f) for f in r["frames"]], r["segs"], superpixel)
                 sp = pixel_scores(ref, masks_of(m, r["frames"]), m.ignore_ids, n_pred=K, seed=seed)
                 row.update(miou_sp=sp["miou"], pixel_accuracy_sp=sp["pixel_accuracy"])
             out[name][e] = row
     return out
-
-
-class _Refined:
-    """A segmentation's refined labels with its original valid region (what ``pixel_scores`` reads)."""
-
-    def __init__(self, labels: np.ndarray, valid: np.ndarray) -> None:
-        self.labels, self.valid = labels, valid
 
 
 def summarise(rows: list[dict[str, dict]]) -> dict[str, dict[str, dict[str, tuple[float, float, int]]]]:

@@ -99,6 +99,10 @@ def prepare_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Callable[[
     """
     from ..io import read_json
 
+    if data_cfg.get("source") == "real":
+        from .real_data import prepare_profile_data
+
+        return prepare_profile_data(data_cfg, data_dir, log)
     data_dir = Path(data_dir)
     out = []
     for subset, frames in (data_cfg.get("subsets") or {}).items():

@@ -50,7 +50,7 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("train_seconds", N, "s", "wall time of the training"),
         ("query_pos_sim", N, "cosine", "mean similarity of a held-out query anchor to anchors of its label"),
         ("query_neg_sim", N, "cosine", "mean similarity of the query to anchors of other labels"),
-        ("variant", S, "", "the main model's variant (base, base_DA, BG192, BG256, BG320)"),
+        ("variant", S, "", "the main model's variant (base, base_DA, BG192, BG256, BG320), or \"recipe <profile>\" (parameter recipe)"),
         ("seeds", A, "", "[seed]: training seeds of the main model (the first one's model is model/)"),
         ("similarity_split", S, "", "split of the frame the similarity figure and query_*_sim use (val)"),
         ("final_loss_per_seed", O, "nats", "{seed: final_loss}"),
@@ -94,6 +94,9 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("subsets", O, FRAC, "{subset: {same_drive | new_drive: {miou | pixel_accuracy: {mean, std, min, max, n, values} over training seeds}}}: batched exact path"),
         ("miou_new_drive", N, FRAC, "first subset, new drive, mean mIoU over seeds"),
         ("miou_same_drive", N, FRAC, "first subset, same drive, mean mIoU over seeds"),
+        ("superpixels", S, "", "superpixel refinement of the scored labels (slic | felzenszwalb; parameter superpixels)"),
+        ("miou_superpixel", N, FRAC, "ours: pixel mIoU of the same frames after superpixel refinement (majority label per superpixel)"),
+        ("superpixel_methods", O, FRAC, "{ours | random_init | handcrafted: {miou, pixel_accuracy, ari, nmi}} after superpixel refinement"),
     ],
     "05_lidar_analysis": [
         ("n_points_labelled", I, "points", "LiDAR points that took a pixel's label"),

@@ -37,12 +37,26 @@ def centres_file(run_dir: str | Path, s: int, seeds: Sequence[int]) -> Path:
     return Path(run_dir) / "clusters" / ("centres.npz" if int(s) == int(seeds[0]) else f"seed{int(s)}.npz")
 
 
-def train_seeds(m: Manifest, seeds: Sequence[int], run_dir: str | Path, variant: str, **cfg: Any) -> dict[int, Any]:
+def train_seeds(m: Manifest, seeds: Sequence[int], run_dir: str | Path, variant: str, recipe: str = "",
+                recipe_overrides: Optional[dict[str, Any]] = None, **cfg: Any) -> dict[int, Any]:
     """Train one encoder per seed of ``seeds`` on ``m``'s training frames (``cfg``: the other
-    :func:`~offroadlib.study.pipeline.train_config` arguments). Returns ``{seed: TrainResult}``."""
+    :func:`~offroadlib.study.pipeline.train_config` arguments). Returns ``{seed: TrainResult}``.
+
+    With ``recipe`` (a profile name such as ``real``, or a YAML file with a ``recipe`` mapping) each seed
+    runs :func:`offroadlib.method.recipe.train_recipe` instead: what ``train --profile <recipe>`` runs,
+    pretraining included, with ``recipe_overrides`` (``train --set``) on top; ``variant`` and ``cfg``
+    are then unused. Its pretraining log and centres go to ``run_dir/recipe/seed<s>/``."""
     from ..method.train import train
 
     out = {}
+    if recipe:
+        from ..method.recipe import recipe_from_profile, train_recipe
+
+        for s in seeds:  # one pretraining + fine-tuning per seed
+            rec = recipe_from_profile(recipe, {**(recipe_overrides or {}), "seed": int(s)})
+            run = train_recipe(m, rec, Path(run_dir) / "recipe" / f"seed{int(s)}", model_dir=model_dir(run_dir, s, seeds))
+            out[int(s)] = run["result"]
+        return out
     for s in seeds:  # one training run per seed
         c = pipeline.train_config(variant, m.calibration.width, seed=int(s), **cfg)
         out[int(s)] = train(m, c, model_dir(run_dir, s, seeds), progress=False)
