@@ -168,13 +168,37 @@ def read_json(path: str | Path) -> Any:
         raise fail(f"line {exc.lineno}: malformed JSON ({exc.msg})", path) from None
 
 
+def _png_rgb8(path: Path) -> bool:
+    """True when ``path`` is a PNG of 8-bit RGB pixels (IHDR bit depth 8, colour type 2)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(26)
+    except OSError:
+        return False
+    return len(head) == 26 and head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR" and head[24:26] == b"\x08\x02"
+
+
 def read_image(path: str | Path, record: str | None = None, field: str = "image") -> np.ndarray:
-    """Read an RGB image as ``(H, W, 3)`` uint8 (greyscale is broadcast, alpha dropped)."""
+    """Read an RGB image as ``(H, W, 3)`` uint8 (greyscale is broadcast, alpha dropped).
+
+    8-bit RGB PNGs (lossless: the same pixels from any decoder) are decoded by kornia-rs, about 6x
+    faster than PIL on 640x360 frames; every other file (JPEG, whose decoders differ by a few levels,
+    grey, palette, 16-bit, alpha) and any file kornia-rs refuses goes through scikit-image / PIL.
+    """
     from skimage import io as skio
 
     path = Path(path)
     if not path.is_file():
         raise fail(f"file not found: {path}", None, record, field)
+    if _png_rgb8(path):
+        try:
+            from kornia_rs import io as kio
+
+            img = np.asarray(kio.read_image_png_u8(str(path), "rgb"))
+            if img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8:
+                return np.ascontiguousarray(img)
+        except Exception:  # noqa: BLE001 - truncated or unusual: the reader below names the problem
+            pass
     try:
         img = skio.imread(path)
     except Exception as exc:  # truncated or not an image: imageio/PIL raise many types

@@ -45,3 +45,25 @@ def test_grey_and_16bit_masks(tmp_path):
 def test_lookup_colors_marks_unknown():
     ids, hit = lookup_colors(np.array([[[1, 2, 3], [9, 9, 9]]], np.uint8), np.array([[1, 2, 3]]), np.array([5]))
     assert ids.tolist() == [[5, -1]] and hit.tolist() == [[True, False]]
+
+
+def test_read_image_png_fast_path_equals_pil(tmp_path):
+    """8-bit RGB PNGs go through kornia-rs, the rest through PIL: the same pixels either way."""
+    from pathlib import Path
+
+    from PIL import Image
+
+    from offroadlib.io import _png_rgb8, read_image
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    cases = {"rgb.png": Image.fromarray(rgb), "grey.png": Image.fromarray(rgb[..., 0]),
+             "rgba.png": Image.fromarray(np.dstack([rgb, rgb[..., :1]])), "pal.png": Image.fromarray(rgb).quantize(16)}
+    for name, im in cases.items():
+        im.save(tmp_path / name)
+        want = np.asarray(Image.open(tmp_path / name).convert("RGB"))
+        assert np.array_equal(read_image(tmp_path / name), want), name
+        assert _png_rgb8(Path(tmp_path / name)) == (name == "rgb.png")
+    (tmp_path / "rgb.png").write_bytes((tmp_path / "rgb.png").read_bytes()[:200])  # truncated: one clear error
+    with pytest.raises(OffroadError, match="cannot decode image"):
+        read_image(tmp_path / "rgb.png")
