@@ -28,6 +28,7 @@ tau = 0.07
 dim = 128
 recipe = ""
 recipe_overrides = {}
+recipe_ablation = {}
 
 # %%
 import numpy as np
@@ -59,6 +60,21 @@ result = results[seeds[0]]
 present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)}) of {len(result.history)} steps each "
              f"in {sum(r.log['total_s'] for r in results.values()):.1f} s on {result.log['device']}, from "
              f"{result.log['n_anchors']} anchors on {result.log['n_frames']} training frames.")
+
+# %% [markdown]
+# ## The same seeds without one part of the recipe
+# With `recipe_ablation` (the real profile: `{pretrain_steps: 0}`), every seed is trained a second
+# time with those recipe values changed, into `run_dir/ablation/`; notebook 03 scores both on the
+# validation and then the test frames, so the part's worth is measured on the same seeds.
+
+# %%
+if recipe and recipe_ablation:
+    ablated = seed_runs.train_seeds(main, seeds, f"{run_dir}/ablation", variant, recipe=recipe,
+                                    recipe_overrides={**recipe_overrides, **recipe_ablation})
+    present.note(f"Trained {len(ablated)} seeds with {recipe_ablation} in "
+                 f"{sum(r.log['total_s'] for r in ablated.values()):.1f} s.")
+else:
+    present.note("No ablation asked for (`recipe_ablation` is empty, or no recipe is trained).")
 
 # %% [markdown]
 # ## Loss curve

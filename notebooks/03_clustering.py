@@ -20,6 +20,8 @@ seed = 0
 seeds = [0, 1, 2]
 K = 6
 k_sweep = [2, 3, 4, 5, 6, 7, 8, 9, 10]
+recipe = ""
+recipe_ablation = {}
 
 # %%
 import numpy as np
@@ -62,6 +64,28 @@ present.figure(fig, run_dir, "03_k_sweep", "Validation anchor accuracy R against
                f"one terrain (the paper: stable from K = 4). Best K on {names[0]}'s validation drive: "
                f"{res['k_best_val']}; the study uses K = {K}.")
 
+# %% [markdown]
+# ## With and without one part of the recipe (same seeds)
+# When notebook 02 also trained every seed with `recipe_ablation` changed (the real profile: no
+# self-supervised pretraining), both are clustered and scored the same way: validation first (the
+# split every choice reads), then the test groups. A difference counts only where it is larger than
+# the spread over seeds.
+
+# %%
+ablation = {}
+if recipe and recipe_ablation:
+    ab = seed_runs.score_seeds(seed_runs.load_seed_models(f"{run_dir}/ablation", seeds), subsets[0], subsets, K, seed)
+    ablation = {"overrides": dict(recipe_ablation), "subsets": {n: ab["subsets"][n] for n in names}}
+    present.table({f"{n}, {es}": {"ARI": S[n][es]["ari"]["mean"], "ARI sd": S[n][es]["ari"]["std"],
+                                  "ARI ablated": ab["subsets"][n][es]["ari"]["mean"],
+                                  "ARI ablated sd": ab["subsets"][n][es]["ari"]["std"],
+                                  "R": S[n][es]["accuracy"]["mean"], "R ablated": ab["subsets"][n][es]["accuracy"]["mean"]}
+                   for n in names for es in ("val", "new_drive")}, index="subset, frames",
+                  caption=f"The '{recipe}' recipe as trained, against the same seeds {list(seeds)} trained with "
+                          f"{recipe_ablation}: mean and sd over seeds, K = {K}.")
+else:
+    present.note("No ablation was trained (notebook 02's `recipe_ablation` is empty).")
+
 # %%
 mean = lambda n, es, k="accuracy": S[n][es][k]["mean"]  # noqa: E731
 write_metrics(run_dir, "03_clustering", {
@@ -73,7 +97,7 @@ write_metrics(run_dir, "03_clustering", {
     "handcrafted": {n: hand[n] for n in names},
     "new_drive_world_seeds": {n: seed_runs.world_seeds(m) for n, m in zip(names, subsets)},
     "val_world_seeds": {n: seed_runs.world_seeds(m, "val") for n, m in zip(names, subsets)},
-    "k_sweep": {"ks": list(k_sweep), "split": "val", **res["sweep"]}});
+    "k_sweep": {"ks": list(k_sweep), "split": "val", **res["sweep"]}, **({"ablation": ablation} if ablation else {})});
 
 # %% [markdown]
 # ## Try this

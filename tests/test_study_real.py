@@ -86,6 +86,10 @@ def test_real_profile_runs_every_notebook_it_can(real_run):
     m = json.loads(run.metrics.read_text())
     assert m["02_training"]["variant"] == "recipe real" and m["02_training"]["steps"] == 4
     assert (base / "run" / "recipe" / "seed0" / "pretrain.json").is_file()  # the recipe's pretraining ran
+    ab = m["03_clustering"]["ablation"]  # the same seed without pretraining, scored beside
+    assert ab["overrides"] == {"pretrain_steps": 0} and ab["subsets"]["ycor"]["val"]["ari"]["n"] == 1
+    assert not (base / "run" / "ablation" / "recipe" / "seed0" / "pretrain.json").read_text() == \
+        (base / "run" / "recipe" / "seed0" / "pretrain.json").read_text()
     ycor = m["03_clustering"]["subsets"]["ycor"]
     assert ycor["val"]["ari"]["n"] == 1 and ycor["new_drive"]["accuracy"]["n"] == 1  # held-out groups scored
     seg = m["04_segmentation"]

@@ -47,4 +47,5 @@ parameters:                 # names and defaults: offroadlib/config.py, StudyPar
   real_stride_1920: 6       # segmentation stride on real frames, at 1920 px width
   recipe: ""                # notebooks 02 and 08: "" trains `variant` with the sizes above; a profile name (real) runs its recipe
   recipe_overrides: {}      # values of that recipe changed (as `train --set` does)
+  recipe_ablation: {}       # notebooks 02 and 03: the same seeds trained again with these recipe values changed, scored beside
   superpixels: ""           # notebook 04: "" off, slic or felzenszwalb: pixel scores also after superpixel refinement

@@ -47,6 +47,7 @@ parameters:                 # plain values handed to the notebooks (names and de
   device: auto
   recipe: real              # notebooks 02 and 08 train the recipe above (the sizes below are then for 07's variants)
   recipe_overrides: {}
+  recipe_ablation: {pretrain_steps: 0}   # 02 trains every seed again without pretraining; 03 scores both (val, then test)
   variant: BG256
   fg_size_1920: 96
   input_size: 32

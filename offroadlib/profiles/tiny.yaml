@@ -46,4 +46,5 @@ parameters:                 # plain values handed to the notebooks (each takes t
   real_stride_1920: 64       # segmentation stride on real frames, at 1920 px width
   recipe: ""                # notebooks 02 and 08: "" trains `variant` with the sizes above; a profile name (real) runs its recipe
   recipe_overrides: {}      # values of that recipe changed (as `train --set` does)
+  recipe_ablation: {}       # notebooks 02 and 03: the same seeds trained again with these recipe values changed, scored beside
   superpixels: ""           # notebook 04: "" off, slic or felzenszwalb: pixel scores also after superpixel refinement

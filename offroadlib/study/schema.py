@@ -72,6 +72,7 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("new_drive_world_seeds", O, "", "{subset: [world seed]}: synthetic worlds of the new test drives"),
         ("val_world_seeds", O, "", "{subset: [world seed]}: synthetic worlds of the validation drives"),
         ("k_sweep", O, FRAC, "{ks: [K...], split: val, subset: [validation R per K, mean over seeds]}"),
+        ("ablation", O, FRAC, "{overrides: recipe values changed, subsets: {subset: {set: {metric: seed summary}}}}: the same seeds trained without that part of the recipe (parameter recipe_ablation)"),
     ],
     "04_segmentation": [
         ("miou", N, FRAC, "ours: pixel mIoU on held-out frames after Hungarian matching of clusters to classes"),
