@@ -29,7 +29,7 @@ def _first_line(exc: BaseException) -> str:
 
 __all__ = [
     "atomic_path", "write_bytes", "write_text", "write_json", "write_yaml", "write_npz",
-    "write_png", "read_yaml", "read_json", "read_image", "read_mask", "lookup_colors", "sha256_file",
+    "write_png", "read_yaml", "read_json", "read_image", "png_rgb8", "read_mask", "lookup_colors", "sha256_file",
 ]
 
 
@@ -168,7 +168,7 @@ def read_json(path: str | Path) -> Any:
         raise fail(f"line {exc.lineno}: malformed JSON ({exc.msg})", path) from None
 
 
-def _png_rgb8(path: Path) -> bool:
+def png_rgb8(path: Path) -> bool:
     """True when ``path`` is a PNG of 8-bit RGB pixels (IHDR bit depth 8, colour type 2)."""
     try:
         with open(path, "rb") as fh:
@@ -190,7 +190,7 @@ def read_image(path: str | Path, record: str | None = None, field: str = "image"
     path = Path(path)
     if not path.is_file():
         raise fail(f"file not found: {path}", None, record, field)
-    if _png_rgb8(path):
+    if png_rgb8(path):
         try:
             from kornia_rs import io as kio
 

@@ -53,7 +53,7 @@ def test_read_image_png_fast_path_equals_pil(tmp_path):
 
     from PIL import Image
 
-    from offroadlib.io import _png_rgb8, read_image
+    from offroadlib.io import png_rgb8, read_image
 
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
@@ -63,7 +63,7 @@ def test_read_image_png_fast_path_equals_pil(tmp_path):
         im.save(tmp_path / name)
         want = np.asarray(Image.open(tmp_path / name).convert("RGB"))
         assert np.array_equal(read_image(tmp_path / name), want), name
-        assert _png_rgb8(Path(tmp_path / name)) == (name == "rgb.png")
+        assert png_rgb8(Path(tmp_path / name)) == (name == "rgb.png")
     (tmp_path / "rgb.png").write_bytes((tmp_path / "rgb.png").read_bytes()[:200])  # truncated: one clear error
     with pytest.raises(OffroadError, match="cannot decode image"):
         read_image(tmp_path / "rgb.png")

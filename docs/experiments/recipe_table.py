@@ -1,0 +1,57 @@
+"""The README's recipe table from the JSON lines that `real_recipe.py row` appends to OUT/rows.jsonl.
+
+    PYTHONPATH=. .venv/bin/python docs/experiments/recipe_table.py /tmp/sw1/rows.jsonl /tmp/sw2/rows.jsonl
+
+One row per distinct set of recipe overrides (validation split only; the profile's recipe is the
+baseline the overrides change), with the seeds it was run with: YCOR validation R / ARI (mean and,
+for several seeds, the spread max - min), RUGD validation ARI (the YCOR-trained model on another
+dataset: a generality check), anchor-training rate and training seconds.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from collections import defaultdict
+
+import numpy as np
+
+SKIP = {"num_threads"}
+
+
+def _key(sets: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in sorted(sets.items()) if k not in SKIP) or "(profile recipe)"
+
+
+def _fmt(vals: list[float]) -> str:
+    if not vals:
+        return "-"
+    return f"{np.mean(vals):.3f}" + (f" ± {(max(vals) - min(vals)) / 2:.3f}" if len(vals) > 1 else "")
+
+
+def main(paths: list[str]) -> int:
+    rows: dict[str, dict] = defaultdict(lambda: defaultdict(list))
+    for p in paths:
+        for line in open(p):
+            r = json.loads(line)
+            if r["split"] != "val" or r["data"] != "ycor":
+                continue
+            d = rows[_key(r["sets"])]
+            d["seeds"].append(r["seed"])
+            ours = r["scores"]["ours"]
+            d["R"].append(ours["ycor"]["accuracy"])
+            d["ARI"].append(ours["ycor"]["ari"])
+            if "rugd" in ours:
+                d["rugd"].append(ours["rugd"]["ari"])
+            d["rate"].append(r["train_samples_per_s"])
+            d["secs"].append(r["train_s"])
+    print("| recipe change (validation) | seeds | YCOR val R | YCOR val ARI | RUGD val ARI | train samples/s | train s |")
+    print("|---|---|---|---|---|---|---|")
+    for k, d in rows.items():
+        print(f"| {k} | {', '.join(map(str, d['seeds']))} | {_fmt(d['R'])} | {_fmt(d['ARI'])} | {_fmt(d['rugd'])} | "
+              f"{np.mean(d['rate']):.0f} | {np.mean(d['secs']):.0f} |")
+    print("\n± is half the range over seeds (max - min) / 2; one seed: no spread.")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
