@@ -62,10 +62,11 @@ present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)
              f"{result.log['n_anchors']} anchors on {result.log['n_frames']} training frames.")
 
 # %% [markdown]
-# ## The same seeds without one part of the recipe
-# With `recipe_ablation` (the real profile: `{pretrain_steps: 0}`), every seed is trained a second
-# time with those recipe values changed, into `run_dir/ablation/`; notebook 03 scores both on the
-# validation and then the test frames, so the part's worth is measured on the same seeds.
+# ## The same seeds with one part of the recipe changed
+# With `recipe_ablation` (the real profile: the self-supervised pretraining switched), every seed is
+# trained a second time with those recipe values changed, into `run_dir/ablation/`; notebook 03
+# scores both on the validation and then the test frames, so the part's worth is measured on the
+# same seeds.
 
 # %%
 if recipe and recipe_ablation:

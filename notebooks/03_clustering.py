@@ -65,11 +65,11 @@ present.figure(fig, run_dir, "03_k_sweep", "Validation anchor accuracy R against
                f"{res['k_best_val']}; the study uses K = {K}.")
 
 # %% [markdown]
-# ## With and without one part of the recipe (same seeds)
-# When notebook 02 also trained every seed with `recipe_ablation` changed (the real profile: no
-# self-supervised pretraining), both are clustered and scored the same way: validation first (the
-# split every choice reads), then the test groups. A difference counts only where it is larger than
-# the spread over seeds.
+# ## The recipe with one part changed (same seeds)
+# When notebook 02 also trained every seed with `recipe_ablation` changed (the real profile: the
+# self-supervised pretraining switched on or off), both are clustered and scored the same way:
+# validation first (the split every choice reads), then the test groups. A difference counts only
+# where it is larger than the spread over seeds.
 
 # %%
 ablation = {}
@@ -77,12 +77,12 @@ if recipe and recipe_ablation:
     ab = seed_runs.score_seeds(seed_runs.load_seed_models(f"{run_dir}/ablation", seeds), subsets[0], subsets, K, seed)
     ablation = {"overrides": dict(recipe_ablation), "subsets": {n: ab["subsets"][n] for n in names}}
     present.table({f"{n}, {es}": {"ARI": S[n][es]["ari"]["mean"], "ARI sd": S[n][es]["ari"]["std"],
-                                  "ARI ablated": ab["subsets"][n][es]["ari"]["mean"],
-                                  "ARI ablated sd": ab["subsets"][n][es]["ari"]["std"],
-                                  "R": S[n][es]["accuracy"]["mean"], "R ablated": ab["subsets"][n][es]["accuracy"]["mean"]}
+                                  "ARI changed": ab["subsets"][n][es]["ari"]["mean"],
+                                  "ARI changed sd": ab["subsets"][n][es]["ari"]["std"],
+                                  "R": S[n][es]["accuracy"]["mean"], "R changed": ab["subsets"][n][es]["accuracy"]["mean"]}
                    for n in names for es in ("val", "new_drive")}, index="subset, frames",
-                  caption=f"The '{recipe}' recipe as trained, against the same seeds {list(seeds)} trained with "
-                          f"{recipe_ablation}: mean and sd over seeds, K = {K}.")
+                  caption=f"The '{recipe}' recipe as trained, and 'changed': the same seeds {list(seeds)} trained "
+                          f"with {recipe_ablation}; mean and sd over seeds, K = {K}.")
 else:
     present.note("No ablation was trained (notebook 02's `recipe_ablation` is empty).")
 

@@ -29,7 +29,8 @@ def test_sizes_scale_with_width():
 
 def test_profile_recipe_and_bad_keys():
     r = recipe_from_profile("real")
-    assert r.K == 6 and r.pretrain_steps > 0
+    assert r.K == 6 and r.pretrain_steps == 0 and r.arch == "alexnet_s2"  # the validation choice (README)
+    assert recipe_from_profile("real", {"pretrain_steps": 5}).pretrain_steps == 5
     with pytest.raises(OffroadError, match="unknown recipe config key"):
         recipe_from_profile("real", {"stepz": 3})
     with pytest.raises(OffroadError, match="no 'recipe'"):

@@ -56,8 +56,8 @@ def write_ycor_folder(root, frames: int = 12, per_group: int = 2):
 
 TINY_REAL = ["seeds=[0]", "n_seg_frames=1", "distill_steps=2", "K=3", "k_sweep=[2, 3]", "stride=8",
              "cross_steps=2", "cross_seeds=[0]", "cross_n_neg=2", "cross_batch_size=4", "dim=8",
-             "recipe_overrides={steps: 4, pretrain_steps: 2, batch_size: 4, n_neg: 2, width: 0.125, dim: 8, "
-             "pretrain_batch: 8, K: 3, num_threads: 1, bf16: 'off'}"]
+             "recipe_overrides={steps: 4, batch_size: 4, n_neg: 2, width: 0.125, dim: 8, "
+             "pretrain_batch: 8, K: 3, num_threads: 1, bf16: 'off'}", "recipe_ablation={pretrain_steps: 2}"]
 
 
 @pytest.fixture(scope="module")
@@ -85,11 +85,12 @@ def test_real_profile_runs_every_notebook_it_can(real_run):
     assert "data real: ycor" in log and "no RUGD sample folder" in log
     m = json.loads(run.metrics.read_text())
     assert m["02_training"]["variant"] == "recipe real" and m["02_training"]["steps"] == 4
-    assert (base / "run" / "recipe" / "seed0" / "pretrain.json").is_file()  # the recipe's pretraining ran
-    ab = m["03_clustering"]["ablation"]  # the same seed without pretraining, scored beside
-    assert ab["overrides"] == {"pretrain_steps": 0} and ab["subsets"]["ycor"]["val"]["ari"]["n"] == 1
-    assert not (base / "run" / "ablation" / "recipe" / "seed0" / "pretrain.json").read_text() == \
-        (base / "run" / "recipe" / "seed0" / "pretrain.json").read_text()
+    pre = json.loads((base / "run" / "recipe" / "seed0" / "pretrain.json").read_text())
+    assert pre["config"]["steps"] == 0 and pre["loss_first"] is None  # the real recipe: no pretraining
+    ab = m["03_clustering"]["ablation"]  # the same seed with pretraining, scored beside
+    assert ab["overrides"] == {"pretrain_steps": 2} and ab["subsets"]["ycor"]["val"]["ari"]["n"] == 1
+    pre_ab = json.loads((base / "run" / "ablation" / "recipe" / "seed0" / "pretrain.json").read_text())
+    assert pre_ab["config"]["steps"] == 2 and pre_ab["loss_first"] is not None
     ycor = m["03_clustering"]["subsets"]["ycor"]
     assert ycor["val"]["ari"]["n"] == 1 and ycor["new_drive"]["accuracy"]["n"] == 1  # held-out groups scored
     seg = m["04_segmentation"]

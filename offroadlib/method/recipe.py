@@ -47,7 +47,7 @@ class Recipe:
     Defaults are the recipe chosen on validation frames (README, "Real frames": one row per choice).
     """
 
-    clip_1920: float = 96.0       # foreground clip side at 1920 px width (the simulated annotator's box)
+    clip_1920: float = 160.0      # foreground clip side at 1920 px width
     bg_scale: Optional[float] = 4.0
     jitter_1920: float = 30.0
     input_size: int = 32
@@ -59,15 +59,15 @@ class Recipe:
     n_neg: int = 8
     lr: float = 1e-3
     tau: float = 0.07
-    pretrain_steps: int = 300
+    pretrain_steps: int = 0       # off by default (validation, README); the study trains every seed with it too
     pretrain_batch: int = 64
     pretrain_tau: float = 0.1
     pretrain_shift: float = 0.5
-    hue: float = 0.05
-    brightness: float = 0.4       # colour jitter strengths and the greyscale probability (AugmentConfig)
-    contrast: float = 0.4
-    saturation: float = 0.4
-    grey: float = 0.2
+    hue: float = 0.0              # no colour jitter on real frames (validation, README)
+    brightness: float = 0.0       # colour jitter strengths and the greyscale probability (AugmentConfig)
+    contrast: float = 0.0
+    saturation: float = 0.0
+    grey: float = 0.0
     K: int = 6
     seed: int = 0
     bf16: str = "auto"            # auto: on where the CPU has native bf16 (AMX / AVX512-BF16), else off

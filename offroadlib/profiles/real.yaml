@@ -9,7 +9,7 @@
 # 08 trains the recipe on RUGD and tests it on RUGD, RELLIS and YCOR (the cross-dataset part).
 # `recipe` is the training vocabulary of offroadlib.method.recipe.Recipe (train --profile real reads it).
 name: real
-description: "real camera-only frames: YCOR (train / val / test by near-duplicate group, 10 % of frames annotated), RUGD beside it (by sequence); recipe training per seed (pretraining on all train frames, anchor fine-tuning), K = 6; cross-dataset variants and RUGD-trained recipe."
+description: "real camera-only frames: YCOR (train / val / test by near-duplicate group, 10 % of frames annotated), RUGD beside it (by sequence); recipe training per seed (anchor InfoNCE, no colour jitter, 160 px clips at 1920 px), the same seeds again with self-supervised pretraining on all train frames, K = 6; cross-dataset variants and RUGD-trained recipe."
 data:
   source: real
   real_data_dir: ../shared/data
@@ -18,24 +18,28 @@ data:
   seed: 0
   rugd_val_sequences: [trail-3, trail-12, trail-14]
   rugd_test_sequences: [trail-6, trail-9, village, park-2]
-recipe:
-  clip_1920: 96.0          # clip side at 1920 px width (the simulated annotator's box; paper 64)
+recipe:                     # chosen on validation only (YCOR val groups + RUGD val sequences, seed 0; README "Real frames")
+  clip_1920: 160.0         # clip side at 1920 px width (paper 64); 96 -> 160: RUGD val ARI 0.695 -> 0.780, YCOR 0.424 -> 0.403 (weak colour jitter, 1000 steps)
   bg_scale: 4.0
   jitter_1920: 30.0
   input_size: 32
-  arch: alexnet_s2         # conv1 stride 2: conv3-conv5 on 3x3 maps at 32 px input
+  arch: alexnet_s2         # conv1 stride 2: conv3-conv5 on 3x3 maps at 32 px input; the paper's alexnet at 64 px: val ARI 0.322 / 0.479 vs 0.360 / 0.578
   width: 0.5
   dim: 64
-  steps: 200
+  steps: 300               # 300 vs 1000 (no colour jitter, clip 160): val ARI 0.426 / 0.740 vs 0.376 / 0.722
   batch_size: 16
   n_neg: 8
   lr: 0.001
   tau: 0.07
-  pretrain_steps: 200
+  pretrain_steps: 0        # off: with 300 steps of it (weak jitter, 1000 steps) val ARI 0.448 / 0.564 vs 0.424 / 0.695; the study's ablation trains every seed with it
   pretrain_batch: 64
   pretrain_tau: 0.1
   pretrain_shift: 0.5
-  hue: 0.05
+  hue: 0.0                 # no colour jitter: colour tells terrain apart on real frames; val ARI 0.455 / 0.736 (none) vs 0.424 / 0.695 (0.1) vs 0.360 / 0.578 (0.4, the synthetic default)
+  brightness: 0.0
+  contrast: 0.0
+  saturation: 0.0
+  grey: 0.0
   K: 6
   seed: 0
   bf16: auto
@@ -47,7 +51,7 @@ parameters:                 # plain values handed to the notebooks (names and de
   device: auto
   recipe: real              # notebooks 02 and 08 train the recipe above (the sizes below are then for 07's variants)
   recipe_overrides: {}
-  recipe_ablation: {pretrain_steps: 0}   # 02 trains every seed again without pretraining; 03 scores both (val, then test)
+  recipe_ablation: {pretrain_steps: 300}   # 02 trains every seed again with 300 steps of self-supervised pretraining; 03 scores both (val, then test)
   variant: BG256
   fg_size_1920: 96
   input_size: 32
@@ -67,7 +71,7 @@ parameters:                 # plain values handed to the notebooks (names and de
   map_cell_m: 0.5
   map_size_m: 60.0
   cross_variants: [base, BG256]
-  cross_steps: 100
+  cross_steps: 60
   cross_seeds: [0, 1]
   cross_n_neg: 8
   cross_batch_size: 16
