@@ -105,3 +105,12 @@ def test_real_profile_needs_its_folder(tmp_path):
 
     with pytest.raises(OffroadError, match="needs the YCOR sample folder"):
         runner.run_study(prof, tmp_path / "run", data_dir=tmp_path / "data", log=lambda s: None)
+
+
+def test_readme_results_of_a_real_run(real_run):
+    from offroadlib.study.readme_results import results_markdown
+
+    rc, base, log = real_run
+    md = results_markdown(base / "run")
+    assert "| ycor, validation |" in md and "| ycor, test |" in md and "with pretrain_steps=2: ARI" in md
+    assert "mIoU + slic" in md and "| ours |" in md

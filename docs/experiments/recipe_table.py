@@ -5,7 +5,7 @@
 One row per distinct set of recipe overrides (validation split only; the profile's recipe is the
 baseline the overrides change), with the seeds it was run with: YCOR validation R / ARI (mean and,
 for several seeds, the spread max - min), RUGD validation ARI (the YCOR-trained model on another
-dataset: a generality check), anchor-training rate and training seconds.
+dataset: a generality check). Rates are left out: several rows overlapped other work on the machine.
 """
 from __future__ import annotations
 
@@ -42,13 +42,12 @@ def main(paths: list[str]) -> int:
             d["ARI"].append(ours["ycor"]["ari"])
             if "rugd" in ours:
                 d["rugd"].append(ours["rugd"]["ari"])
-            d["rate"].append(r["train_samples_per_s"])
-            d["secs"].append(r["train_s"])
-    print("| recipe change (validation) | seeds | YCOR val R | YCOR val ARI | RUGD val ARI | train samples/s | train s |")
-    print("|---|---|---|---|---|---|---|")
+    print("| recipe change (validation) | seeds | YCOR val R | YCOR val ARI | RUGD val ARI | mean val ARI |")
+    print("|---|---|---|---|---|---|")
     for k, d in rows.items():
+        both = (np.mean(d["ARI"]) + np.mean(d["rugd"])) / 2 if d["rugd"] else float("nan")
         print(f"| {k} | {', '.join(map(str, d['seeds']))} | {_fmt(d['R'])} | {_fmt(d['ARI'])} | {_fmt(d['rugd'])} | "
-              f"{np.mean(d['rate']):.0f} | {np.mean(d['secs']):.0f} |")
+              f"{both:.3f} |")
     print("\n± is half the range over seeds (max - min) / 2; one seed: no spread.")
     return 0
 

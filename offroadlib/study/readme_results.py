@@ -21,7 +21,8 @@ from ..io import read_json, read_yaml
 from .rundir import RunDir
 from .readout import METHODS, REAL_MODELS, REAL_SETS, Val, headline_rows, lookup, real_scores, value
 
-__all__ = ["md_cell", "headline_markdown", "table2_markdown", "real_markdown", "results_markdown", "main"]
+__all__ = ["md_cell", "headline_markdown", "table2_markdown", "real_markdown", "recipe_markdown", "results_markdown",
+           "main"]
 
 
 def md_cell(v: Optional[Val], digits: int = 3) -> str:
@@ -84,6 +85,51 @@ def real_markdown(metrics: Mapping[str, Any]) -> str:
     return "\n".join(out)
 
 
+def _sd(summary: Optional[Mapping[str, Any]]) -> str:
+    """``mean ± sd`` of a seed summary (:func:`offroadlib.evaluation.intervals.seed_summary`)."""
+    if not summary or summary.get("mean") is None:
+        return "not measured"
+    sd = summary.get("std")
+    return f"{summary['mean']:.3f}" + (f" ± {sd:.3f}" if sd is not None and sd == sd else "")
+
+
+def recipe_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any]) -> str:
+    """The real profile's tables: per dataset and split, the recipe (mean ± sd over seeds) against the
+    same seeds with ``recipe_ablation`` and the two baselines (one value each: they are not trained),
+    then the pixel scores of notebook 04 with and without superpixels."""
+    c = metrics.get("03_clustering") or {}
+    subsets, base, hand = c.get("subsets") or {}, c.get("random_init") or {}, c.get("handcrafted") or {}
+    ab = c.get("ablation") or {}
+    changed = ", ".join(f"{k}={v}" for k, v in (ab.get("overrides") or {}).items())
+    out = ["| data, split | recipe R | recipe ARI | " + (f"with {changed}: ARI | " if ab else "")
+           + "random-init ARI | hand-made ARI | frames |", "|---|---|---|" + ("---|" if ab else "") + "---|---|---|"]
+    for n, sets in subsets.items():
+        for es in ("val", "new_drive"):
+            if es not in sets:
+                continue
+            name = {"val": "validation", "new_drive": "test"}[es]
+            abv = (ab.get("subsets") or {}).get(n, {}).get(es, {}).get("ari")
+            nf = (sets[es].get("n_frames") or {}).get("mean")
+            out.append(f"| {n}, {name} | {_sd(sets[es].get('accuracy'))} | {_sd(sets[es].get('ari'))} | "
+                       + (f"{_sd(abv)} | " if ab else "")
+                       + f"{md_cell(value(base.get(n, {}).get(es, {}).get('ari')))} | "
+                       f"{md_cell(value(hand.get(n, {}).get(es, {}).get('ari')))} | {int(nf) if nf else '-'} |")
+    seg = metrics.get("04_segmentation") or {}
+    if seg.get("methods"):
+        sp = seg.get("superpixels")
+        out += ["", f"Pixel scores on {seg.get('n_frames')} test frames of the first dataset (notebook 04, seed "
+                f"{(config.get('parameters') or {}).get('seed')}; Hungarian matching of clusters to grouped classes):", "",
+                "| method | mIoU | pixel accuracy |" + (f" mIoU + {sp} | pixel accuracy + {sp} |" if sp else ""),
+                "|---|---|---|" + ("---|---|" if sp else "")]
+        for mo, r in seg["methods"].items():
+            row = f"| {mo} | {r['miou']:.3f} | {r['pixel_accuracy']:.3f} |"
+            if sp:
+                q = (seg.get("superpixel_methods") or {}).get(mo, {})
+                row += f" {q.get('miou', float('nan')):.3f} | {q.get('pixel_accuracy', float('nan')):.3f} |"
+            out.append(row)
+    return "\n".join(out)
+
+
 def results_markdown(run: str | Path) -> str:
     run = RunDir(run)
     metrics = read_json(run.metrics)
@@ -94,6 +140,11 @@ def results_markdown(run: str | Path) -> str:
     head = (f"Run `{run.root.name}`: profile `{config.get('profile', config.get('name', '?'))}`, commit "
             f"`{str((prov.get('git') or {}).get('commit', '?'))[:7]}`, seeds {p.get('seeds', [p.get('seed')])} "
             f"(cross-scene {p.get('cross_seeds', '?')}), notebooks {secs / 60:.1f} min.")
+    if str(p.get("recipe") or ""):  # the real profile: its own tables first
+        return "\n\n".join([head, "**Anchor scores** (K-means on the training anchors; mean ± sd over seeds):",
+                              recipe_markdown(metrics, config),
+                              "**Cross-scene variants** (notebook 07; bootstrap over frames and seeds):",
+                              table2_markdown(metrics), "**Real frames** (notebook 08):", real_markdown(metrics)])
     return "\n\n".join([head, "**Headline** (mean ± sd over training seeds):", headline_markdown(metrics, config),
                         "**Table II, mean on the other subsets' new drives** (bootstrap over frames and seeds):",
                         table2_markdown(metrics), "**Real frames** (notebook 08):", real_markdown(metrics)])
