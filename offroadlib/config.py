@@ -287,3 +287,7 @@ class StudyParameters(_Config):
     real_steps: int = 150
     real_test_sequences: tuple = ("trail-6", "trail-9", "village", "park-2")
     real_stride_1920: int = 24
+    recipe: str = ""              # notebooks 02 and 08: a profile whose recipe trains the main model ("" = variant)
+    recipe_overrides: dict = field(default_factory=dict)   # that recipe's values changed (train --set)
+    recipe_ablation: dict = field(default_factory=dict)    # 02 / 03: the same seeds again with these changed
+    superpixels: str = ""         # notebook 04: "" | slic | felzenszwalb refinement beside the raw pixel scores

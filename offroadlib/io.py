@@ -29,7 +29,7 @@ def _first_line(exc: BaseException) -> str:
 
 __all__ = [
     "atomic_path", "write_bytes", "write_text", "write_json", "write_yaml", "write_npz",
-    "write_png", "read_yaml", "read_json", "read_image", "png_rgb8", "read_mask", "lookup_colors", "sha256_file",
+    "write_png", "read_yaml", "read_json", "read_image", "png_rgb8", "read_png_fast", "read_mask", "lookup_colors", "sha256_file",
 ]
 
 
@@ -178,27 +178,34 @@ def png_rgb8(path: Path) -> bool:
     return len(head) == 26 and head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR" and head[24:26] == b"\x08\x02"
 
 
-def read_image(path: str | Path, record: str | None = None, field: str = "image") -> np.ndarray:
-    """Read an RGB image as ``(H, W, 3)`` uint8 (greyscale is broadcast, alpha dropped).
+def read_png_fast(path: str | Path) -> Optional[np.ndarray]:
+    """An 8-bit RGB PNG decoded by kornia-rs (about 6x faster than PIL on 640x360 frames, the same
+    pixels: PNG is lossless), as a fresh ``(H, W, 3)`` uint8 array; None for any other file or when
+    kornia-rs refuses it (the caller then reads it with :func:`read_image`, which names the problem).
 
-    8-bit RGB PNGs (lossless: the same pixels from any decoder) are decoded by kornia-rs, about 6x
-    faster than PIL on 640x360 frames; every other file (JPEG, whose decoders differ by a few levels,
-    grey, palette, 16-bit, alpha) and any file kornia-rs refuses goes through scikit-image / PIL.
+    Used where frames stream (``segment``); training and the study read through :func:`read_image`.
     """
+    path = Path(path)
+    if not png_rgb8(path):
+        return None
+    try:
+        from kornia_rs import io as kio
+
+        img = np.asarray(kio.read_image_png_u8(str(path), "rgb"))
+    except Exception:  # noqa: BLE001 - truncated or unusual: read_image gives the clean error
+        return None
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        return None
+    return np.array(img, dtype=np.uint8, order="C", copy=True)  # numpy-owned memory, like PIL's
+
+
+def read_image(path: str | Path, record: str | None = None, field: str = "image") -> np.ndarray:
+    """Read an RGB image as ``(H, W, 3)`` uint8 (greyscale is broadcast, alpha dropped)."""
     from skimage import io as skio
 
     path = Path(path)
     if not path.is_file():
         raise fail(f"file not found: {path}", None, record, field)
-    if png_rgb8(path):
-        try:
-            from kornia_rs import io as kio
-
-            img = np.asarray(kio.read_image_png_u8(str(path), "rgb"))
-            if img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8:
-                return np.ascontiguousarray(img)
-        except Exception:  # noqa: BLE001 - truncated or unusual: the reader below names the problem
-            pass
     try:
         img = skio.imread(path)
     except Exception as exc:  # truncated or not an image: imageio/PIL raise many types

@@ -47,13 +47,14 @@ def test_lookup_colors_marks_unknown():
     assert ids.tolist() == [[5, -1]] and hit.tolist() == [[True, False]]
 
 
-def test_read_image_png_fast_path_equals_pil(tmp_path):
-    """8-bit RGB PNGs go through kornia-rs, the rest through PIL: the same pixels either way."""
+def test_read_png_fast_equals_pil(tmp_path):
+    """8-bit RGB PNGs decode through kornia-rs to PIL's pixels; every other file gives None (the
+    caller falls back to read_image), and so does a truncated one."""
     from pathlib import Path
 
     from PIL import Image
 
-    from offroadlib.io import png_rgb8, read_image
+    from offroadlib.io import png_rgb8, read_image, read_png_fast
 
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
@@ -61,9 +62,12 @@ def test_read_image_png_fast_path_equals_pil(tmp_path):
              "rgba.png": Image.fromarray(np.dstack([rgb, rgb[..., :1]])), "pal.png": Image.fromarray(rgb).quantize(16)}
     for name, im in cases.items():
         im.save(tmp_path / name)
-        want = np.asarray(Image.open(tmp_path / name).convert("RGB"))
-        assert np.array_equal(read_image(tmp_path / name), want), name
-        assert png_rgb8(Path(tmp_path / name)) == (name == "rgb.png")
-    (tmp_path / "rgb.png").write_bytes((tmp_path / "rgb.png").read_bytes()[:200])  # truncated: one clear error
+        fast = read_png_fast(tmp_path / name)
+        assert png_rgb8(Path(tmp_path / name)) == (name == "rgb.png") and (fast is not None) == (name == "rgb.png")
+        if fast is not None:
+            assert np.array_equal(fast, np.asarray(Image.open(tmp_path / name).convert("RGB")))
+            assert fast.flags.owndata and fast.flags.c_contiguous
+    (tmp_path / "rgb.png").write_bytes((tmp_path / "rgb.png").read_bytes()[:200])
+    assert read_png_fast(tmp_path / "rgb.png") is None
     with pytest.raises(OffroadError, match="cannot decode image"):
         read_image(tmp_path / "rgb.png")

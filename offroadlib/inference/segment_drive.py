@@ -148,18 +148,18 @@ def _write_overlay(path: Path, rgb: np.ndarray) -> None:
 
 
 def _load(m, f) -> np.ndarray:
-    """The frame's image: an 8-bit RGB PNG through :func:`offroadlib.io.read_image` (kornia-rs, ~6x
-    Pillow's PNG decoder), another 8-bit RGB file of the calibrated size straight through Pillow,
-    anything else through :meth:`Manifest.load_image` (which checks and converts it, or says what is wrong)."""
+    """The frame's image: an 8-bit RGB PNG through :func:`offroadlib.io.read_png_fast` (kornia-rs, ~6x
+    Pillow's PNG decoder, the same pixels), another 8-bit RGB file of the calibrated size straight
+    through Pillow, anything else through :meth:`Manifest.load_image` (which checks and converts it, or
+    says what is wrong)."""
     from PIL import Image
 
-    from ..io import png_rgb8, read_image
+    from ..io import read_png_fast
 
     path = m.resolve(f.image)
-    if png_rgb8(path):
-        img = read_image(path)
-        if img.shape[1::-1] == tuple(m.calibration.image_size):
-            return img
+    img = read_png_fast(path)
+    if img is not None and img.shape[1::-1] == tuple(m.calibration.image_size):
+        return img
     try:
         with Image.open(path) as im:
             if im.mode == "RGB" and im.size == tuple(m.calibration.image_size):
