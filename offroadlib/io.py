@@ -179,12 +179,9 @@ def png_rgb8(path: Path) -> bool:
 
 
 def read_png_fast(path: str | Path) -> Optional[np.ndarray]:
-    """An 8-bit RGB PNG decoded by kornia-rs (about 6x faster than PIL on 640x360 frames, the same
-    pixels: PNG is lossless), as a fresh ``(H, W, 3)`` uint8 array; None for any other file or when
-    kornia-rs refuses it (the caller then reads it with :func:`read_image`, which names the problem).
-
-    Used where frames stream (``segment``); training and the study read through :func:`read_image`.
-    """
+    """An 8-bit RGB PNG decoded by kornia-rs (~6x PIL's speed, the same pixels) into a fresh ``(H, W, 3)``
+    uint8 array, else None (then :func:`read_image` reads it or names the problem). For ``segment`` only:
+    training reads through :func:`read_image` (README, Reproducibility)."""
     path = Path(path)
     if not png_rgb8(path):
         return None

@@ -67,12 +67,15 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _hardware_line(hw: dict) -> str:
+    return (f"hardware: {hw['cpu']}, {hw['cores']} core(s), {hw['torch_threads']} torch thread(s), "
+            f"load {hw['load_average_1min']}, torch {hw['torch']}" + (f", GPU {hw['gpu']}" if hw["gpu"] else ""))
+
+
 def _print_dense(r: dict) -> None:
-    hw = r["hardware"]
     print(f"bench dense: {r['frames']} frame(s) {r['image_size'][0]}x{r['image_size'][1]}, ROI {r['roi']}, "
           f"stride {r['stride']}, {r['n_windows']} windows/frame, bf16={r['bf16']}")
-    print(f"hardware: {hw['cpu']}, {hw['cores']} core(s), {hw['torch_threads']} torch thread(s), "
-          f"load {hw['load_average_1min']}, torch {hw['torch']}" + (f", GPU {hw['gpu']}" if hw["gpu"] else ""))
+    print(_hardware_line(r["hardware"]))
     print(f"{'frame':>10} {'exact s':>9} {'fast s':>8} {'ratio':>7} {'exact cpu':>10} {'fast cpu':>9} "
           f"{'cpu ratio':>9} {'agree':>7}")
     for row in r["per_frame"]:
@@ -105,11 +108,9 @@ def _precision(args: argparse.Namespace, work: Path) -> dict:
 
 
 def _print_precision(r: dict) -> None:
-    hw = r["hardware"]
     print(f"bench train --precision: recipe {r['recipe']['arch']} {r['recipe']['input_size']} px, "
           f"{r['recipe']['pretrain_steps']} pretraining + {r['recipe']['steps']} anchor steps, seed {r['recipe']['seed']}")
-    print(f"hardware: {hw['cpu']}, {hw['cores']} core(s), {hw['torch_threads']} torch thread(s), "
-          f"load {hw['load_average_1min']}, torch {hw['torch']}" + (f", GPU {hw['gpu']}" if hw["gpu"] else ""))
+    print(_hardware_line(r["hardware"]))
     print(f"{'':6} {'train samples/s':>16} {'pretrain samples/s':>19} {'seconds':>8} "
           f"{r['split'] + ' R':>7} {'ARI':>6} {'NMI':>6}")
     for name in ("fp32", "bf16"):
