@@ -8,7 +8,6 @@ training anchors: per-frame anchor R, ARI and NMI, mean over the frames of ``spl
 """
 from __future__ import annotations
 
-import dataclasses
 import tempfile
 from pathlib import Path
 from typing import Any, Optional
@@ -39,7 +38,7 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
     """
     from ..evaluation.evaluate import evaluate_anchors
     from ..method.embed import encoder_embed_fn
-    from ..method.recipe import train_recipe
+    from ..method.recipe import replace, train_recipe
 
     split = score_split_of(m)
     if split is None:
@@ -47,10 +46,9 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
     out: dict[str, Any] = {"split": split, "recipe": recipe.to_dict()}
     with tempfile.TemporaryDirectory(dir=work) as tmp:
         for name, flag in (("fp32", "off"), ("bf16", "on")):
-            rec = dataclasses.replace(recipe, bf16=flag)
-            run = train_recipe(m, rec, Path(tmp) / name)
+            run = train_recipe(m, replace(recipe, bf16=flag), Path(tmp) / name)
             sc = evaluate_anchors(encoder_embed_fn(run["model"], run["config"]), run["centres"], m, split)
-            hist = [h["loss"] for h in run["history"]]
+            hist = [h["loss"] for h in run["result"].history]
             out[name] = {"train_samples_per_s": run["train"].get("samples_per_s"),
                          "pretrain_samples_per_s": run["pretrain"].get("samples_per_s"),
                          "seconds": run["seconds"], "accuracy": sc["accuracy"], "ari": sc["ari"], "nmi": sc["nmi"],

@@ -156,8 +156,8 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
 
     Returns:
         ``{"model", "config" (TrainConfig), "centres" (K, D), "paths", "pretrain" (log), "train" (log),
-        "history" (per-step losses of the fine-tuning), "result" (its
-        :class:`~offroadlib.method.train.TrainResult`), "seconds"}``.
+        "result" (the fine-tuning's :class:`~offroadlib.method.train.TrainResult`: its model, log
+        and per-step history), "seconds"}``.
     Raises:
         OffroadError: no frames, no annotated training frames, bad recipe.
 
@@ -204,7 +204,7 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
                                  "pretrain_frames": len(frames),
                                  "train_frames": int(len(np.unique(anchors.frame_index)))})
     return {"model": res.model, "config": cfg, "centres": centres, "paths": paths, "pretrain": plog,
-            "train": res.log, "history": res.history, "result": res, "seconds": secs}
+            "train": res.log, "result": res, "seconds": secs}
 
 
 def replace(recipe: Recipe, **kw) -> Recipe:

@@ -80,12 +80,13 @@ def setting(profile: Mapping[str, Any], config: Mapping[str, Any], prov: Mapping
                                           for m in p.get("manifests", [])) + " (the first one trains)"
     rec = dict(p)
     if p.get("recipe"):  # notebooks 02 and 08 trained a profile's recipe: its values, not the variant sizes
+        from ..errors import OffroadError
         from ..method.recipe import recipe_from_profile
 
         try:
             rec = {**p, **recipe_from_profile(str(p["recipe"]), dict(p.get("recipe_overrides") or {})).to_dict()}
             rec["variant"] = f"recipe {p['recipe']} ({rec['arch']}, {rec['pretrain_steps']} pretraining steps)"
-        except Exception:  # noqa: BLE001 - a report of an old run whose recipe is gone still renders
+        except OffroadError:  # a report of an old run whose recipe is gone or changed still renders
             rec["variant"] = f"recipe {p['recipe']}"
     g = lambda *keys: esc(str(next((rec[k] for k in keys if rec.get(k) is not None), "?")))  # noqa: E731
     model = (f"main model {g('variant', 'arch')}: {g('input_size')} px encoder input, {g('n_neg', 'n_negatives')} "

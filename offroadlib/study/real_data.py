@@ -12,8 +12,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-from pathlib import Path
 import time
+from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
 from ..data.manifest import Manifest, load_manifest, save_manifest
@@ -181,15 +181,14 @@ def prepare_profile_data(data_cfg: dict[str, Any], data_dir: str | Path, log: Ca
     real_dir = Path(str(data_cfg.get("real_data_dir", "../shared/data"))).resolve()
     out_dir = Path(data_dir) / "real"
     t0 = time.perf_counter()
-    seed = int(data_cfg.get("seed", 0))
-    ycor = prepare_ycor(real_dir, out_dir, float(data_cfg.get("annotated_fraction", 0.1)),
-                                  int(data_cfg.get("per_frame", 20)), seed=seed)
+    seed, per_frame = int(data_cfg.get("seed", 0)), int(data_cfg.get("per_frame", 20))
+    ycor = prepare_ycor(real_dir, out_dir, float(data_cfg.get("annotated_fraction", 0.1)), per_frame, seed=seed)
     if ycor is None:
         raise OffroadError(f"the real profile needs the YCOR sample folder {real_dir / 'ycor_dev'} (images/, masks/, "
-                   "split.csv); set data.real_data_dir to where it lies")
+                           "split.csv); set data.real_data_dir to where it lies")
     paths = [Path(ycor.path)]
     rugd = prepare_rugd(real_dir, out_dir, data_cfg.get("rugd_val_sequences") or [],
-                                  data_cfg.get("rugd_test_sequences") or [], int(data_cfg.get("per_frame", 20)), seed)
+                        data_cfg.get("rugd_test_sequences") or [], per_frame, seed)
     if rugd is not None:
         paths.append(Path(rugd.path))
     log(f"data real: {'ycor, rugd' if rugd is not None else 'ycor'} from {real_dir} in {time.perf_counter() - t0:.1f} s"
