@@ -6,15 +6,20 @@ warns once (:func:`gpu_warning`) and says how to install the CUDA build of the s
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import glob
+import os
+import platform
 import shutil
 import warnings
+from typing import Iterator
 
 import torch
 
 from .errors import OffroadError
 
-__all__ = ["resolve_device", "gpu_present", "gpu_warning"]
+__all__ = ["resolve_device", "gpu_present", "gpu_warning", "configure_streaming"]
 
 _warned = False
 
@@ -67,3 +72,51 @@ def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
         raise OffroadError(f"field 'device': {device!r} asked for, but CUDA is not available here (use auto or cpu)"
                            + (f"; {gpu_warning()}" if gpu_warning() else ""))
     return dev
+
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc mallopt parameters (malloc.h)
+
+
+@contextlib.contextmanager
+def configure_streaming(threads: int | None = None, workers: int | None = None, exact: bool = False
+                        ) -> Iterator[dict]:
+    """Process settings for streaming a drive frame by frame (``segment`` and its bench), as a context:
+    torch's thread count is restored on exit (the allocator setting stays).
+
+    - Workers and torch threads: the fast path's student is small, so on CPUs frames run side by side,
+      one per worker thread, each on ``cores // workers`` torch threads (default ``workers`` = the cores,
+      at most 4); the exact path's big batches parallelise well, so ``exact`` gives 1 worker on every core.
+      On 2 cores, 2 workers x 1 thread segmented about 1.4x as many frames/s as 1 worker x 2 threads.
+    - glibc's allocator: every frame allocates the same few-MB buffers; by default glibc hands blocks over
+      128 KiB to ``mmap`` and returns them at ``free``, so every frame page-faults its buffers in afresh.
+      A 32 MiB mmap threshold and a 512 MiB trim threshold keep them in the heap (``mallopt``; the same
+      as the ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_`` variables, which win when set). Peak
+      memory is the same; freed memory is reused, not returned. Skipped on other C libraries.
+    - With CUDA, 1 worker (the GPU runs one frame's pass at a time anyway).
+    Yields ``{"workers": w, "torch_threads": n, "allocator": description}`` (benches print it).
+
+    Examples:
+        >>> before = torch.get_num_threads()
+        >>> with configure_streaming(threads=1, workers=3) as s:
+        ...     (s["workers"], s["torch_threads"], torch.get_num_threads())
+        (3, 1, 1)
+        >>> torch.get_num_threads() == before
+        True
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    w = int(workers) if workers else (1 if exact or torch.cuda.is_available() else max(1, min(cores, 4)))
+    n = int(threads) if threads else max(1, cores // w)
+    before = torch.get_num_threads()
+    done = "unchanged"
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc" and not os.environ.get("MALLOC_MMAP_THRESHOLD_"):
+        try:
+            libc = ctypes.CDLL(None)
+            if libc.mallopt(_M_MMAP_THRESHOLD, 32 << 20) and libc.mallopt(_M_TRIM_THRESHOLD, 512 << 20):
+                done = "glibc: mmap threshold 32 MiB, trim threshold 512 MiB"
+        except (OSError, AttributeError):
+            pass
+    torch.set_num_threads(n)
+    try:
+        yield {"workers": w, "torch_threads": n, "allocator": done}
+    finally:
+        torch.set_num_threads(before)

@@ -273,3 +273,34 @@ def test_assign_grid_equals_sampling_the_map_and_scoring_every_column():
         if c.shape[0] >= 2:
             top = torch.topk(cos, 2, dim=0).values
             assert torch.allclose(mar, top[0] - top[1], atol=1e-4)
+
+
+def test_frozen_is_traced_once_when_threads_ask_at_once(monkeypatch):
+    """`segment`'s workers call the student together on their first frames: one traced copy, shared."""
+    import threading
+
+    from offroadlib.inference import exact as ex
+
+    calls = []
+    real = torch.jit.trace
+
+    def slow_trace(*a, **k):
+        calls.append(1)
+        threading.Event().wait(0.2)  # the other thread arrives meanwhile
+        return real(*a, **k)
+
+    monkeypatch.setattr(torch.jit, "trace", slow_trace)
+    net = DenseStudent(DenseConfig(dim=8, widths=(8, 8, 8, 8), fg_size=8)).eval()
+    x = torch.rand(1, 3, 32, 48)
+    got, start = [], threading.Barrier(3)
+
+    def ask():
+        start.wait()
+        got.append(ex.frozen(net, x))
+
+    threads = [threading.Thread(target=ask) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(calls) == 1 and len({id(g) for g in got}) == 1

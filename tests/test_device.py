@@ -30,3 +30,25 @@ def test_no_warning_without_gpu(monkeypatch):
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     monkeypatch.setattr(dv, "gpu_present", lambda: False)
     assert dv.gpu_warning() is None
+
+
+def test_configure_streaming_picks_workers_threads_and_restores(monkeypatch):
+    """Frames side by side on CPUs (at most 4 workers, cores // workers threads each), 1 worker for the exact
+    path and under CUDA; torch's thread count comes back on exit, also after an error."""
+    monkeypatch.setattr(dv.os, "sched_getaffinity", lambda pid: set(range(8)), raising=False)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    before = torch.get_num_threads()
+    with dv.configure_streaming() as s:
+        assert (s["workers"], s["torch_threads"]) == (4, 2) and torch.get_num_threads() == 2
+    with dv.configure_streaming(exact=True) as s:
+        assert (s["workers"], s["torch_threads"]) == (1, 8)
+    assert torch.get_num_threads() == before
+    with pytest.raises(RuntimeError), dv.configure_streaming(threads=1):
+        raise RuntimeError("stop")
+    assert torch.get_num_threads() == before
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    with dv.configure_streaming() as s:
+        assert s["workers"] == 1
+    if dv.platform.libc_ver()[0] == "glibc" and not dv.os.environ.get("MALLOC_MMAP_THRESHOLD_"):
+        assert s["allocator"].startswith("glibc")
+    assert torch.get_num_threads() == before

@@ -72,3 +72,63 @@ def test_select_frames_specs(tiny_drive):
     for bad in ("nope", "::0", "10:20"):
         with pytest.raises(OffroadError, match="--frames"):
             select_frames(m, bad)
+
+
+def test_workers_segment_side_by_side_with_the_same_files_in_frame_order(tiny_drive, tmp_path):
+    """Two workers give the files one worker gives, byte for byte in labels and scores; a frame that fails in a
+    worker stops the run with its error and leaves no half-written file."""
+    from offroadlib.colors import cluster_palette
+    from offroadlib.errors import OffroadError
+    from offroadlib.inference.run_model import build_segmenter, load_run
+    from offroadlib.inference.segment_drive import segment_drive
+
+    man, run = tiny_drive
+    m, r = load_manifest(man), load_run(run)
+    fn, settings = build_segmenter(r, m, m.frames, False, None, "bottom_half", 5, 0, progress=False)
+    order = []
+    seen = lambda n: order.append(n)  # noqa: E731
+    outs = []
+    for w in (1, 2, 3):
+        out = tmp_path / f"w{w}"
+        res = segment_drive(m, m.frames, out, fn, settings, cluster_palette(r.k), progress=False, preview=False,
+                            workers=w, on_frame=seen)
+        assert res.done == len(m.frames) and res.workers == w
+        assert json.loads((out / "segmentation.json").read_text())["workers"] == w
+        outs.append(out)
+    assert order == list(range(1, len(m.frames) + 1)) * 3
+    for f in m.frames:
+        ref = (outs[0] / "labels" / f"{f.id}.png").read_bytes()
+        for out in outs[1:]:
+            assert (out / "labels" / f"{f.id}.png").read_bytes() == ref
+            a, b = read_scores(outs[0] / "scores" / f"{f.id}.npz"), read_scores(out / "scores" / f"{f.id}.npz")
+            assert np.array_equal(a["confidence"], b["confidence"]) and np.array_equal(a["margin"], b["margin"])
+    bad = m.frames[3].id
+
+    def failing(img, _n=[0]):
+        _n[0] += 1
+        if _n[0] == 4:
+            raise OffroadError(f"frame {bad}: cannot segment")
+        return fn(img)
+
+    out = tmp_path / "bad"
+    with pytest.raises(OffroadError, match="cannot segment"):
+        segment_drive(m, m.frames, out, failing, settings, cluster_palette(r.k), progress=False, preview=False, workers=2)
+    assert not list(out.rglob("*.tmp*"))
+    assert len(list((out / "labels").glob("*.png"))) < len(m.frames)
+
+
+def test_label_png_round_trip_and_bad_labels(tmp_path):
+    """-1 is stored as 255 and read back as -1; ids past 254 or below -1 are refused, nothing written."""
+    from offroadlib.errors import OffroadError
+    from offroadlib.inference.segment_drive import blend, write_label_png
+
+    lab = np.array([[-1, 0, 3], [2, 2, -1]])
+    pal = np.array([[255, 0, 0], [0, 255, 0], [0, 0, 255], [9, 9, 9]], np.uint8)
+    assert np.array_equal(read_label_png(write_label_png(tmp_path / "a.png", lab, pal)), lab)
+    for bad in (np.array([[255]]), np.array([[-2]])):
+        with pytest.raises(OffroadError, match="b.png"):
+            write_label_png(tmp_path / "b.png", bad, pal)
+    assert not (tmp_path / "b.png").exists()
+    img = np.full((2, 3, 3), 201, np.uint8)
+    ref = np.where((lab >= 0)[..., None], (img >> 1) + (pal[np.maximum(lab, 0)] >> 1), img)  # slow reference
+    assert np.array_equal(blend(img, lab, pal), ref)

@@ -63,8 +63,11 @@ class _Memory:
 
 
 def bench_segment(run, m, n_frames: int = 5000, exact_frames: int = 3, stride: Optional[int] = None,
-                  warm: int = 100, distill_steps: int = 300, seed: int = 0, work: Optional[Path] = None) -> dict:
-    """Fast path over ``n_frames`` cycled frames (rate, memory) and the exact path on ``exact_frames``."""
+                  warm: int = 100, distill_steps: int = 300, seed: int = 0, work: Optional[Path] = None,
+                  threads: Optional[int] = None, workers: Optional[int] = None) -> dict:
+    """Fast path over ``n_frames`` cycled frames (rate, memory) and the exact path on ``exact_frames``, both
+    under the ``segment`` command's process settings (:func:`offroadlib.device.configure_streaming`)."""
+    from ..device import configure_streaming
     from ..inference.run_model import build_segmenter
     from ..colors import cluster_palette
     from ..inference.segment_drive import segment_drive
@@ -76,22 +79,26 @@ def bench_segment(run, m, n_frames: int = 5000, exact_frames: int = 3, stride: O
     scratch = Path(tempfile.mkdtemp(prefix="bench-segment-", dir=work))
     try:
         img = m.load_image(m.frames[0])
-        for _ in range(3):  # warm-up: trace, freeze, let oneDNN fuse
-            fast_fn(img)
-        long = cycled_manifest(m, n_frames)
-        mem = _Memory(min(warm, n_frames))
-        start = peak_mb()
-        r = segment_drive(long, long.frames, scratch / "fast", fast_fn, settings, pal, progress=False,
-                          preview=False, on_frame=mem)
-        memory = mem.report(start)  # before the exact path's big batches raise the peak
-        exact_fn(img)  # warm-up of the exact path
-        short = cycled_manifest(m, max(1, exact_frames))
-        e = segment_drive(short, short.frames, scratch / "exact", exact_fn, esettings, pal, progress=False, preview=False)
+        with configure_streaming(threads, workers) as process:
+            for _ in range(3):  # warm-up: trace, freeze, let oneDNN fuse
+                fast_fn(img)
+            long = cycled_manifest(m, n_frames)
+            mem = _Memory(min(warm, n_frames))
+            start = peak_mb()
+            r = segment_drive(long, long.frames, scratch / "fast", fast_fn, settings, pal, progress=False,
+                              preview=False, on_frame=mem, workers=process["workers"])
+            memory = mem.report(start)  # before the exact path's big batches raise the peak
+        with configure_streaming(threads, 1, exact=True) as eprocess:  # what `segment --exact` runs
+            exact_fn(img)  # warm-up of the exact path
+            short = cycled_manifest(m, max(1, exact_frames))
+            e = segment_drive(short, short.frames, scratch / "exact", exact_fn, esettings, pal, progress=False,
+                              preview=False)
         out = {"frames": r.done, "image_size": [m.calibration.width, m.calibration.height], "stride": settings["stride"],
                "window": settings["window"], "k": run.k, "roi": "bottom_half",
-               "fast_fps": r.fps, "fast_model_fps": r.done / r.model_seconds, "fast_s": r.seconds,
+               "fast_fps": r.fps, "fast_model_fps": r.done * r.workers / r.model_seconds, "fast_s": r.seconds,
                "exact_frames": e.done, "exact_fps": e.fps, "exact_s_per_frame": e.seconds / e.done,
-               "exact_model_s_per_frame": e.model_seconds / e.done, "ratio": r.fps / e.fps, **memory}
+               "exact_model_s_per_frame": e.model_seconds / e.done, "ratio": r.fps / e.fps,
+               "process": process, "exact_process": eprocess, **memory}
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     out["targets"] = {"fast_fps>=20": out["fast_fps"] >= 20,

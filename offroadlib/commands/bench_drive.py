@@ -29,6 +29,7 @@ def add_drive_arguments(sub) -> list:
         if name == "segment":
             s.add_argument("--exact-frames", type=int, default=3, help="frames timed on the exact path (default 3)")
             s.add_argument("--stride", type=int, default=None)
+            s.add_argument("--workers", type=int, default=None, help="fast-path workers (default: segment's)")
         else:
             s.add_argument("--mode", choices=("flat", "lidar"), default="flat")
             s.add_argument("--cell", type=float, default=0.2)
@@ -85,9 +86,15 @@ def _print(r: dict) -> None:
     if r["bench"] == "segment":
         w, h = r["image_size"]
         print(f"frames {w}x{h}, ROI {r['roi']}, stride {r['stride']} px, clip {r['window']} px, K = {r['k']}; "
-              "each frame read, segmented and written (label PNG, scores npz, overlay PNG)")
+              "each frame read, segmented and written (label PNG, scores npz, overlay JPEG)")
+        pr = r.get("process") or {}
+        if pr:
+            ep = r.get("exact_process") or {}
+            print(f"process: fast path {pr['workers']} worker(s) x {pr['torch_threads']} torch thread(s), exact path "
+                  f"{ep.get('workers', 1)} x {ep.get('torch_threads', '?')}; allocator {pr['allocator']}")
+        w = (r.get("process") or {}).get("workers", 1)
         print(f"fast path:  {r['frames']} frames in {r['fast_s']:.1f} s = {r['fast_fps']:.1f} frames/s "
-              f"(model alone {r['fast_model_fps']:.1f} frames/s)")
+              f"(model alone {r['fast_model_fps']:.1f} frames/s" + (f" over {w} workers)" if w > 1 else ")"))
         print(f"exact path: {r['exact_frames']} frames, {r['exact_s_per_frame']:.2f} s/frame = {r['exact_fps']:.3f} frames/s "
               f"(same run); fast / exact = {r['ratio']:.0f}x")
     else:
@@ -110,7 +117,7 @@ def run_drive(args: argparse.Namespace) -> dict:
     run, m = _run_folder(args, work, bool(args.quick))
     if args.what == "segment":
         r = bench_segment(run, m, args.frames, args.exact_frames, args.stride, args.warm, args.distill_steps,
-                          args.seed, work)
+                          args.seed, work, getattr(args, "threads", None), getattr(args, "workers", None))
     else:
         r = bench_map(run, m, args.frames, args.warm, args.mode, args.cell, args.distill_steps, args.seed, work)
     return r

@@ -26,29 +26,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--roi", choices=("bottom_half", "full"), default="bottom_half", help="region segmented")
     p.add_argument("--distill-steps", type=int, default=300, help="steps when the student must be distilled")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="frames segmented side by side (default: the cores, at most 4; 1 with --exact or CUDA)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads while streaming (default: cores / workers)")
     p.add_argument("--overlay", choices=("jpg", "png"), default="jpg", help="overlay file format (default jpg: 20x faster)")
     p.add_argument("--no-preview", action="store_true", help="skip the animated preview")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from ..data.manifest import load_manifest
+    from ..device import configure_streaming
     from ..inference.run_model import build_segmenter, load_run
     from ..colors import cluster_palette
     from ..inference.segment_drive import segment_drive, select_frames
 
-    if args.threads:
-        torch.set_num_threads(int(args.threads))
     m = load_manifest(args.manifest)
     frames = select_frames(m, args.frames)
     run_ = load_run(args.model)
     fn, settings = build_segmenter(run_, m, frames, args.exact, args.stride, args.roi, args.distill_steps, args.seed,
                                    progress=not args.no_progress)
-    r = segment_drive(m, frames, args.out, fn, settings, cluster_palette(run_.k), progress=not args.no_progress,
-                      preview=not args.no_preview, overlay=args.overlay)
+    with configure_streaming(args.threads, args.workers, args.exact) as proc:  # after any distillation (every core)
+        r = segment_drive(m, frames, args.out, fn, settings, cluster_palette(run_.k), progress=not args.no_progress,
+                          preview=not args.no_preview, overlay=args.overlay, workers=proc["workers"])
     rate = f"{r.fps:.1f} frames/s" if r.done else "nothing to do"
     print(f"segmented {r.done} frame(s) of {len(frames)} ({r.skipped} already done) with the "
           f"{settings['path']} path, stride {settings['stride']} px, clip {settings['window']} px, K = {settings['k']}: "

@@ -4,6 +4,7 @@ the frozen TorchScript copies that it and the dense student run (:func:`frozen`)
 """
 from __future__ import annotations
 
+import threading
 import warnings
 
 import numpy as np
@@ -25,6 +26,9 @@ def autocast_ctx(device: torch.device, bf16: bool):
     return torch.autocast(device.type, dtype=torch.bfloat16, enabled=bool(bf16))
 
 
+_FROZEN_LOCK = threading.Lock()
+
+
 def frozen(module: torch.nn.Module, x: torch.Tensor, bf16: bool = False):
     """An inference-only TorchScript copy of ``module`` for inputs shaped like ``x`` (traced, frozen:
     BatchNorm folded into the convolutions; oneDNN graph fusion, switched on process-wide here, fuses
@@ -35,21 +39,25 @@ def frozen(module: torch.nn.Module, x: torch.Tensor, bf16: bool = False):
     cache = module.__dict__.setdefault("_offroad_frozen", {})
     version = tuple(p._version for p in module.parameters())
     key = (tuple(x.shape), str(x.device), bool(bf16))
-    if cache.get("version") != version or len(cache) > 8:  # new weights (or many shapes): start afresh
-        cache.clear()
-        cache["version"] = version
-    if key not in cache and bf16:
-        cache[key] = module
-    if key not in cache:
-        torch.jit.enable_onednn_fusion(True)  # process-wide: oneDNN graph fuses conv + ReLU (3-4x on CPU)
-        try:
-            with warnings.catch_warnings(), torch.no_grad():
-                warnings.simplefilter("ignore")
-                net = torch.jit.freeze(torch.jit.trace(module.eval(), x, check_trace=False))
-                net(x)  # trial run: graph-building errors surface here, not in the caller
-            cache[key] = net
-        except Exception:  # noqa: BLE001  (any tracing failure: run eagerly, same numbers)
+    net = cache.get(key)
+    if net is not None and cache.get("version") == version:
+        return net
+    with _FROZEN_LOCK:  # threads segmenting frames at once trace one copy, not one each
+        if cache.get("version") != version or len(cache) > 8:  # new weights (or many shapes): start afresh
+            cache.clear()
+            cache["version"] = version
+        if key not in cache and bf16:
             cache[key] = module
+        if key not in cache:
+            torch.jit.enable_onednn_fusion(True)  # process-wide: oneDNN graph fuses conv + ReLU (3-4x on CPU)
+            try:
+                with warnings.catch_warnings(), torch.no_grad():
+                    warnings.simplefilter("ignore")
+                    net = torch.jit.freeze(torch.jit.trace(module.eval(), x, check_trace=False))
+                    net(x)  # trial run: graph-building errors surface here, not in the caller
+                cache[key] = net
+            except Exception:  # noqa: BLE001  (any tracing failure: run eagerly, same numbers)
+                cache[key] = module
     return cache[key]
 
 

@@ -21,41 +21,43 @@ def _taps(u: np.ndarray, n_in: int, n: int) -> tuple[np.ndarray, np.ndarray, np.
     return i0, np.minimum(i0 + 1, n - 1), x - i0
 
 
-def _tap_matrix(i0: np.ndarray, i1: np.ndarray, a: np.ndarray, n: int) -> np.ndarray:
-    """The taps as an interpolation matrix ``(len(i0), n)`` float32 (a row's two weights sum to 1)."""
-    wts = np.zeros((len(i0), n), np.float64)
-    np.add.at(wts, (np.arange(len(i0)), i0), 1 - a)
-    np.add.at(wts, (np.arange(len(i0)), i1), a)
-    return wts.astype(np.float32)
-
-
 def assign_grid(fmap: torch.Tensor, us: np.ndarray, vs: np.ndarray, in_hw: tuple[int, int], centres: torch.Tensor):
     """Label every point of the grid ``vs x us`` (input pixels) of a map ``(D, h, w)``: the argmax cosine of the
     bilinearly read (unnormalised) embedding to the centres ``(K, D)``, with its cosine and margin.
 
     The same numbers as reading the map with :func:`~offroadlib.inference.dense_encoder.sample_map` and
-    scoring every column (to float rounding; ``tests/test_dense.py`` compares them), computed cheaper: the map
-    is interpolated along x by one matrix product, the dot products with the centres are linear so they are
-    taken before the y interpolation (``K`` channels, not ``D``, with the same y taps as the norm), and the squared norm of a y-interpolated
-    vector is ``(1-a)^2 |z0|^2 + a^2 |z1|^2 + 2a(1-a) z0.z1``. Returns ``labels (M,)``, ``best cosine (M,)``,
+    scoring every column (to float rounding; ``tests/test_dense.py`` compares them), computed in the map's own
+    space, never at the grid's ``D``-dim resolution: the dot products with the centres are linear, so they are
+    taken on the map (``K`` channels) and interpolated; the squared norm of a bilinear mix of four cells is a
+    quadratic form in their dot products, so five ``(h, w)`` Gram maps (each cell with itself, its right, lower,
+    lower-right neighbour, and the right neighbour with the lower one) give it at every grid point. Cost:
+    ``(K + 5) D h w`` multiply-adds plus a few per grid point. Returns ``labels (M,)``, ``best cosine (M,)``,
     ``margin (M,)``, row-major over ``(len(vs), len(us))``.
     """
     d, h, w = fmap.shape
     dev = fmap.device
+    z = fmap.float()
     c = torch.nn.functional.normalize(centres.float(), dim=1)
-    wx = torch.from_numpy(_tap_matrix(*_taps(us, in_hw[1], w), w).T.copy()).to(dev)  # (w, gw)
-    zx = (fmap.float().reshape(d * h, w) @ wx).reshape(d, h, -1)          # (D, h, gw): interpolated along x
-    y0, y1, ay = _taps(vs, in_hw[0], h)
-    t0, t1 = torch.from_numpy(y0).to(dev), torch.from_numpy(y1).to(dev)
-    a = torch.from_numpy(ay.astype(np.float32)).to(dev)[:, None]           # (gh, 1)
-    p = torch.einsum("kd,dhw->khw", c, zx)                                 # (K, h, gw) dot products
-    dots = p[:, t0] * (1 - a) + p[:, t1] * a                               # (K, gh, gw): interpolated along y
-    sq = (zx * zx).sum(0)                                                  # (h, gw): |z|^2 of each row
-    cross = (zx[:, :-1] * zx[:, 1:]).sum(0) if h > 1 else sq               # (h - 1, gw): z_i . z_(i+1)
-    cr = torch.where((t1 > t0)[:, None], cross[torch.clamp(t0, max=max(h - 2, 0))], sq[t0])
-    norm = ((1 - a) ** 2 * sq[t0] + a ** 2 * sq[t1] + 2 * a * (1 - a) * cr).clamp_min(1e-24).sqrt()  # (gh, gw)
-    dots, norm = dots.reshape(c.shape[0], -1), norm.reshape(-1)
-    if c.shape[0] >= 2:
+    k = c.shape[0]
+    x0, x1, ax = (torch.from_numpy(v).to(dev) for v in _taps(us, in_hw[1], w))
+    y0, y1, ay = (torch.from_numpy(v).to(dev) for v in _taps(vs, in_hw[0], h))
+    ax, ay = ax.float()[None, :], ay.float()[:, None]                      # (1, gw), (gh, 1)
+    p = (c @ z.reshape(d, h * w)).reshape(k, h, w)                          # (K, h, w) dot products
+    px = p.index_select(2, x0) * (1 - ax) + p.index_select(2, x1) * ax      # (K, h, gw): along x
+    dots = (px.index_select(1, y0) * (1 - ay) + px.index_select(1, y1) * ay).reshape(k, -1)  # (K, gh * gw)
+    gram = torch.zeros(5, h, w, device=dev)                                 # 0 where a neighbour is missing
+    gram[0] = torch.linalg.vecdot(z, z, dim=0)
+    gram[1, :, :-1] = torch.linalg.vecdot(z[:, :, :-1], z[:, :, 1:], dim=0)  # right neighbour
+    gram[2, :-1] = torch.linalg.vecdot(z[:, :-1], z[:, 1:], dim=0)           # lower
+    gram[3, :-1, :-1] = torch.linalg.vecdot(z[:, :-1, :-1], z[:, 1:, 1:], dim=0)  # lower right
+    gram[4, :-1, :-1] = torch.linalg.vecdot(z[:, :-1, 1:], z[:, 1:, :-1], dim=0)  # right with lower
+    g0, g1 = (gram.double().index_select(2, x) for x in (x0, x1))          # (5, h, gw) at each x tap
+    wx0, wx1, wy0, wy1 = 1 - ax.double(), ax.double(), 1 - ay.double(), ay.double()  # 0 where a tap repeats
+    row = wx0 ** 2 * g0[0] + wx1 ** 2 * g1[0] + 2 * wx0 * wx1 * g0[1]      # (h, gw): |z|^2 within a map row
+    cross = wx0 ** 2 * g0[2] + wx1 ** 2 * g1[2] + wx0 * wx1 * (g0[3] + g0[4])  # (h, gw): row r with row r + 1
+    sq = wy0 ** 2 * row[y0] + wy1 ** 2 * row[y1] + 2 * wy0 * wy1 * cross[y0]  # (gh, gw)
+    norm = sq.clamp_min(1e-24).sqrt().float().reshape(-1)
+    if k >= 2:
         top = torch.topk(dots, 2, dim=0)
         return top.indices[0], top.values[0] / norm, (top.values[0] - top.values[1]) / norm
     return torch.zeros(dots.shape[1], dtype=torch.int64, device=dev), dots[0] / norm, dots[0] / norm + 1.0

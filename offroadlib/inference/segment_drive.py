@@ -1,4 +1,4 @@
-"""Segment a whole drive into files, streaming: one frame in memory at a time, resumable.
+"""Segment a whole drive into files, streaming: a few frames in memory at a time, resumable.
 
 Per frame ``F`` (file name = frame id, ``/`` -> ``__``) the output folder gets
 
@@ -20,15 +20,17 @@ renamed (nothing half-written); ``labels/F.png`` is written last, so a frame cou
 when it exists. A rerun with the same settings skips the frames done; with other settings (another
 model, path, stride, ROI) it refuses rather than mixing two segmentations in one folder.
 
-Each frame is read in the calling thread and written one behind in a worker thread, so the model's pass
-and the writing overlap. Reading ahead in a second thread was slower: on 2 cores it ran at 17.9
-frames/s against 21.3 without it (640x360 PNG frames, fast path, 200 frames each, one session). The decoding competes with the model for the cores and the GIL, and the writing costs
-about as much as the reading.
+Threads: ``workers`` threads each read and segment a frame (``workers`` frames in flight), and one more
+writes the finished frame while the next ones are computed; outputs are handed over in frame order. On
+CPUs, :func:`offroadlib.device.configure_streaming` picks the workers and gives each few torch threads:
+frame-level parallelism beats one frame split across the cores for a model this small (on this
+project's 2 cores, 2 workers x 1 thread ran about 1.4x the rate of 1 worker; ``bench segment``).
 """
 from __future__ import annotations
 
 import re
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,13 +39,13 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 
 from ..errors import fail
-from ..io import atomic_path, read_json, write_json
+from ..io import read_json, write_json
+from .drive_files import NOT_SEGMENTED, blend, frame_file, read_label_png, read_scores, write_frame, write_label_png  # noqa: F401
 
 __all__ = ["select_frames", "frame_file", "write_label_png", "read_label_png", "read_scores", "blend", "DriveSegmentation",
            "segment_drive", "SETTINGS_KEYS"]
 
 SETTINGS_KEYS = ("model", "centres_sha256", "path", "stride", "roi", "window", "k")
-NOT_SEGMENTED = 255
 
 
 def select_frames(m, spec: Optional[str] = None) -> list:
@@ -84,69 +86,6 @@ def select_frames(m, spec: Optional[str] = None) -> list:
     return [by_id[i] for i in ids]
 
 
-def frame_file(frame_id: str) -> str:
-    """File stem of a frame's outputs (``/`` and ``\\`` -> ``__``)."""
-    return frame_id.replace("/", "__").replace("\\", "__")
-
-
-def write_label_png(path: str | Path, labels: np.ndarray, palette: np.ndarray) -> Path:
-    """Atomically write labels ``(H, W)`` int (-1 = not segmented) as a palette PNG (value 255 = -1)."""
-    from PIL import Image
-
-    lab = np.asarray(labels)
-    if lab.size and lab.max() >= NOT_SEGMENTED:
-        raise fail(f"a palette PNG holds at most {NOT_SEGMENTED} clusters, got label {int(lab.max())}", path)
-    img = Image.fromarray(np.where(lab < 0, NOT_SEGMENTED, lab).astype(np.uint8), mode="P")
-    pal = np.zeros((256, 3), np.uint8)
-    pal[:len(palette)] = palette
-    img.putpalette(pal.ravel().tolist())
-    with atomic_path(path) as tmp:
-        img.save(tmp, format="PNG", compress_level=1)
-    return Path(path)
-
-
-def read_label_png(path: str | Path) -> np.ndarray:
-    """Labels ``(H, W)`` int64 (-1 = not segmented) of a palette PNG from :func:`write_label_png`."""
-    from PIL import Image
-
-    try:
-        with Image.open(path) as im:
-            if im.mode != "P":
-                raise fail(f"not a palette label PNG (mode {im.mode}, expected P)", path)
-            a = np.asarray(im).astype(np.int64)
-    except (OSError, SyntaxError) as exc:
-        raise fail(f"cannot read label PNG ({type(exc).__name__}: {exc})", path) from None
-    a[a == NOT_SEGMENTED] = -1
-    return a
-
-
-def blend(image: np.ndarray, labels: np.ndarray, palette: np.ndarray) -> np.ndarray:
-    """``(H, W, 3)`` uint8: ``image`` with ``palette[labels]`` blended in half and half where ``labels >= 0``
-    (only the rows that hold labels are touched).
-
-    Examples:
-        >>> blend(np.full((1, 2, 3), 100, np.uint8), np.array([[-1, 0]]), np.array([[200, 0, 0]], np.uint8))[0].tolist()
-        [[100, 100, 100], [150, 50, 50]]
-    """
-    lab = np.asarray(labels)
-    out = np.array(image, copy=True)
-    rows = np.flatnonzero((lab >= 0).any(1))
-    if rows.size:
-        r0, r1 = rows[0], rows[-1] + 1
-        sub, lb = out[r0:r1], lab[r0:r1]
-        mix = (sub >> 1) + (np.asarray(palette, np.uint8)[np.maximum(lb, 0)] >> 1)
-        out[r0:r1] = np.where((lb >= 0)[..., None], mix, sub)
-    return out
-
-
-def _write_overlay(path: Path, rgb: np.ndarray) -> None:
-    from PIL import Image
-
-    kw = {"format": "PNG", "compress_level": 1} if path.suffix == ".png" else {"format": "JPEG", "quality": 88}
-    with atomic_path(path) as tmp:
-        Image.fromarray(rgb).save(tmp, **kw)
-
-
 def _load(m, f) -> np.ndarray:
     """The frame's image: an 8-bit RGB PNG through :func:`offroadlib.io.read_png_fast` (kornia-rs, ~6x
     Pillow's PNG decoder, the same pixels), another 8-bit RGB file of the calibrated size straight
@@ -169,32 +108,6 @@ def _load(m, f) -> np.ndarray:
     return m.load_image(f)
 
 
-def _write_scores(path: Path, seg) -> None:
-    x0, y0, x1, y1 = seg.roi
-    s = int(seg.stride)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, confidence_blocks=seg.similarity[y0:y1:s, x0:x1:s].astype(np.float16),
-                     margin_blocks=seg.margin[y0:y1:s, x0:x1:s].astype(np.float16),
-                     roi=np.asarray(seg.roi, np.int32), stride=np.int32(s), shape=np.asarray(seg.labels.shape, np.int32))
-
-
-def read_scores(path: str | Path) -> dict[str, np.ndarray]:
-    """``{"confidence": (H, W), "margin": (H, W)}`` float32 (0 outside the ROI) from ``scores/F.npz``."""
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            blocks = {k: z[f"{k}_blocks"].astype(np.float32) for k in ("confidence", "margin")}
-            (x0, y0, x1, y1), s, (h, w) = z["roi"].tolist(), int(z["stride"]), z["shape"].tolist()
-    except (OSError, KeyError, ValueError) as exc:
-        raise fail(f"not a scores file ({type(exc).__name__}: {exc})", path) from None
-    out = {}
-    for k, b in blocks.items():  # each block value fills its stride x stride block
-        full = np.zeros((h, w), np.float32)
-        full[y0:y1, x0:x1] = np.repeat(np.repeat(b, s, 0), s, 1)[:y1 - y0, :x1 - x0]
-        out[k] = full
-    return out
-
-
 @dataclass
 class DriveSegmentation:
     """Result of :func:`segment_drive`: ``done`` (segmented now), ``skipped`` (already there), seconds, rates."""
@@ -203,7 +116,8 @@ class DriveSegmentation:
     done: int = 0
     skipped: int = 0
     seconds: float = 0.0
-    model_seconds: float = 0.0
+    model_seconds: float = 0.0  # summed over the workers
+    workers: int = 1
     frames: list = field(default_factory=list)
     preview: Optional[Path] = None
 
@@ -228,7 +142,8 @@ def _check_settings(out: Path, settings: dict) -> Optional[dict]:
 
 def segment_drive(m, frames: Sequence, out: str | Path, segment_fn: Callable[[np.ndarray], Any],
                   settings: dict, palette: np.ndarray, progress: bool = True, preview: bool = True,
-                  on_frame: Optional[Callable[[int], None]] = None, overlay: str = "jpg") -> DriveSegmentation:
+                  on_frame: Optional[Callable[[int], None]] = None, overlay: str = "jpg",
+                  workers: int = 1) -> DriveSegmentation:
     """Segment ``frames`` of manifest ``m`` with ``segment_fn(image) -> Segmentation`` into ``out``.
 
     Args:
@@ -236,6 +151,8 @@ def segment_drive(m, frames: Sequence, out: str | Path, segment_fn: Callable[[np
         palette: ``(K, 3)`` uint8 cluster colours.
         on_frame: called with the running count after each frame (benchmarks sample memory there).
         overlay: ``"jpg"`` or ``"png"`` (the overlay files' format).
+        workers: frames read and segmented at once, each in its own thread (``segment_fn`` must be
+            thread-safe, as :func:`~offroadlib.inference.dense.segment_fast` is); outputs stay in frame order.
     Returns:
         :class:`DriveSegmentation`.
     Raises:
@@ -258,16 +175,33 @@ def segment_drive(m, frames: Sequence, out: str | Path, segment_fn: Callable[[np
     write_json(out / "segmentation.json", record)
     t0 = time.perf_counter()
     bar = tqdm(total=len(todo), unit="frame", desc="segment", disable=not progress, dynamic_ncols=True)
-    with ThreadPoolExecutor(1) as writer:
-        pending = None
-        for f, stem in todo:  # one frame at a time, read here; the previous one is written meanwhile
-            img = _load(m, f)
-            t1 = time.perf_counter()
-            seg = segment_fn(img)
-            res.model_seconds += time.perf_counter() - t1
+    def work(f):  # in a worker thread: read and segment one frame
+        img = _load(m, f)
+        t1 = time.perf_counter()
+        seg = segment_fn(img)
+        return img, seg, time.perf_counter() - t1
+
+    workers = max(1, int(workers))
+    res.workers = workers
+    jobs = iter(todo)
+    with ThreadPoolExecutor(workers) as pool, ThreadPoolExecutor(1) as writer:
+        queue, pending = deque(), None
+
+        def submit() -> None:
+            job = next(jobs, None)
+            if job is not None:
+                queue.append((job, pool.submit(work, job[0])))
+
+        for _ in range(workers):
+            submit()
+        while queue:  # in frame order; at most `workers` frames in flight and one being written
+            (f, stem), fut = queue.popleft()
+            img, seg, dt = fut.result()
+            submit()
+            res.model_seconds += dt
             if pending is not None:
-                pending.result()  # at most one frame waits to be written: memory stays flat
-            pending = writer.submit(_write_frame, out, stem, img, seg, palette, overlay)
+                pending.result()
+            pending = writer.submit(write_frame, out, stem, img, seg, palette, overlay)
             record["frames"][f.id] = {"seconds": round(seg.seconds, 4), "segmented": int(seg.valid.sum())}
             res.done += 1
             bar.update(1)
@@ -279,7 +213,7 @@ def segment_drive(m, frames: Sequence, out: str | Path, segment_fn: Callable[[np
     res.seconds = time.perf_counter() - t0
     res.frames = [f.id for f in frames]
     record.update(status="complete", seconds=res.seconds, frames_per_s=res.fps, done_now=res.done,
-                  skipped=res.skipped, model_seconds=res.model_seconds)
+                  skipped=res.skipped, model_seconds=res.model_seconds, workers=res.workers)
     if preview:
         from .preview import write_preview
 
@@ -287,9 +221,3 @@ def segment_drive(m, frames: Sequence, out: str | Path, segment_fn: Callable[[np
         record["preview"] = res.preview.name if res.preview else None
     write_json(out / "segmentation.json", record)
     return res
-
-
-def _write_frame(out: Path, stem: str, img: np.ndarray, seg, palette: np.ndarray, overlay: str) -> None:
-    _write_scores(out / "scores" / f"{stem}.npz", seg)
-    _write_overlay(out / "overlay" / f"{stem}.{overlay}", blend(img, seg.labels, palette))
-    write_label_png(out / "labels" / f"{stem}.png", seg.labels, palette)  # last: marks the frame done
