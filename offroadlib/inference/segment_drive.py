@@ -38,6 +38,7 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
+from ..device import release_memory
 from ..errors import fail
 from ..io import read_json, write_json
 from .drive_files import NOT_SEGMENTED, blend, frame_file, read_label_png, read_scores, write_frame, write_label_png  # noqa: F401
@@ -46,6 +47,7 @@ __all__ = ["select_frames", "frame_file", "write_label_png", "read_label_png", "
            "segment_drive", "SETTINGS_KEYS"]
 
 SETTINGS_KEYS = ("model", "centres_sha256", "path", "stride", "roi", "window", "k")
+TRIM_EVERY = 200  # frames between allocator trims (offroadlib.device.release_memory)
 
 
 def select_frames(m, spec: Optional[str] = None) -> list:
@@ -204,6 +206,8 @@ def segment_drive(m, frames: Sequence, out: str | Path, segment_fn: Callable[[np
             pending = writer.submit(write_frame, out, stem, img, seg, palette, overlay)
             record["frames"][f.id] = {"seconds": round(seg.seconds, 4), "segmented": int(seg.valid.sum())}
             res.done += 1
+            if res.done % TRIM_EVERY == 0:
+                release_memory()  # free pages back to the system: RSS stays flat over long drives
             bar.update(1)
             if on_frame is not None:
                 on_frame(res.done)
