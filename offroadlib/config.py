@@ -71,6 +71,12 @@ def _coerce(cls: type, d: Any, what: str) -> dict[str, Any]:
                                    f"{' or null' if optional else ''}, got {v!r}")
             out[k] = v if isinstance(v, t) else t.from_dict(v)
             continue
+        if typing.get_origin(t) is tuple:  # a list of numbers (YAML / JSON) -> a tuple of floats
+            if not isinstance(v, (list, tuple)) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                           for x in v):
+                raise OffroadError(f"{what} config {k}: expected a list of numbers, got {v!r}")
+            out[k] = tuple(float(x) for x in v)
+            continue
         try:
             if t is bool:
                 if not isinstance(v, bool):
@@ -96,7 +102,7 @@ class _Config:
     _what = "config"
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]):
@@ -144,6 +150,9 @@ class EncoderConfig(_Config):
     Sizes are pixels of the source frames (defaults for 640 px wide frames): the clip side ``fg_size``,
     the background window ``bg_scale`` times the clip (``None``: no background, 3-channel input), both
     resized to ``input_size``; the encoder's output dimension ``dim`` and channel multiplier ``width``.
+    ``view_scales``: the clip scales a window is embedded at (clip and background times each); the
+    embedding is the renormalised mean of the unit embeddings (:func:`offroadlib.method.embed.embed_views`).
+    ``(1.0,)``: one view, the paper's. Training always sees the clip at scale 1.
     """
 
     _what = "encoder"
@@ -153,8 +162,13 @@ class EncoderConfig(_Config):
     dim: int = 128
     width: float = 0.5
     arch: str = "alexnet"  # "alexnet" (the paper's) or "alexnet_s2" (conv1 stride 2), offroadlib.method.encoder.ARCHS
+    view_scales: tuple[float, ...] = (1.0,)
 
     def __post_init__(self) -> None:
+        self.view_scales = tuple(float(v) for v in self.view_scales)
+        if not self.view_scales or not all(v > 0 for v in self.view_scales):
+            raise OffroadError(f"{self._what} config view_scales must be a non-empty list of scales > 0, "
+                               f"got {list(self.view_scales)}")
         if self.arch not in ("alexnet", "alexnet_s2"):
             raise OffroadError(f"{self._what} config arch must be 'alexnet' or 'alexnet_s2', got {self.arch!r}")
         if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):

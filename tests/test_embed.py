@@ -56,3 +56,63 @@ def test_embed_anchors(setup):
     assert len(te) == 24 and list(np.unique(te.manifest_index)) == [0, 1] and len(te.manifests) == 2
     np.testing.assert_allclose(te.features[:12], te.features[12:])
     assert len(embed_anchors(encoder_embed_fn(model, CFG), m, split=None)) == 36
+
+
+def test_view_scales_average_the_unit_embeddings_of_each_clip_size(setup):
+    """Several views: the renormalised mean of single-view embeddings at clip x scale (slow reference: one
+    compose + forward per scale); the exact path's embed function gives the same; the scales travel with the
+    model file and through the width scaling of evaluation."""
+    import dataclasses
+
+    from offroadlib.evaluation.evaluate import embed_at_width
+    from offroadlib.inference.exact import exact_embed_fn
+
+    _, m = setup
+
+    class Stub(torch.nn.Module):  # window statistics: the views differ wherever the texture does
+        dim = 8
+
+        def __init__(self):
+            super().__init__()
+            self.lin = torch.nn.Linear(12, 8)
+
+        def forward(self, x):
+            return torch.nn.functional.normalize(self.lin(torch.cat([x.mean((2, 3)), x.std((2, 3))], 1)), dim=1)
+
+    torch.manual_seed(1)
+    model = Stub().eval()
+    f = m.frames[0]
+    img = m.load_image(f)
+    c = box_centers(f.anchor_boxes())
+    cfg = dataclasses.replace(CFG, view_scales=(1.0, 1.5))
+    ref = []
+    with torch.no_grad():
+        for s in (1.0, 1.5):
+            x = compose(to_image_tensor(img)[None], torch.from_numpy(c), torch.zeros(len(c), dtype=torch.long),
+                        12.0 * s, 2.0, 32)
+            ref.append(model(x).numpy())
+    want = ref[0] + ref[1]
+    want /= np.linalg.norm(want, axis=1, keepdims=True)
+    z = embed_boxes(model, img, c, cfg)
+    np.testing.assert_allclose(z, want, atol=1e-5)
+    assert np.abs(z - ref[0]).max() > 1e-4  # the second view changes the embedding
+    np.testing.assert_allclose(exact_embed_fn(model, cfg, batch=5, jit=False)(img, c), want, atol=1e-5)
+    wide = embed_at_width(encoder_embed_fn(model, cfg), 2 * m.calibration.width, m.calibration.width)
+    assert wide.cfg.view_scales == (1.0, 1.5) and wide.cfg.fg_size == 24.0
+
+
+def test_view_scales_config_round_trip_and_refusals(tmp_path):
+    from offroadlib.config import config_from_dict
+    from offroadlib.method.recipe import Recipe
+
+    cfg = TrainConfig(view_scales=[1, 1.5])
+    d = cfg.to_dict()
+    assert d["view_scales"] == [1.0, 1.5] and config_from_dict(d).view_scales == (1.0, 1.5)
+    assert TrainConfig.from_dict({}).view_scales == (1.0,)  # model files from before: one view
+    for bad in ("x", [], [1, 0], [True]):
+        with pytest.raises(OffroadError, match="view_scales"):
+            TrainConfig.from_dict({"view_scales": bad})
+    r = Recipe(view_scales=[1, 2])
+    assert r.train_config(1920).view_scales == (1.0, 2.0) and r.to_dict()["view_scales"] == [1.0, 2.0]
+    with pytest.raises(OffroadError, match="view_scales"):
+        Recipe(view_scales=["a"])

@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from ..errors import fail
+from ..method.embed import embed_views
 from ..method.patches import compose, to_image_tensor
 
 __all__ = ["ExactEmbed", "exact_embed_fn", "frozen", "image_key", "autocast_ctx"]
@@ -84,20 +85,24 @@ class ExactEmbed:
         if self._key != key:  # one upload per image, not per batch
             self._key, self._img = key, to_image_tensor(image, dev)[None]
         c = torch.as_tensor(np.asarray(centers, np.float32).reshape(-1, 2), device=dev)
-        out = np.empty((c.shape[0], self.model.dim), np.float32)
-        for s in range(0, c.shape[0], self.batch):  # batches of windows
-            cc = c[s:s + self.batch]
-            n = cc.shape[0]
-            if self.jit and n < self.batch and c.shape[0] > self.batch:  # pad the last batch: one traced shape
-                cc = torch.cat([cc, cc[-1:].expand(self.batch - n, 2)])
-            x = compose(self._img, cc, torch.zeros(cc.shape[0], dtype=torch.long, device=dev), self.cfg.fg_size,
-                        self.cfg.bg_scale, self.cfg.input_size)
-            if self.channels_last:
-                x = x.contiguous(memory_format=torch.channels_last)
-            net = frozen(self.model, x, self.bf16) if self.jit else self.model
-            with autocast_ctx(dev, self.bf16):
-                out[s:s + n] = net(x)[:n].float().cpu().numpy()
-        return out
+
+        def one(scale: float) -> np.ndarray:
+            out = np.empty((c.shape[0], self.model.dim), np.float32)
+            for s in range(0, c.shape[0], self.batch):  # batches of windows
+                cc = c[s:s + self.batch]
+                n = cc.shape[0]
+                if self.jit and n < self.batch and c.shape[0] > self.batch:  # pad the last batch: one traced shape
+                    cc = torch.cat([cc, cc[-1:].expand(self.batch - n, 2)])
+                x = compose(self._img, cc, torch.zeros(cc.shape[0], dtype=torch.long, device=dev),
+                            self.cfg.fg_size * scale, self.cfg.bg_scale, self.cfg.input_size)
+                if self.channels_last:
+                    x = x.contiguous(memory_format=torch.channels_last)
+                net = frozen(self.model, x, self.bf16) if self.jit else self.model
+                with autocast_ctx(dev, self.bf16):
+                    out[s:s + n] = net(x)[:n].float().cpu().numpy()
+            return out
+
+        return embed_views(one, getattr(self.cfg, "view_scales", (1.0,)))
 
 
 def exact_embed_fn(model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False, jit: bool = True

@@ -17,10 +17,26 @@ from ..data.splits import frames_of
 from ..errors import OffroadError, fail
 from .patches import compose, to_image_tensor
 
-__all__ = ["EmbedFn", "embed_boxes", "EncoderEmbed", "encoder_embed_fn", "AnchorSet", "embed_anchors", "train_centres"]
+__all__ = ["EmbedFn", "embed_views", "embed_boxes", "EncoderEmbed", "encoder_embed_fn", "AnchorSet", "embed_anchors", "train_centres"]
 
 EmbedFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``embed_fn(image (H, W, 3) uint8, centers (N, 2) float [x, y]) -> (N, D) float32``."""
+
+
+def embed_views(embed_one: Callable[[float], np.ndarray], scales: Sequence[float]) -> np.ndarray:
+    """Windows embedded at several clip sizes: ``embed_one(fg_size_scale) -> (N, D)`` unit vectors per view,
+    combined as the renormalised mean (one view: returned as it is, bit for bit).
+
+    Examples:
+        >>> z = embed_views(lambda s: np.array([[1.0, 0.0]]) if s == 1 else np.array([[0.0, 1.0]]), (1.0, 2.0))
+        >>> np.round(z, 4).tolist()
+        [[0.7071, 0.7071]]
+    """
+    scales = tuple(scales)
+    if len(scales) == 1 and scales[0] == 1.0:
+        return embed_one(1.0)
+    z = sum(embed_one(float(s)).astype(np.float64) for s in scales)
+    return (z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12)).astype(np.float32)
 
 
 @torch.no_grad()
@@ -32,7 +48,8 @@ def embed_boxes(model: torch.nn.Module, image: np.ndarray | torch.Tensor, center
         model: a :class:`~offroadlib.method.encoder.PatchEncoder` (put in eval mode here; runs on its device).
         image: ``(H, W, 3)`` uint8 or a ``(3, H, W)`` tensor (uint8, or float in [0, 1]).
         centers: ``(N, 2)`` ``[x, y]`` pixels.
-        cfg: a :class:`~offroadlib.config.TrainConfig` (``fg_size``, ``bg_scale``, ``input_size``).
+        cfg: a :class:`~offroadlib.config.TrainConfig` (``fg_size``, ``bg_scale``, ``input_size``, and
+            ``view_scales``: one view per scale, :func:`embed_views`).
         batch: windows per forward pass.
     """
     if batch < 1:
@@ -43,13 +60,17 @@ def embed_boxes(model: torch.nn.Module, image: np.ndarray | torch.Tensor, center
     check_shape(c, ("N", 2), "centers")
     c = c.to(dev, torch.float32)
     model.eval()
-    out = np.empty((c.shape[0], model.dim), np.float32)
-    for s in range(0, c.shape[0], batch):  # batches of windows, not single windows
-        cc = c[s:s + batch]
-        x = compose(img[None], cc, torch.zeros(cc.shape[0], dtype=torch.long, device=dev), cfg.fg_size,
-                    cfg.bg_scale, cfg.input_size)
-        out[s:s + batch] = model(x).float().cpu().numpy()
-    return out
+
+    def one(scale: float) -> np.ndarray:
+        out = np.empty((c.shape[0], model.dim), np.float32)
+        for s in range(0, c.shape[0], batch):  # batches of windows, not single windows
+            cc = c[s:s + batch]
+            x = compose(img[None], cc, torch.zeros(cc.shape[0], dtype=torch.long, device=dev), cfg.fg_size * scale,
+                        cfg.bg_scale, cfg.input_size)
+            out[s:s + batch] = model(x).float().cpu().numpy()
+        return out
+
+    return embed_views(one, getattr(cfg, "view_scales", (1.0,)))
 
 
 class EncoderEmbed:

@@ -68,6 +68,7 @@ class Recipe:
     contrast: float = 0.0
     saturation: float = 0.0
     grey: float = 0.0
+    view_scales: tuple = (1.0, 1.5)  # windows embedded at 1x and 1.5x the clip, averaged (validation, README)
     K: int = 6
     seed: int = 0
     bf16: str = "auto"            # auto: on where the CPU has native bf16 (AMX / AVX512-BF16), else off
@@ -75,6 +76,12 @@ class Recipe:
     num_threads: Optional[int] = None
 
     def __post_init__(self) -> None:
+        try:
+            self.view_scales = tuple(float(v) for v in self.view_scales)
+        except (TypeError, ValueError):
+            raise OffroadError(f"recipe view_scales must be a list of numbers, got {self.view_scales!r}") from None
+        if not self.view_scales or min(self.view_scales) <= 0:
+            raise OffroadError(f"recipe view_scales must be a non-empty list of scales > 0, got {list(self.view_scales)}")
         if self.bf16 not in ("auto", True, False, "on", "off"):
             raise OffroadError(f"recipe bf16 must be auto, on or off, got {self.bf16!r}")
         if int(self.K) < 2 or int(self.steps) < 1 or int(self.pretrain_steps) < 0 or not self.clip_1920 > 0:
@@ -96,7 +103,8 @@ class Recipe:
         dev = device if device is not None else resolve_device(self.device)
         return TrainConfig(fg_size=max(4.0, at_width(self.clip_1920, image_width)), bg_scale=self.bg_scale,
                            jitter=at_width(self.jitter_1920, image_width), input_size=self.input_size,
-                           arch=self.arch, width=self.width, dim=self.dim, n_neg=self.n_neg,
+                           arch=self.arch, width=self.width, dim=self.dim, view_scales=self.view_scales,
+                           n_neg=self.n_neg,
                            batch_size=self.batch_size, steps=int(self.steps), steps_per_epoch=min(50, int(self.steps)),
                            lr=self.lr, tau=self.tau, augment=self._augment(), seed=self.seed,
                            device=str(dev), bf16=self.use_bf16(dev), num_threads=self.num_threads)
@@ -115,7 +123,7 @@ class Recipe:
                               augment=self._augment(vflip=0.0))
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Recipe":
