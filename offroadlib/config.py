@@ -11,13 +11,11 @@
   :class:`TrainConfig`; ``<field>_1920`` is a pixel size at 1920 px image width, scaled to the
   frames by :func:`at_width` (``fg_size_1920`` -> ``fg_size``).
 
-Adding a setting: add a field (with a type annotation and a default) to the class it belongs to;
-:meth:`from_dict` coerces and checks it from its annotation; a study parameter also goes into
-:class:`StudyParameters`, the profiles and the notebook cells that use it.
+Adding a setting: a field (annotated, with a default) in its class, which :meth:`from_dict` coerces and checks;
+a study parameter also goes into :class:`StudyParameters`, the profiles and the notebook cells that use it.
 
-Files written before this vocabulary (``offroadlib-model-1`` / ``offroadlib-checkpoint-1``: flat
-augmentation fields, ``augment: bool``, ``epochs``) are read through
-:func:`offroadlib.method.checkpoint.migrate_config`.
+Files written before this vocabulary (``offroadlib-model-1`` / ``offroadlib-checkpoint-1``: flat augmentation
+fields, ``augment: bool``, ``epochs``) are read through :func:`offroadlib.method.checkpoint.migrate_config`.
 """
 from __future__ import annotations
 
@@ -72,8 +70,7 @@ def _coerce(cls: type, d: Any, what: str) -> dict[str, Any]:
             out[k] = v if isinstance(v, t) else t.from_dict(v)
             continue
         if typing.get_origin(t) is tuple:  # a list of numbers (YAML / JSON) -> a tuple of floats
-            if not isinstance(v, (list, tuple)) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                           for x in v):
+            if not isinstance(v, (list, tuple)) or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
                 raise OffroadError(f"{what} config {k}: expected a list of numbers, got {v!r}")
             out[k] = tuple(float(x) for x in v)
             continue
@@ -150,9 +147,7 @@ class EncoderConfig(_Config):
     Sizes are pixels of the source frames (defaults for 640 px wide frames): the clip side ``fg_size``,
     the background window ``bg_scale`` times the clip (``None``: no background, 3-channel input), both
     resized to ``input_size``; the encoder's output dimension ``dim`` and channel multiplier ``width``.
-    ``view_scales``: the clip scales a window is embedded at (clip and background times each); the
-    embedding is the renormalised mean of the unit embeddings (:func:`offroadlib.method.embed.embed_views`).
-    ``(1.0,)``: one view, the paper's. Training always sees the clip at scale 1.
+    ``view_scales``: clip scales a window is embedded at (:func:`~offroadlib.method.embed.embed_views`).
     """
 
     _what = "encoder"
@@ -162,13 +157,12 @@ class EncoderConfig(_Config):
     dim: int = 128
     width: float = 0.5
     arch: str = "alexnet"  # "alexnet" (the paper's) or "alexnet_s2" (conv1 stride 2), offroadlib.method.encoder.ARCHS
-    view_scales: tuple[float, ...] = (1.0,)
+    view_scales: tuple[float, ...] = (1.0,)  # (1.0,): the paper's one view; training always sees scale 1
 
     def __post_init__(self) -> None:
         self.view_scales = tuple(float(v) for v in self.view_scales)
-        if not self.view_scales or not all(v > 0 for v in self.view_scales):
-            raise OffroadError(f"{self._what} config view_scales must be a non-empty list of scales > 0, "
-                               f"got {list(self.view_scales)}")
+        if not self.view_scales or min(self.view_scales) <= 0:
+            raise OffroadError(f"{self._what} config view_scales must be non-empty scales > 0, got {list(self.view_scales)}")
         if self.arch not in ("alexnet", "alexnet_s2"):
             raise OffroadError(f"{self._what} config arch must be 'alexnet' or 'alexnet_s2', got {self.arch!r}")
         if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):
@@ -261,9 +255,8 @@ def config_from_dict(d: dict[str, Any]) -> EncoderConfig:
 
 @dataclass(frozen=True)
 class StudyParameters(_Config):
-    """The study's parameters: the one list of names a profile's ``parameters`` and the notebooks'
-    ``parameters`` cells may use, with the notebooks' defaults (a notebook run on its own, e.g. in
-    ``make lab``). The profiles set the study's sizes; ``run_dir`` and ``manifests`` are set by the runner.
+    """The one list of names a profile's ``parameters`` and the notebooks' ``parameters`` cells may use, with the
+    notebooks' defaults (``make lab``). Profiles set the study's sizes; the runner sets ``run_dir``, ``manifests``.
 
     Training keys are :class:`TrainConfig` fields (their defaults are its defaults) except
     ``fg_size_1920`` (``fg_size`` at 1920 px width) and ``variant`` (:mod:`offroadlib.method.variants`);

@@ -29,8 +29,8 @@ def embed_views(embed_one: Callable[[float], np.ndarray], scales: Sequence[float
 
     Examples:
         >>> z = embed_views(lambda s: np.array([[1.0, 0.0]]) if s == 1 else np.array([[0.0, 1.0]]), (1.0, 2.0))
-        >>> np.round(z, 4).tolist()
-        [[0.7071, 0.7071]]
+        >>> [round(float(v), 4) for v in z[0]]
+        [0.7071, 0.7071]
     """
     scales = tuple(scales)
     if len(scales) == 1 and scales[0] == 1.0:
