@@ -7,8 +7,9 @@ clones every torch.from_numpy tensor into torch's aligned memory. Run it several
     for i in 1 2 3 4 5; do PYTHONPATH=. .venv/bin/python docs/experiments/layout_repro.py 0 RUN DATA; done
 
 2026-12-15, 2 cores, commit 2793e71: runs with the same arguments ended at a final loss of 1.387146 (most
-runs), 1.336259 or 1.790096; neither N nor CLONE decided which. torch.use_deterministic_algorithms(True)
-flagged no operation.
+runs), 1.336259 or 1.790096; neither N, CLONE, PYTHONHASHSEED nor `setarch -R` decided which, and
+torch.use_deterministic_algorithms(True) flagged no operation. OMP_NUM_THREADS=1: 5 of 5 runs agreed
+(1.283485); torch.backends.mkldnn.enabled = False: 5 runs agreed (1.366863) and a sixth gave 1.385352.
 """
 import os, sys
 junk = [bytearray(int(sys.argv[1]))]  # noqa: F841  (kept alive: it is the heap shift)
