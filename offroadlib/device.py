@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import glob
 import os
 import platform
@@ -121,7 +122,9 @@ def configure_streaming(threads: int | None = None, workers: int | None = None, 
         torch.set_num_threads(before)
 
 
+@functools.lru_cache(maxsize=None)
 def _glibc():
+    """The process's glibc (loaded once), or None on other C libraries."""
     if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
         return None
     try:

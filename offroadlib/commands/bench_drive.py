@@ -92,7 +92,7 @@ def _print(r: dict) -> None:
             ep = r.get("exact_process") or {}
             print(f"process: fast path {pr['workers']} worker(s) x {pr['torch_threads']} torch thread(s), exact path "
                   f"{ep.get('workers', 1)} x {ep.get('torch_threads', '?')}; allocator {pr['allocator']}")
-        w = (r.get("process") or {}).get("workers", 1)
+        w = pr.get("workers", 1)
         print(f"fast path:  {r['frames']} frames in {r['fast_s']:.1f} s = {r['fast_fps']:.1f} frames/s "
               f"(model alone {r['fast_model_fps']:.1f} frames/s" + (f" over {w} workers)" if w > 1 else ")"))
         print(f"exact path: {r['exact_frames']} frames, {r['exact_s_per_frame']:.2f} s/frame = {r['exact_fps']:.3f} frames/s "

@@ -24,7 +24,7 @@ Threads: ``workers`` threads each read and segment a frame (``workers`` frames i
 writes the finished frame while the next ones are computed; outputs are handed over in frame order. On
 CPUs, :func:`offroadlib.device.configure_streaming` picks the workers and gives each few torch threads:
 frame-level parallelism beats one frame split across the cores for a model this small (on this
-project's 2 cores, 2 workers x 1 thread ran about 1.4x the rate of 1 worker; ``bench segment``).
+project's 2 cores, 2 workers x 1 thread ran about 1.4x the rate of 1 worker, 300 frames back to back).
 """
 from __future__ import annotations
 
@@ -177,6 +177,7 @@ def segment_drive(m, frames: Sequence, out: str | Path, segment_fn: Callable[[np
     write_json(out / "segmentation.json", record)
     t0 = time.perf_counter()
     bar = tqdm(total=len(todo), unit="frame", desc="segment", disable=not progress, dynamic_ncols=True)
+
     def work(f):  # in a worker thread: read and segment one frame
         img = _load(m, f)
         t1 = time.perf_counter()
