@@ -20,7 +20,7 @@ import torch
 
 from .errors import OffroadError
 
-__all__ = ["resolve_device", "gpu_present", "gpu_warning", "configure_streaming", "release_memory"]
+__all__ = ["resolve_device", "gpu_present", "gpu_warning", "configure_streaming", "release_memory", "warm_vml"]
 
 _warned = False
 
@@ -143,3 +143,37 @@ def release_memory() -> bool:
     """
     libc = _glibc()
     return bool(libc is not None and hasattr(libc, "malloc_trim") and libc.malloc_trim(0) >= 0)
+
+
+
+# torch's CPU functions that MKL's VML computes (ATen/cpu/vml.h: IMPLEMENT_VML_MKL)
+_VML_FUNCTIONS = ("acos", "asin", "atan", "cos", "erf", "erfc", "erfinv", "exp", "log", "log10", "log2", "sin",
+                  "sqrt", "tan", "tanh", "trunc")
+
+
+def warm_vml() -> int:
+    """Call each of torch's MKL VML functions once, on this thread alone, before any parallel torch op; returns
+    how many were called (float32 and float64 each). Run once at import of this module.
+
+    torch's x86 wheel computes ``sqrt``, ``exp``, ``log`` and more through MKL's VML, one chunk per OpenMP
+    thread. When a function's first call in a process came from both OpenMP threads at once (here Adam's
+    first ``sqrt`` over a 35k-element tensor), the main thread's chunk was now and then computed to about
+    12 bits: off by up to 3e-4 relative instead of 6e-8. That happened in about 1 process in 10, and the same
+    seeds then gave another training. MKL's own mode setting does not reach it (torch passes ``VML_HA``
+    explicitly). One serial call of each function first (8 elements do not split) lets MKL set it up on one
+    thread. Measured: ``docs/experiments/layout_repro.py``; README, Reproducibility.
+
+    Examples:
+        >>> warm_vml()
+        32
+    """
+    n = 0
+    for dtype in (torch.float32, torch.float64):
+        x = torch.full((8,), 0.5, dtype=dtype)
+        for name in _VML_FUNCTIONS:
+            getattr(torch, name)(x)
+            n += 1
+    return n
+
+
+warm_vml()

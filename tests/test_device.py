@@ -52,3 +52,38 @@ def test_configure_streaming_picks_workers_threads_and_restores(monkeypatch):
     if dv.platform.libc_ver()[0] == "glibc" and not dv.os.environ.get("MALLOC_MMAP_THRESHOLD_"):
         assert s["allocator"].startswith("glibc")
     assert torch.get_num_threads() == before
+
+
+def _sqrt_rel_error() -> float:
+    """Largest relative error of torch's float32 sqrt against numpy's correctly rounded one, on 2 threads."""
+    import numpy as np
+
+    x = torch.logspace(-30, 30, 60_000, dtype=torch.float32)  # above the grain size: both threads get a chunk
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        got = x.sqrt().double().numpy()
+    finally:
+        torch.set_num_threads(before)
+    ref = np.sqrt(x.numpy()).astype(np.float64)
+    return float(np.max(np.abs(got - ref) / ref))
+
+
+
+def test_warm_vml_calls_every_mkl_function_serially_and_sqrt_is_accurate_on_two_threads():
+    """MKL's VML race (1 process in 10 computed half of Adam's first sqrt to ~12 bits) is avoided by one
+    serial call of each VML function at import: each is a torch function, all are called, and afterwards a
+    2-thread sqrt is within float rounding (the race's outcome was 3e-4)."""
+    assert all(callable(getattr(torch, f, None)) for f in dv._VML_FUNCTIONS)
+    calls = []
+    real = {f: getattr(torch, f) for f in dv._VML_FUNCTIONS}
+    for f, fn in real.items():
+        setattr(torch, f, lambda x, _f=f, _fn=fn: (calls.append((_f, x.dtype, x.numel())), _fn(x))[1])
+    try:
+        assert dv.warm_vml() == 2 * len(dv._VML_FUNCTIONS)
+    finally:
+        for f, fn in real.items():
+            setattr(torch, f, fn)
+    assert {(f, d) for f, d, _ in calls} == {(f, d) for f in dv._VML_FUNCTIONS for d in (torch.float32, torch.float64)}
+    assert max(n for _, _, n in calls) < 2048  # below every grain size: the calls run on this thread alone
+    assert _sqrt_rel_error() < 2e-7

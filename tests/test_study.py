@@ -221,9 +221,9 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     new = c3["subsets"]["A"]["new_drive"]
     assert new["accuracy"]["n"] == 2 and len(new["accuracy"]["values"]) == 2 and new["accuracy"]["std"] >= 0
     # held-out ARI of the trained encoder above the random-init floor, pooled over A's three held-out sets
-    # (val, same drive, new drive): the tiny profile's two 30-step trainings vary from run to run (the same
-    # code gave new-drive ARI 0.497 in one full-suite run and 0.611 standalone, floor 0.495), and pooling
-    # steadies the check; tests/test_learning.py holds the strict, deterministic learning margin
+    # (val, same drive, new drive). Before device.warm_vml the tiny profile's trainings varied from process
+    # to process (new-drive ARI 0.497 in one full-suite run, 0.611 standalone, floor 0.495); pooling the three
+    # sets keeps the check off one set's luck; tests/test_learning.py holds the strict learning margin
     held = ("val", "same_drive", "new_drive")
     ours = np.mean([c3["subsets"]["A"][es]["ari"]["mean"] for es in held])
     floor = np.mean([c3["random_init"]["A"][es]["ari"] for es in held])

@@ -8,8 +8,12 @@ clones every torch.from_numpy tensor into torch's aligned memory. Run it several
 
 2026-12-15, 2 cores, commit 2793e71: runs with the same arguments ended at a final loss of 1.387146 (most
 runs), 1.336259 or 1.790096; neither N, CLONE, PYTHONHASHSEED nor `setarch -R` decided which, and
-torch.use_deterministic_algorithms(True) flagged no operation. OMP_NUM_THREADS=1: 5 of 5 runs agreed
-(1.283485); torch.backends.mkldnn.enabled = False: 5 runs agreed (1.366863) and a sixth gave 1.385352.
+torch.use_deterministic_algorithms(True) flagged no operation. OMP_NUM_THREADS=1: 5 of 5 runs agreed.
+
+Cause (same day): the first difference is Adam's first step, whose sqrt over the first layer's 34,848-element
+second moment (MKL VML, split over 2 OpenMP threads) left the main thread's half at ~12 bits in a deviant
+process. offroadlib.device.warm_vml() (run at import) calls every VML function serially first. 60 runs
+interleaved with commit 2369595 (before the fix): before 2 of 30 ended at 1.336259, after 30 of 30 at 1.387146.
 """
 import os, sys
 junk = [bytearray(int(sys.argv[1]))]  # noqa: F841  (kept alive: it is the heap shift)
