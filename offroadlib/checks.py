@@ -5,7 +5,7 @@ from typing import Any, Sequence
 
 from .errors import OffroadError
 
-__all__ = ["check_shape", "check_config_keys"]
+__all__ = ["check_shape", "check_config_keys", "check_view_scales"]
 
 
 def check_shape(x: Any, shape: Sequence[int | str | None], name: str = "input") -> None:
@@ -58,3 +58,24 @@ def check_config_keys(cls: type, d: Any, what: str) -> None:
     bad = sorted(set(d) - names)
     if bad:
         raise OffroadError(f"unknown {what} config key(s) {bad} (known: {', '.join(sorted(names))})")
+
+
+def check_view_scales(value: Any, what: str) -> tuple[float, ...]:
+    """``value`` as a tuple of clip scales (``EncoderConfig.view_scales``, the real recipe's), or one
+    :class:`~offroadlib.errors.OffroadError` naming ``what`` and the field.
+
+    Examples:
+        >>> check_view_scales([1, 1.5], "recipe")
+        (1.0, 1.5)
+        >>> check_view_scales([0], "recipe")
+        Traceback (most recent call last):
+        ...
+        offroadlib.errors.OffroadError: recipe view_scales must be a non-empty list of scales > 0, got [0]
+    """
+    try:
+        scales = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        scales = ()
+    if not scales or min(scales) <= 0:
+        raise OffroadError(f"{what} view_scales must be a non-empty list of scales > 0, got {value!r}")
+    return scales

@@ -24,7 +24,7 @@ import typing
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any, Optional
 
-from .checks import check_config_keys
+from .checks import check_config_keys, check_view_scales
 from .errors import OffroadError
 
 __all__ = ["EncoderConfig", "AugmentConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS", "LR_SCHEDULES",
@@ -160,9 +160,7 @@ class EncoderConfig(_Config):
     view_scales: tuple[float, ...] = (1.0,)  # (1.0,): the paper's one view; training always sees scale 1
 
     def __post_init__(self) -> None:
-        self.view_scales = tuple(float(v) for v in self.view_scales)
-        if not self.view_scales or min(self.view_scales) <= 0:
-            raise OffroadError(f"{self._what} config view_scales must be non-empty scales > 0, got {list(self.view_scales)}")
+        self.view_scales = check_view_scales(self.view_scales, f"{self._what} config")
         if self.arch not in ("alexnet", "alexnet_s2"):
             raise OffroadError(f"{self._what} config arch must be 'alexnet' or 'alexnet_s2', got {self.arch!r}")
         if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):

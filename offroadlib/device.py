@@ -76,6 +76,7 @@ def resolve_device(device: str | torch.device | None = "auto") -> torch.device:
 
 
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc mallopt parameters (malloc.h)
+TRIM_EVERY = 200  # frames between release_memory calls while streaming (segment_drive)
 
 
 @contextlib.contextmanager
@@ -93,8 +94,8 @@ def configure_streaming(threads: int | None = None, workers: int | None = None, 
       A 32 MiB mmap threshold and a 512 MiB trim threshold keep them in the heap (``mallopt``; the same
       as the ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_`` variables, which win when set). Peak
       memory is the same; freed memory is reused, and :func:`release_memory` (``segment_drive`` calls it
-      every 200 frames) hands the free pages back, else fragmentation creeps RSS up (+10 % over 5,000
-      frames without it, +2 % with it). Skipped on other C libraries.
+      every ``TRIM_EVERY`` frames) hands the free pages back, else fragmentation creeps RSS up (+10 %
+      over 5,000 frames without it, +2 % with it). Skipped on other C libraries.
     - With CUDA, 1 worker (the GPU runs one frame's pass at a time anyway).
     Yields ``{"workers": w, "torch_threads": n, "allocator": description}`` (benches print it).
 
@@ -114,7 +115,7 @@ def configure_streaming(threads: int | None = None, workers: int | None = None, 
     libc = None if os.environ.get("MALLOC_MMAP_THRESHOLD_") else _glibc()
     if libc is not None and hasattr(libc, "mallopt"):
         if libc.mallopt(_M_MMAP_THRESHOLD, 32 << 20) and libc.mallopt(_M_TRIM_THRESHOLD, 512 << 20):
-            done = "glibc: mmap threshold 32 MiB, trim threshold 512 MiB, trimmed every 200 frames"
+            done = f"glibc: mmap threshold 32 MiB, trim threshold 512 MiB, trimmed every {TRIM_EVERY} frames"
     torch.set_num_threads(n)
     try:
         yield {"workers": w, "torch_threads": n, "allocator": done}

@@ -38,7 +38,7 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
-from ..device import release_memory
+from ..device import TRIM_EVERY, release_memory
 from ..errors import fail
 from ..io import read_json, write_json
 from .drive_files import NOT_SEGMENTED, blend, frame_file, read_label_png, read_scores, write_frame, write_label_png  # noqa: F401
@@ -47,7 +47,6 @@ __all__ = ["select_frames", "frame_file", "write_label_png", "read_label_png", "
            "segment_drive", "SETTINGS_KEYS"]
 
 SETTINGS_KEYS = ("model", "centres_sha256", "path", "stride", "roi", "window", "k")
-TRIM_EVERY = 200  # frames between allocator trims (offroadlib.device.release_memory)
 
 
 def select_frames(m, spec: Optional[str] = None) -> list:

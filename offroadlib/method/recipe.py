@@ -23,7 +23,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 import torch
 
-from ..checks import check_config_keys
+from ..checks import check_config_keys, check_view_scales
 from ..errors import OffroadError
 from ..io import write_json
 from ..data.manifest import Manifest
@@ -76,12 +76,7 @@ class Recipe:
     num_threads: Optional[int] = None
 
     def __post_init__(self) -> None:
-        try:
-            self.view_scales = tuple(float(v) for v in self.view_scales)
-        except (TypeError, ValueError):
-            raise OffroadError(f"recipe view_scales must be a list of numbers, got {self.view_scales!r}") from None
-        if not self.view_scales or min(self.view_scales) <= 0:
-            raise OffroadError(f"recipe view_scales must be a non-empty list of scales > 0, got {list(self.view_scales)}")
+        self.view_scales = check_view_scales(self.view_scales, "recipe")
         if self.bf16 not in ("auto", True, False, "on", "off"):
             raise OffroadError(f"recipe bf16 must be auto, on or off, got {self.bf16!r}")
         if int(self.K) < 2 or int(self.steps) < 1 or int(self.pretrain_steps) < 0 or not self.clip_1920 > 0:
