@@ -2,7 +2,8 @@
 
 A CUDA machine with the pinned CPU wheel of torch would silently train on the CPU: ``"auto"`` then
 warns once (:func:`gpu_warning`) and says how to install the CUDA build of the same torch version
-(``make venv TORCH_INDEX=https://download.pytorch.org/whl/cu126``, README).
+(``make venv TORCH_INDEX=https://download.pytorch.org/whl/cu126``, README). Importing this module sets up
+MKL's vector math on the main thread first (:func:`warm_vml`), so trainings are reproducible on several threads.
 """
 from __future__ import annotations
 
@@ -146,7 +147,6 @@ def release_memory() -> bool:
     return bool(libc is not None and hasattr(libc, "malloc_trim") and libc.malloc_trim(0) >= 0)
 
 
-
 # torch's CPU functions that MKL's VML computes (ATen/cpu/vml.h: IMPLEMENT_VML_MKL)
 _VML_FUNCTIONS = ("acos", "asin", "atan", "cos", "erf", "erfc", "erfinv", "exp", "log", "log10", "log2", "sin",
                   "sqrt", "tan", "tanh", "trunc")
@@ -159,7 +159,7 @@ def warm_vml() -> int:
     torch's x86 wheel computes ``sqrt``, ``exp``, ``log`` and more through MKL's VML, one chunk per OpenMP
     thread. When a function's first call in a process came from both OpenMP threads at once (here Adam's
     first ``sqrt`` over a 35k-element tensor), the main thread's chunk was now and then computed to about
-    12 bits: off by up to 3e-4 relative instead of 6e-8. That happened in about 1 process in 10, and the same
+    12 bits: off by up to 3e-4 relative instead of 6e-8. That happened in about 1 process in 15, and the same
     seeds then gave another training. MKL's own mode setting does not reach it (torch passes ``VML_HA``
     explicitly). One serial call of each function first (8 elements do not split) lets MKL set it up on one
     thread. Measured: ``docs/experiments/layout_repro.py``; README, Reproducibility.
