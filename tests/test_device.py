@@ -69,9 +69,8 @@ def _sqrt_rel_error() -> float:
     return float(np.max(np.abs(got - ref) / ref))
 
 
-
 def test_warm_vml_calls_every_mkl_function_serially_and_sqrt_is_accurate_on_two_threads():
-    """MKL's VML race (1 process in 10 computed half of Adam's first sqrt to ~12 bits) is avoided by one
+    """MKL's VML race (about 1 process in 15 computed half of Adam's first sqrt to ~12 bits) is avoided by one
     serial call of each VML function at import: each is a torch function, all are called, and afterwards a
     2-thread sqrt is within float rounding (the race's outcome was 3e-4)."""
     assert all(callable(getattr(torch, f, None)) for f in dv._VML_FUNCTIONS)
