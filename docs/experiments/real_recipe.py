@@ -31,8 +31,8 @@ CANDIDATES = {"default": {}, "paper_alexnet_32px": {"arch": "alexnet"},
               "steps_600": {"steps": 600}, "pretrain_800": {"pretrain_steps": 800}, "bf16_off": {"bf16": "off"}}
 
 
-def manifests(real_dir: str, out: Path) -> dict:
-    return {"ycor": real_data.prepare_ycor(real_dir, out / "data"),
+def manifests(real_dir: str, out: Path, annotated_fraction: float = 0.1) -> dict:
+    return {"ycor": real_data.prepare_ycor(real_dir, out / "data", annotated_fraction=annotated_fraction),
             "rugd": real_data.prepare_rugd(real_dir, out / "data", RUGD_VAL, RUGD_TEST)}
 
 
@@ -94,13 +94,15 @@ def main() -> int:
     p.add_argument("--real-dir", default="../shared/data")
     p.add_argument("--no-pixels", action="store_true")
     p.add_argument("--no-baselines", action="store_true")
+    p.add_argument("--annotated-fraction", type=float, default=0.1,
+                   help="share of all YCOR frames the simulated annotator marks (all in train; the issue fixes 0.1)")
     p.add_argument("--cross", action="store_true", help="also score on the other dataset's split")
     p.add_argument("--base-set", action="append", default=[], help="study: overrides applied to every row (smoke runs)")
     a = p.parse_args()
     parse = lambda items: {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in items)}  # noqa: E731
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    ms = manifests(a.real_dir, out)
+    ms = manifests(a.real_dir, out, a.annotated_fraction)
     log = open(out / "rows.jsonl", "a")
     if a.mode == "row":
         run_row(ms, a.data, a.split, a.seeds, parse(a.set), out, not a.no_pixels, not a.no_baselines, a.cross, log)

@@ -159,7 +159,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
         torch.set_num_threads(int(cfg.num_threads))
     device = resolve_device(cfg.device)
     t_model, tcfg = _resolve_teacher(teacher, teacher_cfg, device)
-    bg = tcfg.fg_size * (tcfg.bg_scale or 1.0) * max(getattr(tcfg, "view_scales", (1.0,)))  # the largest view
+    bg = tcfg.fg_size * (tcfg.bg_scale or 1.0) * max(tcfg.view_scales)  # the largest view
     margin = int(math.ceil(bg / 2)) if cfg.margin is None else int(cfg.margin)
     dcfg = DenseConfig(dim=t_model.dim, widths=cfg.widths, out_stride=cfg.out_stride, margin=margin,
                        fg_size=float(tcfg.fg_size))

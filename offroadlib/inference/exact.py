@@ -102,7 +102,7 @@ class ExactEmbed:
                     out[s:s + n] = net(x)[:n].float().cpu().numpy()
             return out
 
-        return embed_views(one, getattr(self.cfg, "view_scales", (1.0,)))
+        return embed_views(one, self.cfg.view_scales)
 
 
 def exact_embed_fn(model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False, jit: bool = True

@@ -70,7 +70,7 @@ def embed_boxes(model: torch.nn.Module, image: np.ndarray | torch.Tensor, center
             out[s:s + batch] = model(x).float().cpu().numpy()
         return out
 
-    return embed_views(one, getattr(cfg, "view_scales", (1.0,)))
+    return embed_views(one, cfg.view_scales)
 
 
 class EncoderEmbed:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from ..checks import check_config_keys, check_view_scales
+from ..config import _Config
 from ..errors import OffroadError
 from ..io import write_json
 from ..data.manifest import Manifest
@@ -41,11 +42,14 @@ def bf16_supported() -> bool:
 
 
 @dataclass
-class Recipe:
+class Recipe(_Config):
     """The real profile's training vocabulary (``profiles/real.yaml`` keys; ``train --set KEY=VALUE``).
+    ``to_dict`` and ``defaults`` come from the config dataclasses; ``from_dict`` checks keys only.
 
     Defaults are the recipe chosen on validation frames (README, "Real frames": one row per choice).
     """
+
+    _what = "recipe"
 
     clip_1920: float = 160.0      # foreground clip side at 1920 px width
     bg_scale: Optional[float] = 4.0
@@ -116,9 +120,6 @@ class Recipe:
         return PretrainConfig(steps=self.pretrain_steps, batch_size=self.pretrain_batch, lr=self.lr,
                               tau=self.pretrain_tau, shift=self.pretrain_shift,
                               augment=self._augment(vflip=0.0))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Recipe":
