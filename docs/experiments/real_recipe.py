@@ -17,6 +17,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Optional
 
 import yaml
 
@@ -37,7 +38,7 @@ def manifests(real_dir: str, out: Path, annotated_fraction: float = 0.1) -> dict
 
 
 def run_row(ms: dict, data: str, split: str, seeds, sets: dict, out: Path, pixels: bool, baselines: bool,
-            cross: bool, log) -> dict:
+            cross: bool, log, extra: Optional[dict] = None) -> dict:
     train_m = ms[data]
     evals = {data: (train_m, split)}
     if cross:
@@ -56,7 +57,7 @@ def run_row(ms: dict, data: str, split: str, seeds, sets: dict, out: Path, pixel
         rec_line = {"data": data, "split": split, "seed": seed, "sets": sets, "train_s": t_train,
                     "score_s": time.perf_counter() - t0 - t_train, "bf16": run["config"].bf16,
                     "pretrain_samples_per_s": run["pretrain"]["samples_per_s"],
-                    "train_samples_per_s": run["train"]["samples_per_s"], "scores": sc}
+                    "train_samples_per_s": run["train"]["samples_per_s"], "scores": sc, **(extra or {})}
         print(json.dumps(rec_line), flush=True)
         log.write(json.dumps(rec_line) + "\n")
         log.flush()
@@ -105,7 +106,8 @@ def main() -> int:
     ms = manifests(a.real_dir, out, a.annotated_fraction)
     log = open(out / "rows.jsonl", "a")
     if a.mode == "row":
-        run_row(ms, a.data, a.split, a.seeds, parse(a.set), out, not a.no_pixels, not a.no_baselines, a.cross, log)
+        extra = {"annotated_fraction": a.annotated_fraction} if a.annotated_fraction != 0.1 else None
+        run_row(ms, a.data, a.split, a.seeds, parse(a.set), out, not a.no_pixels, not a.no_baselines, a.cross, log, extra)
         return 0
     base = parse(a.base_set)
     t0 = time.perf_counter()

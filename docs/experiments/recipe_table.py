@@ -28,6 +28,20 @@ def _fmt(vals: list[float]) -> str:
     return f"{np.mean(vals):.3f}" + (f" ± {(max(vals) - min(vals)) / 2:.3f}" if len(vals) > 1 else "")
 
 
+def _rng(vals: list[float]) -> str:
+    return f"{np.mean(vals):.3f} [{min(vals):.3f}, {max(vals):.3f}]" if vals else "-"
+
+
+def verdict(row: list[float], base: list[float]) -> str:
+    """The rule of docs/experiments/README.md on per-seed mean ARIs: a row replaces the recipe's value only
+    if its mean is >= 0.02 higher and every seed's mean lies above every seed's mean of the recipe."""
+    if not row or not base or row is base:
+        return "-"
+    if np.mean(row) >= np.mean(base) + 0.02 and min(row) > max(base):
+        return "passes"
+    return "worse (ranges separate)" if max(row) < min(base) else "does not pass"
+
+
 def main(paths: list[str]) -> int:
     rows: dict[str, dict] = defaultdict(lambda: defaultdict(list))
     for p in paths:
@@ -35,7 +49,8 @@ def main(paths: list[str]) -> int:
             r = json.loads(line)
             if r["split"] != "val" or r["data"] != "ycor":
                 continue
-            d = rows[_key(r["sets"])]
+            frac = r.get("annotated_fraction")
+            d = rows[_key(r["sets"]) if frac is None else f"{_key(r['sets'])}, {frac:.0%} of frames annotated"]
             d["seeds"].append(r["seed"])
             ours = r["scores"]["ours"]
             d["R"].append(ours["ycor"]["accuracy"])
@@ -49,6 +64,13 @@ def main(paths: list[str]) -> int:
         print(f"| {k} | {', '.join(map(str, d['seeds']))} | {_fmt(d['R'])} | {_fmt(d['ARI'])} | {_fmt(d['rugd'])} | "
               f"{both:.3f} |")
     print("\n± is half the range over seeds (max - min) / 2; one seed: no spread.")
+    # mean [min, max] over seeds, and the rule against the profile recipe's row (when one of the files has it)
+    means = {k: [(a + b) / 2 for a, b in zip(d["ARI"], d["rugd"])] for k, d in rows.items()}
+    base = means.get("(profile recipe)", [])
+    print("\n| recipe change (validation) | YCOR val ARI | RUGD val ARI | mean | rule |")
+    print("|---|---|---|---|---|")
+    for k, d in rows.items():
+        print(f"| {k} | {_rng(d['ARI'])} | {_rng(d['rugd'])} | {_rng(means[k])} | {verdict(means[k], base)} |")
     return 0
 
 

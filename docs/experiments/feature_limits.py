@@ -1,0 +1,95 @@
+"""What limits the real recipe's anchor ARI: three probes on the trained seed models (no training).
+
+    PYTHONPATH=. .venv/bin/python docs/experiments/feature_limits.py RUNS DATA
+
+RUNS holds the recipe rows' models (RUNS/ycor_default_s<seed>/model, from
+`real_recipe.py row --data ycor --split val --seeds 0 1 2 --out OUT`: RUNS = OUT/runs, DATA = OUT/data).
+For each seed, on the YCOR training anchors and the YCOR / RUGD validation anchors (RUGD windows scaled to
+its width, as the scores are):
+
+- ``global``: the recipe's score (K-means, K = 6, on the training anchors; mean per-frame ARI);
+- ``oracle``: K-means on each frame's own anchors with K = the number of labels in that frame (the best any
+  clustering of these features could do per frame; it uses the labels' count, so it is a probe only);
+- ``adapted``: the centres moved towards each validation frame's own windows (a grid of 32 x 17 windows, no
+  labels) by a few Lloyd steps with a prior of ``lam`` samples at the training centres.
+The random-init encoder's global and oracle scores on the same anchors are printed beside them.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from sklearn.cluster import KMeans
+from sklearn.metrics import adjusted_rand_score
+
+from offroadlib.data.manifest import load_manifest
+from offroadlib.evaluation.baselines import random_encoder
+from offroadlib.evaluation.evaluate import embed_at_width
+from offroadlib.method.checkpoint import load_model
+from offroadlib.method.cluster import fit_centres, normalize_rows
+from offroadlib.method.embed import embed_anchors, encoder_embed_fn
+
+
+def per_frame(s, clusters) -> float:
+    return float(np.mean([adjusted_rand_score(s.labels[s.frame_index == j], clusters[s.frame_index == j])
+                          for j in np.unique(s.frame_index)]))
+
+
+def oracle(s) -> float:
+    out = np.zeros_like(s.labels)
+    for j in np.unique(s.frame_index):  # one K-means per frame
+        m = s.frame_index == j
+        k = len(np.unique(s.labels[m]))
+        out[m] = KMeans(k, n_init=10, random_state=0).fit_predict(normalize_rows(s.features[m])) if k > 1 else 0
+    return per_frame(s, out)
+
+
+def adapt(c0: np.ndarray, z: np.ndarray, lam: float, iters: int) -> np.ndarray:
+    c = c0.copy()
+    for _ in range(iters):  # Lloyd steps with a prior of lam samples at the training centres
+        a = np.argmax(z @ c.T, 1)
+        acc = np.zeros_like(c)
+        np.add.at(acc, a, z)
+        c = normalize_rows(lam * c0 + acc)
+    return c
+
+
+def main(runs: str, data: str) -> int:
+    yc = load_manifest(f"{data}/grouped/ycor/manifest.yaml")
+    ru = load_manifest(f"{data}/grouped/rugd/manifest.yaml")
+    rows: dict[str, list[float]] = {}
+    for seed in (0, 1, 2):
+        model, cfg = load_model(f"{runs}/ycor_default_s{seed}/model")
+        for name, mdl in (("recipe", model), ("random_init", random_encoder(cfg, seed))):
+            fn = encoder_embed_fn(mdl, cfg)
+            tr = embed_anchors(fn, yc, "train")
+            c0 = fit_centres(tr.features, 6, seed)
+            rows.setdefault(f"{name} ycor train global", []).append(per_frame(tr, np.argmax(normalize_rows(tr.features) @ c0.T, 1)))
+            rows.setdefault(f"{name} ycor train oracle", []).append(oracle(tr))
+            for dn, m in (("ycor", yc), ("rugd", ru)):
+                f = embed_at_width(fn, m.calibration.width, yc.calibration.width)
+                s = embed_anchors(f, m, "val")
+                z = normalize_rows(s.features)
+                rows.setdefault(f"{name} {dn} val global", []).append(per_frame(s, np.argmax(z @ c0.T, 1)))
+                rows.setdefault(f"{name} {dn} val oracle", []).append(oracle(s))
+                if name != "recipe":
+                    continue
+                w, h = m.calibration.image_size
+                xs, ys = np.arange(w / 64, w, w / 32), np.arange(w / 64, h, w / 32)
+                grid = np.stack([g.ravel() for g in np.meshgrid(xs, ys)], 1).astype(np.float32)
+                dense = [normalize_rows(np.asarray(f(m.load_image(fr), grid), np.float32)) for fr in s.frames]
+                for lam, iters in ((5, 3), (20, 3), (200, 3)):
+                    cl = np.concatenate([np.argmax(z[s.frame_index == j] @ adapt(c0, dense[j], lam, iters).T, 1)
+                                         for j in range(len(s.frames))])
+                    order = np.concatenate([np.flatnonzero(s.frame_index == j) for j in range(len(s.frames))])
+                    full = np.empty_like(cl)
+                    full[order] = cl
+                    rows.setdefault(f"{name} {dn} val adapted lam={lam}", []).append(per_frame(s, full))
+        print(f"seed {seed} done", flush=True)
+    for k, v in rows.items():
+        print(f"{k:36s} {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(*sys.argv[1:3]))
