@@ -20,19 +20,18 @@ import sys
 
 import numpy as np
 from sklearn.cluster import KMeans
-from sklearn.metrics import adjusted_rand_score
 
 from offroadlib.data.manifest import load_manifest
 from offroadlib.evaluation.baselines import random_encoder
-from offroadlib.evaluation.evaluate import embed_at_width
+from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
+from offroadlib.evaluation.metrics import per_frame_anchor_scores
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres, normalize_rows
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
 
 
 def per_frame(s, clusters) -> float:
-    return float(np.mean([adjusted_rand_score(s.labels[s.frame_index == j], clusters[s.frame_index == j])
-                          for j in np.unique(s.frame_index)]))
+    return per_frame_anchor_scores(s.labels, clusters, s.frame_index)["ari"]
 
 
 def oracle(s) -> float:
@@ -64,13 +63,12 @@ def main(runs: str, data: str) -> int:
             fn = encoder_embed_fn(mdl, cfg)
             tr = embed_anchors(fn, yc, "train")
             c0 = fit_centres(tr.features, 6, seed)
-            rows.setdefault(f"{name} ycor train global", []).append(per_frame(tr, np.argmax(normalize_rows(tr.features) @ c0.T, 1)))
+            rows.setdefault(f"{name} ycor train global", []).append(anchor_scores(tr, c0)["ari"])
             rows.setdefault(f"{name} ycor train oracle", []).append(oracle(tr))
             for dn, m in (("ycor", yc), ("rugd", ru)):
                 f = embed_at_width(fn, m.calibration.width, yc.calibration.width)
                 s = embed_anchors(f, m, "val")
-                z = normalize_rows(s.features)
-                rows.setdefault(f"{name} {dn} val global", []).append(per_frame(s, np.argmax(z @ c0.T, 1)))
+                rows.setdefault(f"{name} {dn} val global", []).append(anchor_scores(s, c0)["ari"])
                 rows.setdefault(f"{name} {dn} val oracle", []).append(oracle(s))
                 if name != "recipe":
                     continue
@@ -78,13 +76,13 @@ def main(runs: str, data: str) -> int:
                 xs, ys = np.arange(w / 64, w, w / 32), np.arange(w / 64, h, w / 32)
                 grid = np.stack([g.ravel() for g in np.meshgrid(xs, ys)], 1).astype(np.float32)
                 dense = [normalize_rows(np.asarray(f(m.load_image(fr), grid), np.float32)) for fr in s.frames]
-                for lam, iters in ((5, 3), (20, 3), (200, 3)):
-                    cl = np.concatenate([np.argmax(z[s.frame_index == j] @ adapt(c0, dense[j], lam, iters).T, 1)
-                                         for j in range(len(s.frames))])
-                    order = np.concatenate([np.flatnonzero(s.frame_index == j) for j in range(len(s.frames))])
-                    full = np.empty_like(cl)
-                    full[order] = cl
-                    rows.setdefault(f"{name} {dn} val adapted lam={lam}", []).append(per_frame(s, full))
+                z = normalize_rows(s.features)
+                for lam in (5, 20, 200):
+                    cl = np.empty(len(z), np.int64)
+                    for j in range(len(s.frames)):  # one adaptation per frame
+                        sel = s.frame_index == j
+                        cl[sel] = np.argmax(z[sel] @ adapt(c0, dense[j], lam, 3).T, 1)
+                    rows.setdefault(f"{name} {dn} val adapted lam={lam}", []).append(per_frame(s, cl))
         print(f"seed {seed} done", flush=True)
     for k, v in rows.items():
         print(f"{k:36s} {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]")

@@ -32,7 +32,10 @@ CANDIDATES = {"default": {}, "paper_alexnet_32px": {"arch": "alexnet"},
               "steps_600": {"steps": 600}, "pretrain_800": {"pretrain_steps": 800}, "bf16_off": {"bf16": "off"}}
 
 
-def manifests(real_dir: str, out: Path, annotated_fraction: float = 0.1) -> dict:
+ANNOTATED_FRACTION = 0.1  # the issue's share of annotated frames (the real profile's data.annotated_fraction)
+
+
+def manifests(real_dir: str, out: Path, annotated_fraction: float = ANNOTATED_FRACTION) -> dict:
     return {"ycor": real_data.prepare_ycor(real_dir, out / "data", annotated_fraction=annotated_fraction),
             "rugd": real_data.prepare_rugd(real_dir, out / "data", RUGD_VAL, RUGD_TEST)}
 
@@ -95,7 +98,7 @@ def main() -> int:
     p.add_argument("--real-dir", default="../shared/data")
     p.add_argument("--no-pixels", action="store_true")
     p.add_argument("--no-baselines", action="store_true")
-    p.add_argument("--annotated-fraction", type=float, default=0.1,
+    p.add_argument("--annotated-fraction", type=float, default=ANNOTATED_FRACTION,
                    help="share of all YCOR frames the simulated annotator marks (all in train; the issue fixes 0.1)")
     p.add_argument("--cross", action="store_true", help="also score on the other dataset's split")
     p.add_argument("--base-set", action="append", default=[], help="study: overrides applied to every row (smoke runs)")
@@ -106,7 +109,7 @@ def main() -> int:
     ms = manifests(a.real_dir, out, a.annotated_fraction)
     log = open(out / "rows.jsonl", "a")
     if a.mode == "row":
-        extra = {"annotated_fraction": a.annotated_fraction} if a.annotated_fraction != 0.1 else None
+        extra = {"annotated_fraction": a.annotated_fraction} if a.annotated_fraction != ANNOTATED_FRACTION else None
         run_row(ms, a.data, a.split, a.seeds, parse(a.set), out, not a.no_pixels, not a.no_baselines, a.cross, log, extra)
         return 0
     base = parse(a.base_set)

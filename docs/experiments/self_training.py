@@ -36,11 +36,10 @@ log = open(OUT / "rows.jsonl", "a")
 for seed in [0, 1, 2]:
     model, cfg = load_model(f"{MODELS}/ycor_default_s{seed}/model")
     fn = encoder_embed_fn(model, cfg)
-    C, tr_an = train_centres(fn, yc, 6, seed)
+    C = train_centres(fn, yc, 6, seed)[0]
     box = float(np.median([a.box[2] for f in yc.frames for a in f.anchors]))
     w, h = yc.calibration.image_size
-    step = box
-    xs = np.arange(box / 2, w - box / 2, step); ys = np.arange(box / 2, h - box / 2, step)
+    xs = np.arange(box / 2, w - box / 2, box); ys = np.arange(box / 2, h - box / 2, box)
     X, Y = np.meshgrid(xs, ys); grid = np.stack([X.ravel(), Y.ravel()], 1).astype(np.float32)
     new = copy.deepcopy(yc)
     n_pseudo = 0; n_fr = 0
