@@ -103,7 +103,9 @@ def test_old_model_files_load_and_give_the_same_embeddings(tmp_path, which):
     with torch.no_grad():
         z = model(ref["x"])
     if which == "model.safetensors":  # the saved model is the weight average; the checkpoint holds the last iterate
-        assert torch.equal(z, ref["z"])
+        # the same weights give the same embeddings up to the CPU's kernel rounding: exact on the machine that wrote
+        # the fixture (a Xeon), within 3e-8 on an AMD EPYC; a wrong or misread weight moves them by orders more
+        torch.testing.assert_close(z, ref["z"], rtol=1e-5, atol=1e-6)
     else:
         assert z.shape == ref["z"].shape
 

@@ -5,6 +5,11 @@ Measured when written (2 shared Xeon cores, 128x72 frames, 20 steps of 8 queries
 frames): trained R 0.841 / ARI 0.625 vs random-init R 0.670 / ARI 0.185 for seed 0 (seeds 1, 2:
 ARI 0.608 / 0.567 vs 0.362 / 0.028). The margins asserted below are about half of the seed-0 gaps,
 so a broken loss, sampler, optimiser or augmentation (a model that does not learn) fails the test.
+
+20 steps proved too few off that machine: on an AMD EPYC (2 cores) seed 0 reached ARI 0.574 with 2 threads
+and 0.517 with 1 (the thread count an earlier test leaves set), against a random-init 0.321 there: a gap of
+0.20-0.25, on the margin. At 40 steps, one thread pinned, seeds 0-3 there: trained ARI 0.751 / 0.607 / 0.610 /
+0.705 vs random-init 0.321 / 0.282 / 0.050 / 0.219 (gaps 0.33-0.56); with 2 threads the smallest gap was 0.29.
 """
 from __future__ import annotations
 
@@ -36,8 +41,8 @@ def _new_drive_scores(model, cfg, m):
 
 
 def test_trained_encoder_beats_random_init_on_a_new_drive(drives, tmp_path):
-    cfg = TrainConfig(fg_size=16, bg_scale=4.0, input_size=32, n_neg=8, batch_size=8, steps_per_epoch=10, steps=20,
-                      dim=32, width=0.25, jitter=8.0, seed=0, device="cpu")
+    cfg = TrainConfig(fg_size=16, bg_scale=4.0, input_size=32, n_neg=8, batch_size=8, steps_per_epoch=10, steps=40,
+                      dim=32, width=0.25, jitter=8.0, seed=0, device="cpu", num_threads=1)
     res = train(drives, cfg, tmp_path / "run", progress=False)
     loss = np.array([h["loss"] for h in res.history])
     assert loss[-5:].mean() < loss[:5].mean()

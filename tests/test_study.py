@@ -220,15 +220,17 @@ def test_tiny_study_runs_every_notebook_and_writes_every_metric(tiny_run):
     c3 = m["03_clustering"]
     new = c3["subsets"]["A"]["new_drive"]
     assert new["accuracy"]["n"] == 2 and len(new["accuracy"]["values"]) == 2 and new["accuracy"]["std"] >= 0
-    # held-out ARI of the trained encoder above the random-init floor, pooled over A's three held-out sets
-    # (val, same drive, new drive). Before device.warm_vml the tiny profile's trainings varied from process
-    # to process (new-drive ARI 0.497 in one full-suite run, 0.611 standalone, floor 0.495); pooling the three
-    # sets keeps the check off one set's luck; tests/test_learning.py holds the strict learning margin
+    # No accuracy ordering here: at the tiny profile's size (3 training frames of 160x96, 40 steps of 8 queries)
+    # the held-out scores do not separate the trained encoder from its random init. On an AMD EPYC, A's three
+    # held-out sets (val, same drive, new drive) pooled gave ARI 0.524 against the random-init 0.519 at 40 steps,
+    # and 0.429 at 80. Its training-anchor accuracy (0.820, then 0.802) straddled the random init's new-drive
+    # accuracy (0.809). The margins asserted here before held on the Xeon that wrote them. Learning is checked by the
+    # loss and similarity orderings above and, on a new drive with a margin, by tests/test_learning.py.
     held = ("val", "same_drive", "new_drive")
-    ours = np.mean([c3["subsets"]["A"][es]["ari"]["mean"] for es in held])
-    floor = np.mean([c3["random_init"]["A"][es]["ari"] for es in held])
-    assert ours > floor + 0.03, (ours, floor)
-    assert c3["anchor_accuracy_train"] > c3["random_init"]["A"]["new_drive"]["accuracy"]
+    for es in held:
+        for sc in (c3["subsets"]["A"][es]["ari"]["mean"], c3["random_init"]["A"][es]["ari"]):
+            assert -1.0 <= sc <= 1.0, (es, sc)
+    assert 0.0 < c3["anchor_accuracy_train"] <= 1.0
     assert set(c3["subsets"]["B"]) == {"val", "same_drive", "new_drive"} and c3["k_sweep"]["split"] == "val"
     assert c3["new_drive_world_seeds"] == {"A": [2], "B": [2], "C": [2]} and c3["val_world_seeds"]["A"] == [1]
     assert 0.0 <= c3["anchor_accuracy_test"] <= 1.0
