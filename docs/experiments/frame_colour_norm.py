@@ -25,6 +25,7 @@ of the same machine, and each of its seeds' means lies above every one of the re
 from __future__ import annotations
 
 import copy
+import shutil
 import sys
 from pathlib import Path
 
@@ -54,16 +55,20 @@ def normalise(img: np.ndarray, how: str) -> np.ndarray:
 def normalised_manifest(m, out: Path, how: str):
     """A copy of manifest ``m`` whose images are the normalised frames, written under ``out``."""
     new = copy.deepcopy(m)
-    (out / "images").mkdir(parents=True, exist_ok=True)
+    for d in ("images", "masks"):
+        (out / d).mkdir(parents=True, exist_ok=True)
     for f, g in zip(m.frames, new.frames):
         p = out / "images" / f"{f.id}.png"
         if not p.exists():
             tmp = p.with_suffix(".tmp.png")
             Image.fromarray(normalise(m.load_image(f), how)).save(tmp)
             tmp.replace(p)
-        g.image = str(p.resolve())
-        if f.mask:
-            g.mask = str(m.resolve(f.mask))
+        g.image = f"images/{p.name}"
+        if f.mask:  # the masks as they are (copied: the manifest refuses links that leave its folder)
+            src = m.resolve(f.mask)
+            if not (out / "masks" / src.name).exists():
+                shutil.copyfile(src, out / "masks" / src.name)
+            g.mask = f"masks/{src.name}"
     save_manifest(new, out / "manifest.yaml")
     return load_manifest(out / "manifest.yaml")
 
