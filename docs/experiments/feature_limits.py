@@ -84,9 +84,14 @@ def main(runs: str, data: str) -> int:
                         cl[sel] = np.argmax(z[sel] @ adapt(c0, dense[j], lam, 3).T, 1)
                     rows.setdefault(f"{name} {dn} val adapted lam={lam}", []).append(per_frame(s, cl))
         print(f"seed {seed} done", flush=True)
-    for k, v in rows.items():
-        print(f"{k:36s} {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]")
+    print_rows(rows, 36)
     return 0
+
+
+def print_rows(rows: dict[str, list[float]], width: int) -> None:
+    """One line per probe: its name, the mean and [min, max] over seeds."""
+    for k, v in rows.items():
+        print(f"{k:{width}s} {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]")
 
 
 if __name__ == "__main__":

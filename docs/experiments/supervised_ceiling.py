@@ -17,6 +17,7 @@ and the probe's accuracy, YCOR val groups and RUGD val sequences.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 from sklearn.linear_model import LogisticRegression
@@ -28,6 +29,9 @@ from offroadlib.evaluation.metrics import per_frame_anchor_scores
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import normalize_rows
 from offroadlib.method.embed import AnchorSet, encoder_embed_fn, embed_anchors
+
+sys.path.insert(0, str(Path(__file__).parent))
+from feature_limits import print_rows  # noqa: E402
 
 
 def mask_classes(s: AnchorSet) -> np.ndarray:
@@ -66,8 +70,7 @@ def main(runs: str, data: str) -> int:
                     per_frame_anchor_scores(s.labels, p, s.frame_index)["ari"])
                 rows.setdefault(f"{name:11s} {d} val probe accuracy", []).append(float((p[okv] == gv[okv]).mean()))
         print(f"seed {seed} done", flush=True)
-    for k, v in rows.items():
-        print(f"{k:34s} {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]")
+    print_rows(rows, 34)
     return 0
 
 
