@@ -62,6 +62,7 @@ class Recipe(_Config):
     batch_size: int = 16
     n_neg: int = 8
     lr: float = 1e-3
+    weight_decay: float = 0.0     # Adam's L2 weight decay (TrainConfig.weight_decay)
     tau: float = 0.07
     pretrain_steps: int = 0       # off by default (validation, README); the study trains every seed with it too
     pretrain_batch: int = 64
@@ -105,7 +106,8 @@ class Recipe(_Config):
                            arch=self.arch, width=self.width, dim=self.dim, view_scales=self.view_scales,
                            n_neg=self.n_neg,
                            batch_size=self.batch_size, steps=int(self.steps), steps_per_epoch=min(50, int(self.steps)),
-                           lr=self.lr, tau=self.tau, augment=self._augment(), seed=self.seed,
+                           lr=self.lr, weight_decay=self.weight_decay, tau=self.tau, augment=self._augment(),
+                           seed=self.seed,
                            device=str(dev), bf16=self.use_bf16(dev), num_threads=self.num_threads)
 
     def _augment(self, **kw):
