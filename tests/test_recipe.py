@@ -25,6 +25,8 @@ def test_sizes_scale_with_width():
     a, b = r.train_config(1920, torch.device("cpu")), r.train_config(960, torch.device("cpu"))
     assert (a.fg_size, b.fg_size, b.jitter) == (96.0, 48.0, 15.0)
     assert a.steps == r.steps and a.augment.hue == r.hue
+    assert a.weight_decay == 0.0  # the chosen recipe has none (validation rows, README)
+    assert Recipe(weight_decay=1e-3).train_config(1920, torch.device("cpu")).weight_decay == 1e-3
 
 
 def test_profile_recipe_and_bad_keys():

@@ -30,6 +30,7 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   batch_size: 16
   n_neg: 8
   lr: 0.001
+  weight_decay: 0.0        # Adam's L2; 1e-4 and 1e-3: val ARI 0.564 / 0.567 vs 0.586 (3 seeds, AMD EPYC; README)
   tau: 0.07
   pretrain_steps: 0        # off: with 300 steps of it (weak jitter, 1000 steps) val ARI 0.448 / 0.564 vs 0.424 / 0.695; the study's ablation trains every seed with it
   pretrain_batch: 64
