@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -32,6 +33,9 @@ from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres, normalize_rows
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
+
+sys.path.insert(0, str(Path(__file__).parent))
+from recipe_table import verdict  # noqa: E402
 
 
 def constrained_centres(z: np.ndarray, labels: np.ndarray, frame_index: np.ndarray, k: int, seed: int,
@@ -93,14 +97,13 @@ def main(runs: str, data: str) -> int:
             res[name].append(sc)
             print(json.dumps({"seed": seed, "centres": name, "ycor_train_ari": tr_ari, "ycor_val_ari": sc[0],
                               "rugd_val_ari": sc[1]}), flush=True)
-    base = np.asarray(res["kmeans"]).mean(1)
+    base = list(np.asarray(res["kmeans"]).mean(1))
     for name, v in res.items():
         v = np.asarray(v)
         m = v.mean(1)
-        ok = m.mean() >= base.mean() + 0.02 and m.min() > base.max()
         print(f"{name:12s} YCOR {v[:, 0].mean():.3f} [{v[:, 0].min():.3f}, {v[:, 0].max():.3f}]  RUGD {v[:, 1].mean():.3f} "
               f"[{v[:, 1].min():.3f}, {v[:, 1].max():.3f}]  mean {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}]  "
-              f"{'passes' if ok else '-'}")
+              f"{verdict(list(m), base) if name != 'kmeans' else '-'}")
     return 0
 
 

@@ -29,6 +29,9 @@ from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
 
+sys.path.insert(0, str(Path(__file__).parent))
+from supervised_ceiling import mask_classes  # noqa: E402
+
 FINE = {0: "void", 1: "smooth trail", 2: "traversable grass", 3: "rough trail", 4: "puddle", 5: "obstacle",
         6: "low vegetation", 7: "high vegetation", 8: "sky"}
 
@@ -59,7 +62,8 @@ def main(runs: str, data: str, ycor_dir: str = "../shared/data/ycor_dev") -> int
         c = fit_centres(embed_anchors(fn, yc, "train").features, 6, seed)
         for d, m in (("ycor", yc), ("rugd", ru)):
             s = embed_anchors(embed_at_width(fn, m.calibration.width, yc.calibration.width), m, "val")
-            cl = anchor_scores(s, c)["clusters"]
+            sc = anchor_scores(s, c)
+            cl = sc["clusters"]
             p = pair_stats(s, cl, m.calibration.image_size[1])
             cat = {k: np.concatenate(v).mean() for k, v in p.items() if k.startswith("d")}
             print(f"seed {seed} {d}: pairs split {p['split']}, merged {p['merged']}; clusters minus classes a frame "
@@ -67,12 +71,7 @@ def main(runs: str, data: str, ycor_dir: str = "../shared/data/ycor_dev") -> int
                   f"{cat['dy_split']:.3f} (split), |dx|/H {cat['dx_same']:.3f} vs {cat['dx_split']:.3f}")
             if d != "ycor":
                 continue
-            fine = np.empty(len(s), np.int64)
-            for j, f in enumerate(s.frames):  # the fine class under each anchor of the frame
-                sel = s.frame_index == j
-                mask = np.asarray(Image.open(Path(ycor_dir) / "masks" / f"{f.id}.png"))
-                xy = np.floor(s.centers[sel]).astype(np.int64)
-                fine[sel] = mask[xy[:, 1], xy[:, 0]]
+            fine = mask_classes(s, lambda m, f: np.asarray(Image.open(Path(ycor_dir) / "masks" / f"{f.id}.png")))
             split_by: dict[str, int] = {}
             for j in np.unique(s.frame_index):
                 sel = s.frame_index == j
@@ -83,7 +82,7 @@ def main(runs: str, data: str, ycor_dir: str = "../shared/data/ycor_dev") -> int
                         split_by[key] = split_by.get(key, 0) + 1
             ari_fine = per_frame_anchor_scores(fine, cl, s.frame_index)["ari"]
             print(f"  groups split in a frame, by the fine classes inside: {dict(sorted(split_by.items(), key=lambda kv: -kv[1]))}")
-            print(f"  per-frame ARI against the groups {anchor_scores(s, c)['ari']:.3f}, against the fine classes {ari_fine:.3f}")
+            print(f"  per-frame ARI against the groups {sc['ari']:.3f}, against the fine classes {ari_fine:.3f}")
     return 0
 
 

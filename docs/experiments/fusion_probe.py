@@ -22,15 +22,18 @@ from __future__ import annotations
 import itertools
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from offroadlib.data.manifest import load_manifest
-from offroadlib.evaluation.baselines import handcrafted_embed_fn
-from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width, train_centres
+from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width, fitted_baselines
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres, normalize_rows
 from offroadlib.method.embed import AnchorSet, embed_anchors, encoder_embed_fn
+
+sys.path.insert(0, str(Path(__file__).parent))
+from recipe_table import verdict  # noqa: E402
 
 GRID = list(itertools.product((0.0, 0.5, 1.0), (0.0, 0.5, 1.0)))
 
@@ -56,9 +59,7 @@ def main(runs: str, data: str) -> int:
     for seed in (0, 1, 2):
         model, cfg = load_model(f"{runs}/ycor_default_s{seed}/model")
         fn = encoder_embed_fn(model, cfg)
-        hand = handcrafted_embed_fn(cfg.fg_size, cfg.bg_scale)
-        train_centres(hand, yc, 6, seed)  # fits the hand-made standardisation on the training anchors only
-        hand.fg_size = int(round(cfg.fg_size))  # as fitted_baselines leaves it
+        hand = fitted_baselines(cfg, yc, 6, seed)["handcrafted"][0]  # standardised on the training anchors only
         tr = parts(fn, hand, yc, "train", tw)
         ev = {"ycor": parts(fn, hand, yc, "val", tw), "rugd": parts(fn, hand, ru, "val", tw)}
         for a, b in GRID:
@@ -66,13 +67,12 @@ def main(runs: str, data: str) -> int:
             sc = [anchor_scores(fused(*ev[d], a, b), c)["ari"] for d in ("ycor", "rugd")]
             res[(a, b)].append(sc)
             print(json.dumps({"seed": seed, "a": a, "b": b, "ycor_val_ari": sc[0], "rugd_val_ari": sc[1]}), flush=True)
-    base = np.asarray(res[(0.0, 0.0)]).mean(1)
+    base = list(np.asarray(res[(0.0, 0.0)]).mean(1))
     for (a, b), v in res.items():
         v = np.asarray(v)
         m = v.mean(1)
-        ok = m.mean() >= base.mean() + 0.02 and m.min() > base.max()
         print(f"a={a:.1f} b={b:.1f}  YCOR {v[:, 0].mean():.3f}  RUGD {v[:, 1].mean():.3f}  "
-              f"mean {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}]  {'passes' if ok else '-'}")
+              f"mean {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}]  {verdict(list(m), base) if (a, b) != (0.0, 0.0) else '-'}")
     return 0
 
 

@@ -34,12 +34,14 @@ sys.path.insert(0, str(Path(__file__).parent))
 from feature_limits import print_rows  # noqa: E402
 
 
-def mask_classes(s: AnchorSet) -> np.ndarray:
-    """``(N,)`` the grouped class of the mask at each anchor's centre (255: ignored)."""
+def mask_classes(s: AnchorSet, load=None) -> np.ndarray:
+    """``(N,)`` the class of the mask at each anchor's centre: the manifest's grouped mask (255: ignored), or
+    ``load(manifest, frame)``'s mask (e.g. a dataset's own fine classes)."""
     out = np.empty(len(s), np.int64)
     for j, f in enumerate(s.frames):
         sel = s.frame_index == j
-        m = s.manifests[int(s.manifest_index[sel][0])].load_mask(f)
+        man = s.manifests[int(s.manifest_index[sel][0])]
+        m = man.load_mask(f) if load is None else load(man, f)
         c = np.floor(s.centers[sel]).astype(np.int64)
         out[sel] = m[c[:, 1].clip(0, m.shape[0] - 1), c[:, 0].clip(0, m.shape[1] - 1)]
     return out
