@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from .errors import fail
+from .orientation import read_upright
 
 
 def _first_line(exc: BaseException) -> str:
@@ -27,10 +28,8 @@ def _first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
 
 
-__all__ = [
-    "atomic_path", "write_bytes", "write_text", "write_json", "write_yaml", "write_npz",
-    "write_png", "read_yaml", "read_json", "read_image", "png_rgb8", "read_png_fast", "read_mask", "lookup_colors", "sha256_file",
-]
+__all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "write_yaml", "write_npz", "write_png", "read_yaml",
+           "read_json", "read_image", "png_rgb8", "read_png_fast", "read_mask", "lookup_colors", "sha256_file"]
 
 
 @contextlib.contextmanager
@@ -197,14 +196,16 @@ def read_png_fast(path: str | Path) -> Optional[np.ndarray]:
 
 
 def read_image(path: str | Path, record: str | None = None, field: str = "image") -> np.ndarray:
-    """Read an RGB image as ``(H, W, 3)`` uint8 (greyscale is broadcast, alpha dropped)."""
+    """Read an RGB image as ``(H, W, 3)`` uint8 (greyscale is broadcast, alpha dropped), turned upright by its
+    EXIF orientation (every format but PNG: :mod:`offroadlib.orientation`)."""
     from skimage import io as skio
 
     path = Path(path)
     if not path.is_file():
         raise fail(f"file not found: {path}", None, record, field)
     try:
-        img = skio.imread(path)
+        img = read_upright(path)
+        img = skio.imread(path) if img is None else img
     except Exception as exc:  # truncated or not an image: imageio/PIL raise many types
         raise fail(f"cannot decode image {path} ({_first_line(exc)})", None, record, field) from None
     img = np.asarray(img)

@@ -89,12 +89,13 @@ def select_frames(m, spec: Optional[str] = None) -> list:
 
 def _load(m, f) -> np.ndarray:
     """The frame's image: an 8-bit RGB PNG through :func:`offroadlib.io.read_png_fast` (kornia-rs, ~6x
-    Pillow's PNG decoder, the same pixels), another 8-bit RGB file of the calibrated size straight
-    through Pillow, anything else through :meth:`Manifest.load_image` (which checks and converts it, or
-    says what is wrong)."""
+    Pillow's PNG decoder, the same pixels), another upright 8-bit RGB file of the calibrated size straight
+    through Pillow, anything else through :meth:`Manifest.load_image` (which turns it upright by its EXIF
+    orientation, checks and converts it, or says what is wrong)."""
     from PIL import Image
 
     from ..io import read_png_fast
+    from ..orientation import exif_orientation
 
     path = m.resolve(f.image)
     img = read_png_fast(path)
@@ -102,7 +103,7 @@ def _load(m, f) -> np.ndarray:
         return img
     try:
         with Image.open(path) as im:
-            if im.mode == "RGB" and im.size == tuple(m.calibration.image_size):
+            if im.mode == "RGB" and im.size == tuple(m.calibration.image_size) and exif_orientation(im) == 1:
                 return np.asarray(im)
     except Exception:  # noqa: BLE001  (unreadable here: load_image gives the proper error)
         pass

@@ -214,12 +214,15 @@ def check_one_size(sizes: dict[str, tuple[int, int]], what: str = "image") -> tu
 
 
 def image_size(path: Path) -> tuple[int, int]:
-    """``(W, H)`` of an image file without decoding its pixels where possible."""
+    """``(W, H)`` of an image file, turned upright by its EXIF orientation as :func:`offroadlib.io.read_image`
+    reads it, without decoding its pixels where possible."""
     from PIL import Image
+
+    from ...orientation import upright_size
 
     try:
         with Image.open(path) as im:
-            size = int(im.size[0]), int(im.size[1])
+            size = upright_size(im)
             im.verify()  # walks the chunks / markers and their checksums without decoding: catches truncation
         return size
     except Exception as exc:

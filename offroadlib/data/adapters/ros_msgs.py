@@ -42,13 +42,17 @@ def stamp_ns(msg: Any) -> int:
 
 def decode_image(msg: Any) -> np.ndarray:
     """``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8, mono16/16UC1 scaled to 8 bit) or
-    ``CompressedImage`` (any format Pillow reads) -> ``(H, W, 3)`` uint8 RGB."""
+    ``CompressedImage`` (any format Pillow reads; turned upright by an EXIF orientation, as
+    :func:`offroadlib.io.read_image` reads the stored bytes later) -> ``(H, W, 3)`` uint8 RGB."""
     if hasattr(msg, "format") and not hasattr(msg, "encoding"):  # CompressedImage
-        from PIL import Image
+        from PIL import Image, ImageOps
+
+        from ...orientation import exif_orientation
 
         try:
             with Image.open(io.BytesIO(bytes(np.asarray(msg.data, np.uint8)))) as im:
-                return np.asarray(im.convert("RGB"))
+                up = ImageOps.exif_transpose(im) if exif_orientation(im) != 1 else im
+                return np.asarray(up.convert("RGB"))
         except Exception as exc:  # PIL raises many types on a broken payload
             raise ValueError(f"cannot decode the compressed '{msg.format}' image ({type(exc).__name__})") from None
     enc, h, w, step = str(msg.encoding), int(msg.height), int(msg.width), int(msg.step)
