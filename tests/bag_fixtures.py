@@ -39,11 +39,12 @@ def _pose_msgs(T, m4):
 
 
 def write_bag(manifest_path: Path, bag: Path, ros: int = 1, storage: str = "sqlite3", compressed: bool = False,
-              odom_every: int = 2, with_tf_pose: bool = False, only: tuple = ()) -> Path:
+              odom_every: int = 2, with_tf_pose: bool = False, only: tuple = (), encoding: str = "rgb8") -> Path:
     """A bag of the manifest's frames: ``/camera/image`` (rgb8, or PNG CompressedImage), ``/camera/info``,
     ``/lidar/points`` (x y z intensity float32), ``/odom`` (every ``odom_every``-th frame: the others are
     interpolated on import), ``/tf_static`` (base_link -> camera_optical, base_link -> velodyne) and, with
-    ``with_tf_pose``, ``/tf`` world -> base_link at every frame. ``only``: write only these topics."""
+    ``with_tf_pose``, ``/tf`` world -> base_link at every frame. ``only``: write only these topics.
+    ``encoding``: ``rgb8``, or ``bayer_<pattern>8`` (the frames sampled into that mosaic by :func:`mosaic`)."""
     from offroadlib.data.transforms import invert_transform
     from offroadlib.data.manifest import load_manifest
 
@@ -102,9 +103,11 @@ def write_bag(manifest_path: Path, bag: Path, ros: int = 1, storage: str = "sqli
                 msg = T["sensor_msgs/msg/CompressedImage"](header=header(ns, "camera_optical"), format="png",
                                                            data=np.frombuffer(buf.getvalue(), np.uint8))
             else:
+                raw = img if encoding == "rgb8" else mosaic(img, encoding[len("bayer_"):len("bayer_") + 4])
                 msg = T["sensor_msgs/msg/Image"](header=header(ns, "camera_optical"), height=img.shape[0],
-                                                 width=img.shape[1], encoding="rgb8", is_bigendian=0,
-                                                 step=img.shape[1] * 3, data=img.reshape(-1))
+                                                 width=img.shape[1], encoding=encoding, is_bigendian=0,
+                                                 step=raw.shape[1] * (3 if raw.ndim == 3 else 1),
+                                                 data=np.ascontiguousarray(raw).reshape(-1))
             put("/camera/image", msg, ns)
             if f.lidar:
                 pts = m.load_lidar(f).astype(np.float32)
@@ -126,3 +129,13 @@ def write_bag(manifest_path: Path, bag: Path, ros: int = 1, storage: str = "sqli
             if with_tf_pose:
                 put("/tf", T["tf2_msgs/msg/TFMessage"](transforms=[tf_msg(ns, "world", "base_link", pose)]), ns)
     return bag
+
+
+def mosaic(img: np.ndarray, pattern: str) -> np.ndarray:
+    """``(H, W, 3)`` -> the ``(H, W)`` Bayer mosaic a sensor of ``pattern`` (``rggb``, ``bggr``, ``gbrg``,
+    ``grbg``: the top-left 2x2 cell, row by row) records, by hand (an independent reference for the decoder)."""
+    ch = {"r": 0, "g": 1, "b": 2}
+    out = np.empty(img.shape[:2], img.dtype)
+    for k, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        out[dy::2, dx::2] = img[dy::2, dx::2, ch[pattern[k]]]
+    return out

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from . import raw_images
+
 __all__ = ["stamp_ns", "decode_image", "decode_cloud", "pose_of", "transform_of", "camera_info",
            "IMAGE_TYPES", "CLOUD_TYPES", "ODOM_TYPES", "INFO_TYPES", "TF_TYPES"]
 
@@ -41,7 +43,8 @@ def stamp_ns(msg: Any) -> int:
 
 
 def decode_image(msg: Any) -> np.ndarray:
-    """``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8, mono16/16UC1 scaled to 8 bit) or
+    """``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8, mono16/16UC1 scaled to 8 bit, Bayer and YUV 4:2:2:
+    :mod:`.raw_images`) or
     ``CompressedImage`` (any format Pillow reads; turned upright by an EXIF orientation, as
     :func:`offroadlib.io.read_image` reads the stored bytes later) -> ``(H, W, 3)`` uint8 RGB."""
     if hasattr(msg, "format") and not hasattr(msg, "encoding"):  # CompressedImage
@@ -64,8 +67,13 @@ def decode_image(msg: Any) -> np.ndarray:
         big = bool(getattr(msg, "is_bigendian", 0))
         v = rows[:, : 2 * w].copy().view(">u2" if big else "<u2").reshape(h, w)
         return np.repeat((v >> 8).astype(np.uint8)[..., None], 3, axis=2)
+    if enc.startswith("bayer_"):
+        return raw_images.decode_bayer(rows, enc, h, w, bool(getattr(msg, "is_bigendian", 0)))
+    if enc in raw_images.YUV422:
+        return raw_images.decode_yuv422(rows, enc, h, w)
     if enc not in _CH:
-        raise ValueError(f"image encoding '{enc}' is not supported ({', '.join(_CH)}, mono16, or a CompressedImage)")
+        raise ValueError(f"image encoding '{enc}' is not supported ({', '.join(_CH)}, mono16, bayer_rggb8 and the "
+                         f"other Bayer patterns (8 or 16 bit), yuv422, yuv422_yuy2, or a CompressedImage)")
     ch, order = _CH[enc]
     px = rows[:, : w * ch].reshape(h, w, ch)
     if ch == 1:

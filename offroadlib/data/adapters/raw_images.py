@@ -1,0 +1,68 @@
+"""Camera-native ``sensor_msgs/Image`` encodings to RGB: Bayer mosaics (the raw output of many machine-vision
+cameras: FLIR / Point Grey, Basler, Lucid) and packed YUV 4:2:2 (USB and analogue cameras).
+
+- ``bayer_rggb8`` / ``bayer_bggr8`` / ``bayer_gbrg8`` / ``bayer_grbg8`` and their ``16`` forms: the name gives
+  the top-left 2x2 cell read row by row; demosaiced bilinearly by kornia's ``raw_to_rgb`` (whose ``CFA`` names
+  follow OpenCV's, so ROS's ``rggb`` is kornia's ``CFA.BG``). 16-bit samples keep their top byte, as ``mono16`` does.
+- ``yuv422`` (``UYVY``: U Y0 V Y1 for two pixels) and ``yuv422_yuy2`` (``YUYV``: Y0 U Y1 V): BT.601 video range
+  (Y 16-235, Cb / Cr 16-240), what ROS's cv_bridge shows; chroma repeated over its two pixels.
+
+Errors are ``ValueError`` s, as in :mod:`.ros_msgs`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["BAYER", "YUV422", "decode_bayer", "decode_yuv422"]
+
+# ROS pattern (top-left cell, row by row) -> kornia's CFA member name
+BAYER = {"rggb": "BG", "bggr": "RG", "gbrg": "GR", "grbg": "GB"}
+YUV422 = {"yuv422": "uyvy", "uyvy": "uyvy", "UYVY": "uyvy", "yuv422_yuy2": "yuyv", "yuyv": "yuyv", "YUYV": "yuyv"}
+# BT.601, video range: [R, G, B] = 1.164 (Y - 16) + M @ [Cb - 128, Cr - 128]
+_M601 = np.array([[0.0, 1.596], [-0.391, -0.813], [2.018, 0.0]], np.float32)
+
+
+def decode_bayer(rows: np.ndarray, encoding: str, h: int, w: int, big_endian: bool = False) -> np.ndarray:
+    """A Bayer mosaic (``rows (h, step)`` uint8, ``encoding`` like ``bayer_rggb8``) -> ``(h, w, 3)`` uint8 RGB.
+
+    Examples:
+        >>> m = np.tile(np.array([[200, 100], [100, 50]], np.uint8), (2, 2))  # R G / G B, a flat colour
+        >>> decode_bayer(m, "bayer_rggb8", 4, 4)[1, 1].tolist()
+        [200, 100, 50]
+    """
+    import torch
+    from kornia.color import CFA, raw_to_rgb
+
+    pat, bits = encoding[len("bayer_"):len("bayer_") + 4], encoding[len("bayer_") + 4:]
+    if not encoding.startswith("bayer_") or pat not in BAYER or bits not in ("8", "16"):
+        raise ValueError(f"Bayer encoding '{encoding}' is not one of bayer_{{{', '.join(BAYER)}}}{{8,16}}")
+    if h % 2 or w % 2:
+        raise ValueError(f"a Bayer image needs an even width and height, got {w}x{h}")
+    if bits == "16":
+        v = rows[:, : 2 * w].copy().view(">u2" if big_endian else "<u2").reshape(h, w) >> 8
+    else:
+        v = rows[:, :w]
+    x = torch.from_numpy(np.ascontiguousarray(v, np.float32) / 255.0)[None, None]
+    rgb = raw_to_rgb(x, CFA[BAYER[pat]])[0].clamp_(0, 1).permute(1, 2, 0).numpy()
+    return np.ascontiguousarray(np.rint(rgb * 255.0).astype(np.uint8))
+
+
+def decode_yuv422(rows: np.ndarray, encoding: str, h: int, w: int) -> np.ndarray:
+    """Packed YUV 4:2:2 (``rows (h, step)`` uint8; ``yuv422`` = UYVY, ``yuv422_yuy2`` = YUYV) -> ``(h, w, 3)`` uint8.
+
+    Examples:
+        >>> white_black = np.array([[128, 235, 128, 16]], np.uint8)  # UYVY: one chroma pair, Y 235 then 16
+        >>> decode_yuv422(white_black, "yuv422", 1, 2).tolist()
+        [[[255, 255, 255], [0, 0, 0]]]
+    """
+    order = YUV422.get(encoding)
+    if order is None:
+        raise ValueError(f"YUV encoding '{encoding}' is not one of {', '.join(YUV422)}")
+    if w % 2:
+        raise ValueError(f"a YUV 4:2:2 image needs an even width, got {w}")
+    q = rows[:, : 2 * w].reshape(h, w // 2, 4).astype(np.float32)
+    u, y0, v, y1 = (q[..., i] for i in ((0, 1, 2, 3) if order == "uyvy" else (1, 0, 3, 2)))
+    y = np.stack([y0, y1], -1).reshape(h, w)
+    c = np.repeat(np.stack([u, v], -1) - 128.0, 2, axis=1)  # (h, w, 2): Cb, Cr per pixel
+    rgb = 1.164 * (y[..., None] - 16.0) + c @ _M601.T
+    return np.ascontiguousarray(np.clip(np.rint(rgb), 0, 255).astype(np.uint8))
