@@ -197,3 +197,55 @@ def test_sensor_poses_chain():
     via_cam = tf.transform_points(p["world_from_camera"], tf.transform_points(tf.invert_transform(p["world_from_camera"]), pw))
     np.testing.assert_allclose(via_cam, pw, atol=1e-12)
     assert "world_from_lidar" not in g.sensor_poses(_cam(), wfv)
+
+
+RATIONAL = [0.35, -0.12, 0.0012, -0.0008, 0.02, 0.61, -0.05, 0.03]   # a wide-angle lens: k4-k6 matter
+
+
+@pytest.mark.parametrize("dist", [[-0.134313, -0.025905, 0.002181, 0.00084, 0.0], RATIONAL])
+def test_projection_matches_kornias_opencv_model(dist):
+    """project_points against kornia's distort_points (OpenCV's Brown-Conrady model, 5 or 8 coefficients)."""
+    import torch
+    from kornia.geometry.calibration import distort_points
+
+    cam = _cam(dist)
+    pc = np.c_[RNG.uniform(-0.6, 0.6, (300, 2)), np.ones(300)] * RNG.uniform(2, 20, (300, 1))
+    uv, front, _ = g.project_points(pc, cam)
+    ideal = pc[:, :2] / pc[:, 2:] @ cam.K[:2, :2].T + cam.K[:2, 2]
+    ref = distort_points(torch.from_numpy(ideal)[None], torch.from_numpy(cam.K)[None],
+                         torch.tensor(dist, dtype=torch.float64)[None])[0].numpy()
+    assert front.all()
+    np.testing.assert_allclose(uv, ref, atol=1e-8)
+
+
+def test_rational_distortion_inverts_and_reduces_to_plumb_bob():
+    d = np.array(RATIONAL)
+    xy = RNG.uniform(-0.5, 0.5, (200, 2))
+    np.testing.assert_allclose(g.undistort_normalized(g.distort_normalized(xy, d), d), xy, atol=1e-9)
+    five = [-0.2, 0.05, 0.001, -0.002, 0.01]
+    cam8, cam5 = _cam(five + [0.0, 0.0, 0.0]), _cam(five)
+    assert cam8.distortion.shape == (5,)   # k4 = k5 = k6 = 0: the plumb-bob model, bit for bit
+    pc = np.c_[RNG.uniform(-0.5, 0.5, (50, 2)), np.ones(50)]
+    assert np.array_equal(g.project_points(pc, cam8)[0], g.project_points(pc, cam5)[0])
+    assert _cam(RATIONAL).distortion.shape == (8,)
+    with pytest.raises(ValueError, match="rational"):
+        _cam([0.1] * 6)
+
+
+def test_manifest_and_camera_info_carry_the_rational_model():
+    from types import SimpleNamespace as NS
+
+    from offroadlib.data.adapters import ros_msgs as rm
+    from offroadlib.data.records import Calibration
+
+    assert Calibration(image_size=(10, 10), distortion=RATIONAL).distortion == RATIONAL
+    with pytest.raises(ValueError, match="rational polynomial"):
+        Calibration(image_size=(10, 10), distortion=[0.1] * 6)
+    k = [100.0, 0, 50, 0, 100, 40, 0, 0, 1]
+    info = rm.camera_info(NS(width=100, height=80, k=k, d=RATIONAL, distortion_model="rational_polynomial"))
+    assert info["distortion"] == RATIONAL
+    info = rm.camera_info(NS(width=100, height=80, k=k, d=RATIONAL[:5] + [0, 0, 0],
+                             distortion_model="rational_polynomial"))
+    assert info["distortion"] == RATIONAL[:5]
+    with pytest.raises(ValueError, match="leave out --camera-info-topic"):
+        rm.camera_info(NS(width=100, height=80, k=k, d=[0.1, 0.01, 0.0, 0.0], distortion_model="equidistant"))

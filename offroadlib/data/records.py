@@ -13,7 +13,7 @@ Schema (version 1)::
     calibration:
       image_size: [640, 360]      # [W, H] of every frame
       K: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]      # optional (no projection without it)
-      distortion: [k1, k2, p1, p2, k3]              # optional, plumb-bob
+      distortion: [k1, k2, p1, p2, k3]              # optional, plumb-bob (or 8: rational, + k4, k5, k6)
       camera_from_vehicle: 4x4    # optional, rigid
       lidar_from_vehicle: 4x4     # optional, rigid
     classes:                      # optional: the ground-truth class table
@@ -107,9 +107,10 @@ class Calibration(_Model):
     def _dist(cls, v: Optional[list[float]]) -> Optional[list[float]]:
         if v is None:
             return v
-        if len(v) not in (4, 5) or not np.all(np.isfinite(v)):
-            raise ValueError(f"distortion must be 4 or 5 finite plumb-bob coefficients [k1, k2, p1, p2, k3], got {v}")
-        return list(v) + [0.0] * (5 - len(v))
+        if len(v) not in (4, 5, 8) or not np.all(np.isfinite(v)):
+            raise ValueError("distortion must be 4 or 5 finite plumb-bob coefficients [k1, k2, p1, p2, k3], or 8 of "
+                             f"the rational polynomial [k1, k2, p1, p2, k3, k4, k5, k6], got {v}")
+        return list(v) + [0.0] * max(0, 5 - len(v))
 
     @field_validator("camera_from_vehicle", "lidar_from_vehicle")
     @classmethod

@@ -1,4 +1,4 @@
-"""Rigid transforms, pinhole projection with plumb-bob distortion, and back-projection.
+"""Rigid transforms, pinhole projection with OpenCV's distortion (plumb-bob or rational), and back-projection.
 
 One convention, used everywhere in offroadlib (also in ``docs/CONVENTIONS.md``):
 
@@ -44,12 +44,12 @@ __all__ = [
 # --- camera model --------------------------------------------------------------------------------
 @dataclass
 class CameraModel:
-    """Pinhole camera with optional plumb-bob distortion, mounted on the vehicle.
+    """Pinhole camera with optional OpenCV distortion (plumb-bob or rational polynomial), mounted on the vehicle.
 
     Attributes:
-        K: intrinsics ``(3, 3)``; distortion: ``(5,)`` ``[k1, k2, p1, p2, k3]`` or None;
-        width, height: image size in pixels; camera_from_vehicle: ``(4, 4)``;
-        lidar_from_vehicle: ``(4, 4)`` or None.
+        K: intrinsics ``(3, 3)``; distortion: ``(5,)`` plumb-bob ``[k1, k2, p1, p2, k3]``, ``(8,)`` rational polynomial
+        ``[k1, k2, p1, p2, k3, k4, k5, k6]`` (OpenCV's order; 8 with k4 = k5 = k6 = 0 is kept as 5), or None;
+        width, height: image size in pixels; camera_from_vehicle: ``(4, 4)``; lidar_from_vehicle: ``(4, 4)`` or None.
     """
 
     K: np.ndarray
@@ -67,9 +67,10 @@ class CameraModel:
             self.lidar_from_vehicle = check_rigid(self.lidar_from_vehicle, "lidar_from_vehicle")
         if self.distortion is not None:
             d = np.asarray(self.distortion, dtype=np.float64).ravel()
-            if d.size not in (4, 5):
-                raise ValueError(f"distortion: expected 4 or 5 plumb-bob coefficients, got {d.size}")
-            self.distortion = None if not np.any(d) else np.concatenate([d, np.zeros(5 - d.size)])
+            if d.size not in (4, 5, 8):
+                raise ValueError(f"distortion: expected 4 or 5 plumb-bob or 8 rational coefficients, got {d.size}")
+            d = d[:5] if d.size == 8 and not np.any(d[5:]) else d
+            self.distortion = None if not np.any(d) else np.concatenate([d, np.zeros(max(0, 5 - d.size))])
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
 
@@ -128,14 +129,20 @@ def camera_from_vehicle_looking_forward(height: float = 1.5, forward: float = 0.
 
 
 # --- distortion ----------------------------------------------------------------------------------
+def _radial(r2: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """OpenCV's radial factor ``1 + k1 r2 + k2 r2^2 + k3 r2^3`` (over ``1 + k4 r2 + k5 r2^2 + k6 r2^3``: 8 values)."""
+    num = 1 + r2 * (d[0] + r2 * (d[1] + r2 * d[4]))
+    return num / (1 + r2 * (d[5] + r2 * (d[6] + r2 * d[7]))) if len(d) == 8 else num
+
+
 def distort_normalized(xy: np.ndarray, dist: Optional[np.ndarray]) -> np.ndarray:
-    """Plumb-bob (OpenCV) distortion of normalised image coordinates ``(N, 2)`` -> ``(N, 2)``."""
+    """OpenCV distortion (plumb-bob: 5 coefficients, rational: 8) of normalised coordinates ``(N, 2)`` -> ``(N, 2)``."""
     if dist is None:
         return xy
-    k1, k2, p1, p2, k3 = dist
+    p1, p2 = dist[2], dist[3]
     x, y = xy[:, 0], xy[:, 1]
     r2 = x * x + y * y
-    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    radial = _radial(r2, dist)
     xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
     yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
     return np.stack([xd, yd], axis=1)
@@ -145,11 +152,11 @@ def undistort_normalized(xy_d: np.ndarray, dist: Optional[np.ndarray], iteration
     """Invert :func:`distort_normalized` by fixed-point iteration (vectorised, ``(N, 2)``)."""
     if dist is None:
         return xy_d
-    k1, k2, p1, p2, k3 = dist
+    p1, p2 = dist[2], dist[3]
     x, y = xy_d[:, 0].copy(), xy_d[:, 1].copy()
     for _ in range(iterations):
         r2 = x * x + y * y
-        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        radial = _radial(r2, dist)
         dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
         dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
         x = (xy_d[:, 0] - dx) / radial

@@ -136,7 +136,8 @@ def transform_of(t: Any) -> tuple[str, str, np.ndarray, np.ndarray]:
 
 
 def camera_info(msg: Any) -> dict[str, Any]:
-    """``{"size": (W, H), "K": 3x3 list, "distortion": 5 list or None}`` of a CameraInfo message."""
+    """``{"size": (W, H), "K": 3x3 list, "distortion": 5 list (plumb_bob), 8 (rational_polynomial) or None}`` of a
+    CameraInfo message. Other models (equidistant, fisheye) are refused: the projection needs OpenCV's pinhole model."""
     k = np.array(getattr(msg, "k", getattr(msg, "K", None)), np.float64).reshape(-1)
     if k.size != 9 or not np.isfinite(k).all() or k[0] <= 0 or k[4] <= 0:
         raise ValueError(f"camera matrix K must hold 9 finite values with fx, fy > 0, got {k.tolist()}")
@@ -144,9 +145,11 @@ def camera_info(msg: Any) -> dict[str, Any]:
     model = str(getattr(msg, "distortion_model", "") or "")
     dist = None
     if d.size and np.any(d):
+        n = 8 if model == "rational_polynomial" and d.size >= 8 and np.any(d[5:8]) else 5
         if model not in ("plumb_bob", "rational_polynomial", "") or d.size < 4:
-            raise ValueError(f"distortion model '{model}' with {d.size} coefficients is not plumb-bob")
-        dist = (list(d[:5]) + [0.0] * 5)[:5]
+            raise ValueError(f"distortion model '{model}' with {d.size} coefficients is neither plumb_bob nor "
+                             "rational_polynomial (leave out --camera-info-topic to import the frames unmapped)")
+        dist = (list(d[:n]) + [0.0] * 5)[:n]
     kk = k.reshape(3, 3)
     kk[1, 0] = kk[2, 0] = kk[2, 1] = 0.0
     kk[2, 2] = 1.0
