@@ -248,4 +248,78 @@ def test_manifest_and_camera_info_carry_the_rational_model():
                              distortion_model="rational_polynomial"))
     assert info["distortion"] == RATIONAL[:5]
     with pytest.raises(ValueError, match="leave out --camera-info-topic"):
-        rm.camera_info(NS(width=100, height=80, k=k, d=[0.1, 0.01, 0.0, 0.0], distortion_model="equidistant"))
+        rm.camera_info(NS(width=100, height=80, k=k, d=[0.1, 0.01, 0.0, 0.0], distortion_model="double_sphere"))
+    for name in ("equidistant", "fisheye"):
+        info = rm.camera_info(NS(width=100, height=80, k=k, d=FISHEYE, distortion_model=name))
+        assert info["distortion"] == FISHEYE and info["distortion_model"] == "equidistant"
+
+
+FISHEYE = [0.08, -0.02, 0.004, -0.0005]   # an equidistant (cv::fisheye) lens
+
+
+def _fish(dist=FISHEYE, w=640, h=480):
+    K = np.array([[230.0, 0, 319.5], [0, 230.0, 239.5], [0, 0, 1]])
+    return g.CameraModel(K=K, width=w, height=h, distortion=dist, distortion_model="equidistant",
+                         camera_from_vehicle=g.camera_from_vehicle_looking_forward(1.2, pitch_deg=10.0))
+
+
+def test_fisheye_projection_matches_kornias_kannala_brandt():
+    import torch
+    from kornia.geometry.camera.distortion_kannala_brandt import (distort_points_kannala_brandt,
+                                                                  undistort_points_kannala_brandt)
+
+    cam = _fish()
+    params = torch.tensor([230.0, 230.0, 319.5, 239.5, *FISHEYE], dtype=torch.float64)
+    pc = np.c_[RNG.uniform(-1.6, 1.6, (400, 2)), np.ones(400)] * RNG.uniform(1, 30, (400, 1))   # up to ~66 degrees
+    uv, front, _ = g.project_points(pc, cam)
+    ref = distort_points_kannala_brandt(torch.from_numpy(pc[:, :2] / pc[:, 2:]), params).numpy()
+    assert front.all()
+    np.testing.assert_allclose(uv, ref, atol=1e-8)
+    rays = g.pixel_rays(uv, cam)
+    back = undistort_points_kannala_brandt(torch.from_numpy(uv), params).numpy()
+    np.testing.assert_allclose(rays[:, :2], back, atol=1e-6)
+    np.testing.assert_allclose(rays[:, :2], pc[:, :2] / pc[:, 2:], atol=1e-8)
+
+
+def test_fisheye_ground_round_trip_and_zero_coefficients_kept():
+    cam = _fish()
+    xy = np.c_[RNG.uniform(2, 25, 500), RNG.uniform(-10, 10, 500)]
+    pts = np.c_[xy, np.zeros(500)]
+    uv, front, inside = g.project_points(tf.transform_points(cam.camera_from_vehicle, pts), cam)
+    assert inside.sum() > 200
+    back, ok = g.backproject_ground(uv[inside], cam)
+    assert ok.all()
+    np.testing.assert_allclose(back, pts[inside], atol=1e-6)
+    ideal = _fish([0.0] * 4)   # the ideal equidistant lens: radius = angle, not a pinhole
+    assert ideal.distortion is not None and ideal.distortion_model == "equidistant"
+    p = np.array([[1.0, 0.0, 1.0]])   # 45 degrees off axis: pi / 4 against tan(pi / 4) = 1
+    assert g.project_points(p, ideal)[0][0, 0] == pytest.approx(319.5 + 230.0 * np.pi / 4)
+    with pytest.raises(ValueError, match="equidistant"):
+        _fish([0.1] * 5)
+
+
+def test_manifest_calibration_carries_the_fisheye_model(tmp_path):
+    from offroadlib.data.records import Calibration
+
+    c = Calibration(image_size=(640, 480), K=[[230.0, 0, 319.5], [0, 230.0, 239.5], [0, 0, 1]],
+                    distortion=FISHEYE, distortion_model="equidistant",
+                    camera_from_vehicle=g.camera_from_vehicle_looking_forward(1.2).tolist())
+    assert c.distortion == FISHEYE   # 4 values, not padded as plumb-bob's 4 are
+    assert Calibration(image_size=(9, 9), distortion=FISHEYE).distortion == FISHEYE + [0.0]
+    cam = g.camera_model(c)
+    assert cam.distortion_model == "equidistant" and cam.distortion.tolist() == FISHEYE
+    from PIL import Image
+
+    from offroadlib.data.manifest import Manifest, load_manifest, save_manifest
+    from offroadlib.data.records import Frame
+
+    Image.new("RGB", (640, 480)).save(tmp_path / "a.png")
+    path = save_manifest(Manifest(dataset="fish", calibration=c, frames=[Frame(id="a", image="a.png")]),
+                         tmp_path / "m.yaml")
+    assert "distortion_model: equidistant" in path.read_text()
+    back = load_manifest(path).calibration
+    assert back.distortion == FISHEYE and back.distortion_model == "equidistant"
+    for bad in ({"distortion_model": "equidistant"}, {"distortion": FISHEYE + [0.0], "distortion_model": "equidistant"},
+                {"distortion": FISHEYE, "distortion_model": "rational_polynomial"}, {"distortion_model": "kb8"}):
+        with pytest.raises(ValueError):
+            Calibration(image_size=(9, 9), **bad)

@@ -30,7 +30,7 @@ def summary(m) -> str:
         f"manifest   {m.path}",
         f"dataset    {m.dataset}" + (f" / subset {m.subset}" if m.subset else ""),
         f"image      {w}x{h}, intrinsics {'yes' if m.calibration.K else 'no'}, "
-        f"distortion {'yes' if m.calibration.distortion else 'no'}",
+        f"distortion {(m.calibration.distortion_model or 'yes') if m.calibration.distortion else 'no'}",
         f"frames     {len(frames)} (" + ", ".join(f"{k}: {v}" for k, v in sorted(splits.items())) + ")",
         f"anchors    {n_anchor} on {len(ann)} frames"
         + (f", labels per frame min {min(labels)} / mean {sum(labels) / len(labels):.1f} / max {max(labels)}" if labels else ""),

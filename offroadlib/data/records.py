@@ -14,6 +14,8 @@ Schema (version 1)::
       image_size: [640, 360]      # [W, H] of every frame
       K: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]      # optional (no projection without it)
       distortion: [k1, k2, p1, p2, k3]              # optional, plumb-bob (or 8: rational, + k4, k5, k6)
+      distortion_model: equidistant                 # optional: plumb_bob | rational_polynomial | equidistant
+                                                    # (fisheye, distortion [k1, k2, k3, k4]); default from the count
       camera_from_vehicle: 4x4    # optional, rigid
       lidar_from_vehicle: 4x4     # optional, rigid
     classes:                      # optional: the ground-truth class table
@@ -80,6 +82,7 @@ class Calibration(_Model):
     image_size: tuple[int, int]
     K: Optional[list[list[float]]] = None
     distortion: Optional[list[float]] = None
+    distortion_model: Optional[Literal["plumb_bob", "rational_polynomial", "equidistant"]] = None
     camera_from_vehicle: Optional[list[list[float]]] = None
     lidar_from_vehicle: Optional[list[list[float]]] = None
 
@@ -104,13 +107,27 @@ class Calibration(_Model):
 
     @field_validator("distortion")
     @classmethod
-    def _dist(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+    def _dist_values(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        if v is not None and (len(v) not in (4, 5, 8) or not np.all(np.isfinite(v))):
+            raise ValueError("distortion must be 4 or 5 finite plumb-bob coefficients [k1, k2, p1, p2, k3], 8 of the "
+                             f"rational polynomial [k1 ... k6], or 4 of the equidistant fisheye model, got {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _dist(self) -> "Calibration":
+        v, model = self.distortion, self.distortion_model
         if v is None:
-            return v
-        if len(v) not in (4, 5, 8) or not np.all(np.isfinite(v)):
-            raise ValueError("distortion must be 4 or 5 finite plumb-bob coefficients [k1, k2, p1, p2, k3], or 8 of "
-                             f"the rational polynomial [k1, k2, p1, p2, k3, k4, k5, k6], got {v}")
-        return list(v) + [0.0] * max(0, 5 - len(v))
+            if model == "equidistant":
+                raise ValueError("distortion_model equidistant (fisheye) needs distortion: [k1, k2, k3, k4]")
+            return self
+        want = {None: (4, 5, 8), "plumb_bob": (4, 5), "rational_polynomial": (8,), "equidistant": (4,)}[model]
+        if len(v) not in want or not np.all(np.isfinite(v)):
+            raise ValueError(f"distortion must be {' or '.join(map(str, want))} finite coefficients of "
+                             f"{model or 'plumb-bob [k1, k2, p1, p2, k3] or the rational polynomial [k1 ... k6]'}"
+                             f", got {v}")
+        if model != "equidistant" and len(v) == 4:
+            self.distortion = list(v) + [0.0]
+        return self
 
     @field_validator("camera_from_vehicle", "lidar_from_vehicle")
     @classmethod

@@ -1,4 +1,5 @@
-"""Rigid transforms, pinhole projection with OpenCV's distortion (plumb-bob or rational), and back-projection.
+"""Rigid transforms, camera projection with lens distortion (:mod:`.distortion`: plumb-bob, rational, fisheye), and
+back-projection.
 
 One convention, used everywhere in offroadlib (also in ``docs/CONVENTIONS.md``):
 
@@ -33,6 +34,7 @@ import numpy as np
 
 from ..checks import check_shape
 from ..data.transforms import affine, as_points, check_rigid, invert_transform, make_transform, transform_points
+from .distortion import check_distortion, distort_normalized, undistort_normalized
 
 __all__ = [
     "CameraModel", "camera_model", "camera_from_vehicle_looking_forward",
@@ -44,11 +46,11 @@ __all__ = [
 # --- camera model --------------------------------------------------------------------------------
 @dataclass
 class CameraModel:
-    """Pinhole camera with optional OpenCV distortion (plumb-bob or rational polynomial), mounted on the vehicle.
+    """A camera with optional lens distortion, mounted on the vehicle.
 
     Attributes:
-        K: intrinsics ``(3, 3)``; distortion: ``(5,)`` plumb-bob ``[k1, k2, p1, p2, k3]``, ``(8,)`` rational polynomial
-        ``[k1, k2, p1, p2, k3, k4, k5, k6]`` (OpenCV's order; 8 with k4 = k5 = k6 = 0 is kept as 5), or None;
+        K: intrinsics ``(3, 3)``; distortion: coefficients of ``distortion_model`` (``plumb_bob``, 4-5 values;
+        ``rational_polynomial``, 8; ``equidistant``, 4: :mod:`.distortion`; None: no distortion and a pinhole);
         width, height: image size in pixels; camera_from_vehicle: ``(4, 4)``; lidar_from_vehicle: ``(4, 4)`` or None.
     """
 
@@ -58,6 +60,7 @@ class CameraModel:
     camera_from_vehicle: np.ndarray
     distortion: Optional[np.ndarray] = None
     lidar_from_vehicle: Optional[np.ndarray] = None
+    distortion_model: Optional[str] = None
 
     def __post_init__(self) -> None:
         self.K = np.asarray(self.K, dtype=np.float64)
@@ -65,12 +68,7 @@ class CameraModel:
         self.camera_from_vehicle = check_rigid(self.camera_from_vehicle, "camera_from_vehicle")
         if self.lidar_from_vehicle is not None:
             self.lidar_from_vehicle = check_rigid(self.lidar_from_vehicle, "lidar_from_vehicle")
-        if self.distortion is not None:
-            d = np.asarray(self.distortion, dtype=np.float64).ravel()
-            if d.size not in (4, 5, 8):
-                raise ValueError(f"distortion: expected 4 or 5 plumb-bob or 8 rational coefficients, got {d.size}")
-            d = d[:5] if d.size == 8 and not np.any(d[5:]) else d
-            self.distortion = None if not np.any(d) else np.concatenate([d, np.zeros(max(0, 5 - d.size))])
+        self.distortion, self.distortion_model = check_distortion(self.distortion, self.distortion_model)
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
 
@@ -111,7 +109,7 @@ def camera_model(calib: Any) -> CameraModel:
     lfv = calib.lidar_from_vehicle
     return CameraModel(K=calib.K_array(), width=calib.width, height=calib.height,
                        camera_from_vehicle=calib.transform("camera_from_vehicle"),
-                       distortion=calib.distortion,
+                       distortion=calib.distortion, distortion_model=calib.distortion_model,
                        lidar_from_vehicle=None if lfv is None else np.asarray(lfv, dtype=np.float64))
 
 
@@ -126,42 +124,6 @@ def camera_from_vehicle_looking_forward(height: float = 1.5, forward: float = 0.
     tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
     r = tilt @ base
     return make_transform(r, -r @ np.array([forward, 0.0, height]))
-
-
-# --- distortion ----------------------------------------------------------------------------------
-def _radial(r2: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """OpenCV's radial factor ``1 + k1 r2 + k2 r2^2 + k3 r2^3`` (over ``1 + k4 r2 + k5 r2^2 + k6 r2^3``: 8 values)."""
-    num = 1 + r2 * (d[0] + r2 * (d[1] + r2 * d[4]))
-    return num / (1 + r2 * (d[5] + r2 * (d[6] + r2 * d[7]))) if len(d) == 8 else num
-
-
-def distort_normalized(xy: np.ndarray, dist: Optional[np.ndarray]) -> np.ndarray:
-    """OpenCV distortion (plumb-bob: 5 coefficients, rational: 8) of normalised coordinates ``(N, 2)`` -> ``(N, 2)``."""
-    if dist is None:
-        return xy
-    p1, p2 = dist[2], dist[3]
-    x, y = xy[:, 0], xy[:, 1]
-    r2 = x * x + y * y
-    radial = _radial(r2, dist)
-    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    return np.stack([xd, yd], axis=1)
-
-
-def undistort_normalized(xy_d: np.ndarray, dist: Optional[np.ndarray], iterations: int = 20) -> np.ndarray:
-    """Invert :func:`distort_normalized` by fixed-point iteration (vectorised, ``(N, 2)``)."""
-    if dist is None:
-        return xy_d
-    p1, p2 = dist[2], dist[3]
-    x, y = xy_d[:, 0].copy(), xy_d[:, 1].copy()
-    for _ in range(iterations):
-        r2 = x * x + y * y
-        radial = _radial(r2, dist)
-        dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-        dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-        x = (xy_d[:, 0] - dx) / radial
-        y = (xy_d[:, 1] - dy) / radial
-    return np.stack([x, y], axis=1)
 
 
 # --- projection ----------------------------------------------------------------------------------
@@ -185,7 +147,7 @@ def project_points(points_cam: Any, cam: CameraModel, min_depth: float = 1e-3
             # The distortion polynomial folds far-off-axis points back into the image: points beyond
             # the undistorted radius of the image corners (plus 5 %) cannot be in the image.
             fold[front] = np.hypot(xy[:, 0], xy[:, 1]) > 1.05 * _corner_radius(cam)
-        xy = distort_normalized(xy, cam.distortion)
+        xy = distort_normalized(xy, cam.distortion, cam.distortion_model)
         uv[front] = affine(cam.K[:2, :2], cam.K[:2, 2], xy)
     with np.errstate(invalid="ignore"):
         inside = front & ~fold & (uv[:, 0] >= -0.5) & (uv[:, 0] < cam.width - 0.5) \
@@ -213,7 +175,7 @@ def pixel_rays(uv: Any, cam: CameraModel) -> np.ndarray:
     check_shape(uv, ("N", 2), "uv")
     kinv = np.linalg.inv(cam.K)
     xy = affine(kinv[:2, :2], kinv[:2, 2], uv)
-    xy = undistort_normalized(xy, cam.distortion)
+    xy = undistort_normalized(xy, cam.distortion, cam.distortion_model)
     return np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
 
 

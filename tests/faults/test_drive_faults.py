@@ -78,8 +78,8 @@ def test_rosbag_bad_messages_refused(tiny_drive, fault, tmp_path):
             header=header(1, "cam"), height=4, width=6, encoding="rgb8", is_bigendian=0, step=18,
             data=np.zeros(10, np.uint8))]),
         "unknown encoding": ("sensor_msgs/msg/Image", [T["sensor_msgs/msg/Image"](
-            header=header(1, "cam"), height=2, width=2, encoding="bayer_rggb8", is_bigendian=0, step=2,
-            data=np.zeros(4, np.uint8))]),
+            header=header(1, "cam"), height=2, width=2, encoding="32FC1", is_bigendian=0, step=8,
+            data=np.zeros(16, np.uint8))]),
     }
     for name, (typ, msgs) in cases.items():
         bag = tmp_path / f"{name.replace(' ', '_')}.bag"

@@ -136,21 +136,28 @@ def transform_of(t: Any) -> tuple[str, str, np.ndarray, np.ndarray]:
 
 
 def camera_info(msg: Any) -> dict[str, Any]:
-    """``{"size": (W, H), "K": 3x3 list, "distortion": 5 list (plumb_bob), 8 (rational_polynomial) or None}`` of a
-    CameraInfo message. Other models (equidistant, fisheye) are refused: the projection needs OpenCV's pinhole model."""
+    """``{"size": (W, H), "K": 3x3 list, "distortion": list or None, "distortion_model": str or None}`` of a
+    CameraInfo message: ``plumb_bob`` (5 values), ``rational_polynomial`` (8) or ``equidistant`` (the fisheye model,
+    4; ``fisheye`` and ``kannala_brandt`` read as it). Other models are refused."""
     k = np.array(getattr(msg, "k", getattr(msg, "K", None)), np.float64).reshape(-1)
     if k.size != 9 or not np.isfinite(k).all() or k[0] <= 0 or k[4] <= 0:
         raise ValueError(f"camera matrix K must hold 9 finite values with fx, fy > 0, got {k.tolist()}")
     d = np.asarray(getattr(msg, "d", getattr(msg, "D", [])), np.float64).reshape(-1)
     model = str(getattr(msg, "distortion_model", "") or "")
-    dist = None
-    if d.size and np.any(d):
+    model = "equidistant" if model in ("fisheye", "kannala_brandt") else model
+    dist, dmodel = None, None
+    if model == "equidistant":
+        if d.size < 4 or not np.isfinite(d[:4]).all():
+            raise ValueError(f"the equidistant (fisheye) model needs 4 finite coefficients, got {d.tolist()}")
+        dist, dmodel = list(d[:4]), "equidistant"
+    elif d.size and np.any(d):
         n = 8 if model == "rational_polynomial" and d.size >= 8 and np.any(d[5:8]) else 5
         if model not in ("plumb_bob", "rational_polynomial", "") or d.size < 4:
-            raise ValueError(f"distortion model '{model}' with {d.size} coefficients is neither plumb_bob nor "
-                             "rational_polynomial (leave out --camera-info-topic to import the frames unmapped)")
+            raise ValueError(f"distortion model '{model}' with {d.size} coefficients is not plumb_bob, "
+                             "rational_polynomial or equidistant (leave out --camera-info-topic to import the frames "
+                             "unmapped)")
         dist = (list(d[:n]) + [0.0] * 5)[:n]
     kk = k.reshape(3, 3)
     kk[1, 0] = kk[2, 0] = kk[2, 1] = 0.0
     kk[2, 2] = 1.0
-    return {"size": (int(msg.width), int(msg.height)), "K": kk.tolist(), "distortion": dist}
+    return {"size": (int(msg.width), int(msg.height)), "K": kk.tolist(), "distortion": dist, "distortion_model": dmodel}

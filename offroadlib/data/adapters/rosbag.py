@@ -13,7 +13,7 @@ camera_info_topic=None, rate=None)``:
 - poses: ``world_from_vehicle`` interpolated (linear position, spherical-linear rotation) at the
   frame's time from the odometry topic, or from tf (``/tf``, ``/tf_static``) as the pose of
   ``tf_frame`` in the root of its tree; frames outside the pose time range get none (counted);
-- calibration: image size, ``K`` and plumb-bob distortion from CameraInfo; ``camera_from_vehicle``
+- calibration: image size, ``K`` and distortion (plumb-bob, rational, fisheye) from CameraInfo; ``camera_from_vehicle``
   and ``lidar_from_vehicle`` from tf between the vehicle frame (``tf_frame`` or the odometry's
   ``child_frame_id``) and the image's / cloud's ``header.frame_id`` (a ROS optical frame is the
   OpenCV camera frame of ``docs/CONVENTIONS.md``).
@@ -246,6 +246,7 @@ def import_rosbag(bag: str | Path, out: str | Path, image_topic: str, cloud_topi
                                  f"{size[0]}x{size[1]}: K not used")
                 else:
                     calib["K"], calib["distortion"] = info["K"], info["distortion"]
+                    calib["distortion_model"] = info["distortion_model"]
             t0 = int(times[0])
             for name, sensor in (("camera_from_vehicle", cam_frame), ("lidar_from_vehicle", cloud_frame)):
                 if not (vehicle and sensor):
