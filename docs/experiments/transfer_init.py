@@ -70,7 +70,8 @@ def main(out: str) -> int:
         r_model, r_cfg = r_run["model"], r_run["config"]
         yt_model, yt_cfg = fine_tune(yc, seed, r_model, o / f"transfer/ycor_from_rugd_s{seed}/model")
         rt_model, rt_cfg = fine_tune(ru, seed, y_model, o / f"transfer/rugd_from_ycor_s{seed}/model")
-        sc = {("scratch", "ycor"): val_ari(y_model, y_cfg, yc, seed), ("scratch", "rugd"): val_ari(r_model, r_cfg, ru, seed),
+        sc = {("scratch", "ycor"): val_ari(y_model, y_cfg, yc, seed),
+              ("scratch", "rugd"): val_ari(r_model, r_cfg, ru, seed),
               ("transfer", "ycor"): val_ari(yt_model, yt_cfg, yc, seed),
               ("transfer", "rugd"): val_ari(rt_model, rt_cfg, ru, seed)}
         for (row, dn), v in sc.items():
