@@ -21,13 +21,14 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import torch
 
 from offroadlib.data.manifest import load_manifest
 from offroadlib.device import resolve_device
-from offroadlib.evaluation.evaluate import anchor_scores
+from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
@@ -50,9 +51,10 @@ def fine_tune(m, seed: int, init: torch.nn.Module, out: Path):
     return train([m], cfg, out, split="train", init_state=state).model, cfg
 
 
-def val_ari(model, cfg, m, seed: int) -> float:
-    """Mean per-frame ARI on ``m``'s validation anchors, K-means (K = 6) on its training anchors."""
-    fn = encoder_embed_fn(model, cfg)
+def val_ari(model, cfg, m, seed: int, train_width: Optional[int] = None) -> float:
+    """Mean per-frame ARI on ``m``'s validation anchors, K-means (K = 6) on its training anchors; a model trained at
+    another image width (``train_width``) has its clip scaled to ``m``'s, as every recipe row is scored."""
+    fn = embed_at_width(encoder_embed_fn(model, cfg), m.calibration.width, train_width)
     c = fit_centres(embed_anchors(fn, m, "train").features, 6, seed)
     return anchor_scores(embed_anchors(fn, m, "val"), c)["ari"]
 
