@@ -59,10 +59,14 @@ def val_ari(model, cfg, m, seed: int, train_width: Optional[int] = None) -> floa
     return anchor_scores(embed_anchors(fn, m, "val"), c)["ari"]
 
 
+def datasets(o: Path):
+    """The YCOR and RUGD manifests of a `real_recipe.py` output folder."""
+    return load_manifest(o / "data/grouped/ycor/manifest.yaml"), load_manifest(o / "data/grouped/rugd/manifest.yaml")
+
+
 def main(out: str) -> int:
     o = Path(out)
-    yc = load_manifest(o / "data/grouped/ycor/manifest.yaml")
-    ru = load_manifest(o / "data/grouped/rugd/manifest.yaml")
+    yc, ru = datasets(o)
     rows: dict[str, list[float]] = {}
     means: dict[str, list[float]] = {"scratch": [], "transfer": []}
     for seed in (0, 1, 2):
@@ -76,16 +80,26 @@ def main(out: str) -> int:
               ("scratch", "rugd"): val_ari(r_model, r_cfg, ru, seed),
               ("transfer", "ycor"): val_ari(yt_model, yt_cfg, yc, seed),
               ("transfer", "rugd"): val_ari(rt_model, rt_cfg, ru, seed)}
-        for (row, dn), v in sc.items():
-            rows.setdefault(f"{row} {dn} val", []).append(v)
-        for row in means:
-            means[row].append((sc[(row, "ycor")] + sc[(row, "rugd")]) / 2)
-        print(f"seed {seed}: " + ", ".join(f"{r} {d} {v:.3f}" for (r, d), v in sc.items())
-              + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+        record(sc, rows, means, seed, t0)
+    finish(rows, means)
+    return 0
+
+
+def record(sc: dict, rows: dict, means: dict, seed: int, t0: float) -> None:
+    """Add one seed's ``{(row, dataset): ARI}`` to the per-dataset rows and the per-row means of the two; print it."""
+    for (row, dn), v in sc.items():
+        rows.setdefault(f"{row} {dn} val", []).append(v)
+    for row in means:
+        means[row].append((sc[(row, "ycor")] + sc[(row, "rugd")]) / 2)
+    print(f"seed {seed}: " + ", ".join(f"{r} {d} {v:.3f}" for (r, d), v in sc.items())
+          + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+
+def finish(rows: dict, means: dict) -> None:
+    """Print the rows, then each row's mean [min, max] over seeds with the rule's verdict against ``scratch``."""
     print_rows(rows, 20)
     for row, v in means.items():
         print(f"{row:20s} mean {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]  rule: {verdict(v, means['scratch'])}")
-    return 0
 
 
 if __name__ == "__main__":

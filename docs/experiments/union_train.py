@@ -20,22 +20,16 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from offroadlib.data.manifest import load_manifest
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.recipe import recipe_from_profile, train_recipe
 
 sys.path.insert(0, str(Path(__file__).parent))
-from feature_limits import print_rows  # noqa: E402
-from recipe_table import verdict  # noqa: E402
-from transfer_init import val_ari  # noqa: E402
+from transfer_init import datasets, finish, record, val_ari  # noqa: E402
 
 
 def main(out: str) -> int:
     o = Path(out)
-    yc = load_manifest(o / "data/grouped/ycor/manifest.yaml")
-    ru = load_manifest(o / "data/grouped/rugd/manifest.yaml")
+    yc, ru = datasets(o)
     rows: dict[str, list[float]] = {}
     means: dict[str, list[float]] = {"scratch": [], "union": []}
     for seed in (0, 1, 2):
@@ -51,15 +45,8 @@ def main(out: str) -> int:
         # context, not a row: the YCOR-only model on RUGD val with K-means on RUGD's training anchors
         ctx = val_ari(y_model, y_cfg, ru, seed, yc.calibration.width)
         rows.setdefault("context: ycor model, rugd val, rugd centres", []).append(ctx)
-        for (row, dn), v in sc.items():
-            rows.setdefault(f"{row} {dn} val", []).append(v)
-        for row in means:
-            means[row].append((sc[(row, "ycor")] + sc[(row, "rugd")]) / 2)
-        print(f"seed {seed}: " + ", ".join(f"{r} {d} {v:.3f}" for (r, d), v in sc.items())
-              + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
-    print_rows(rows, 20)
-    for row, v in means.items():
-        print(f"{row:20s} mean {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]  rule: {verdict(v, means['scratch'])}")
+        record(sc, rows, means, seed, t0)
+    finish(rows, means)
     return 0
 
 
