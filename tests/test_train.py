@@ -237,37 +237,3 @@ def test_resume_refuses_changed_images(tmp_path):
     write_png(m.resolve(m.frames[0].image), 255 - img)
     with pytest.raises(OffroadError, match="data hashes differ"):
         train(m, TrainConfig(**TINY), tmp_path / "run", resume=True, progress=False)
-
-
-def test_manifests_of_other_widths_are_resized_to_the_first(manifest, tmp_path):
-    """A second manifest at twice the width trains on the same windows as the first: its frames and boxes are
-    resized to the first manifest's width (the clip is sized in its pixels), and a note says so."""
-    import yaml
-
-    from offroadlib.data.manifest import load_manifest
-    from offroadlib.io import read_image
-    from offroadlib.method.train_data import prepare
-
-    root = tmp_path / "big"
-    (root / "images").mkdir(parents=True)
-    raw = yaml.safe_load(manifest.path.read_text())
-    for fr in raw["frames"]:
-        img = read_image(manifest.resolve(fr["image"]))
-        write_png(root / fr["image"], np.repeat(np.repeat(img, 2, 0), 2, 1))
-        fr["anchors"] = [{"box": [2 * v for v in a["box"]], "label": a["label"]} for a in fr.get("anchors", [])]
-    raw["calibration"]["image_size"] = [2 * v for v in raw["calibration"]["image_size"]]
-    write_yaml(root / "manifest.yaml", raw)
-    big = load_manifest(root / "manifest.yaml")
-    data = prepare([manifest, big], "train")
-    n = len(data.frames) // 2
-    assert [m for m, _ in data.frames] == [0] * n + [1] * n
-    ims = data.images
-    assert tuple(ims[n].shape) == tuple(ims[0].shape) == (3, 64, 96)
-    for i in range(n):
-        assert float((ims[n + i] - ims[i]).abs().mean()) < 0.03   # the same frame, down from twice the size
-    tb = data.table
-    for i in range(n):
-        assert np.array_equal(tb.box[tb.frame == n + i], tb.box[tb.frame == i])   # boxes halved with the frame
-    assert any("resized from 192 to 96 px wide" in s for s in data.notes)
-    alone = prepare(big, "train")
-    assert tuple(alone.images[0].shape) == (3, 128, 192) and not any("resized" in s for s in alone.notes)

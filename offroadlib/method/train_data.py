@@ -55,40 +55,27 @@ def sync(device: torch.device) -> float:
 
 def prepare(manifests: Manifest | Sequence[Manifest], split: Optional[str] = "train",
             device: torch.device | str = "cpu", hashes: bool = True) -> TrainData:
-    """Load the annotated frames of ``split`` once, as one ``(F, 3, H, W)`` tensor on ``device``. Frames of a
-    manifest narrower or wider than the first are resized to the first's width (kornia, antialiased) with their
-    anchor boxes, since the clip is sized in the first manifest's pixels: a window then covers the same share of every
-    frame, as when the frames are scored (:func:`offroadlib.evaluation.evaluate.embed_at_width`).
+    """Load the annotated frames of ``split`` once, as one ``(F, 3, H, W)`` tensor on ``device``.
 
     With ``split="train"`` and a manifest that has no splits at all, every annotated frame is used
     (and a note says so). Frames whose anchors carry a single label are skipped and counted.
     ``manifest_hashes``: per manifest, SHA-256 over the manifest file and the images used (not every
     file the manifest lists: LiDAR scans of thousands of frames would make every start slow).
     """
-    from kornia.geometry.transform import resize
-
     ms = [manifests] if isinstance(manifests, Manifest) else list(manifests)
     ims, boxes, labels, refs, notes, digests = [], [], [], [], [], []
-    w0 = ms[0].calibration.width if ms else 0
     for mi, m in enumerate(ms):
-        s = w0 / m.calibration.width  # the clip is sized for the first manifest's width: others are resized to it
-        if s != 1.0:
-            notes.append(f"{m.path}: frames resized from {m.calibration.width} to {w0} px wide (the first "
-                         "manifest's width), so a window covers the same share of every frame")
         h = hashlib.sha256(m.path.read_bytes()) if hashes else None
         frames = m.frames_with_anchors(split)
         if split == "train" and not any(f.split for f in m.frames):
             frames = m.frames_with_anchors(None)
             notes.append(f"{m.path}: no frame has a split; training on all {len(frames)} annotated frames")
         for f in frames:  # one load per frame at set-up
-            img = to_image_tensor(m.load_image(f), device)
-            if s != 1.0:
-                img = resize(img[None], (max(1, round(img.shape[1] * s)), w0), antialias=True)[0].clamp_(0.0, 1.0)
-            ims.append(img)
+            ims.append(to_image_tensor(m.load_image(f), device))
             if h is not None:
                 h.update(f.image.encode())
                 h.update(sha256_file(m.resolve(f.image)).encode())
-            boxes.append(f.anchor_boxes() * np.float32(s))
+            boxes.append(f.anchor_boxes())
             labels.append(f.anchor_labels())
             refs.append((mi, f.id))
         digests.append(h.hexdigest() if h is not None else "")
