@@ -99,6 +99,8 @@ SCHEMA_CASES = [
     ("K NaN", "calibration.K", [[NAN, 0, 8], [0, 10, 6], [0, 0, 1]], ["calibration.K"]),
     ("K 2x2", "calibration.K", [[10, 0], [0, 10]], ["calibration.K"]),
     ("distortion 3 values", "calibration.distortion", [0.1, 0.0, 0.0], ["calibration.distortion"]),
+    ("distortion model unknown", "calibration.distortion_model", "kannala_brandt8", ["calibration.distortion_model"]),
+    ("fisheye with 5 values", "calibration.distortion_model", "equidistant", ["calibration", "equidistant", "4"]),
     ("box off the image", f"{F0}.anchors.1.box", [14, 10, 4, 4], ["frame '000000'", "anchors[1].box", "leaves"]),
     ("box negative corner", f"{F0}.anchors.0.box", [-2, 0, 4, 4], ["frame '000000'", "anchors[0].box", "leaves"]),
     ("box zero size", f"{F0}.anchors.0.box", [0, 0, 0, 4], ["frame '000000'", "anchors[0].box", "positive"]),
