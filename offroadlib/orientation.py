@@ -14,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["ORIENTATION_TAG", "exif_orientation", "upright_size", "read_upright"]
+__all__ = ["ORIENTATION_TAG", "exif_orientation", "upright", "upright_size", "read_upright"]
 
 ORIENTATION_TAG = 0x0112
 _TURNED = (5, 6, 7, 8)  # the orientations that swap width and height
@@ -37,6 +37,13 @@ def exif_orientation(im) -> int:
     return v if 1 <= v <= 8 else 1
 
 
+def upright(im):
+    """An open Pillow image turned upright by ``ImageOps.exif_transpose`` (``im`` itself when it is upright)."""
+    from PIL import ImageOps
+
+    return ImageOps.exif_transpose(im) if exif_orientation(im) != 1 else im
+
+
 def upright_size(im) -> tuple[int, int]:
     """``(W, H)`` of an open Pillow image once turned upright (width and height swap for 5-8)."""
     w, h = int(im.size[0]), int(im.size[1])
@@ -47,12 +54,10 @@ def read_upright(path: str | Path) -> Optional[np.ndarray]:
     """The pixels of ``path`` turned upright by Pillow's ``ImageOps.exif_transpose`` when its orientation is not
     1, as an array of the image's own mode (``(H, W)`` or ``(H, W, C)``); None when it is upright (or Pillow
     cannot open it: the caller's decoder then reads it, or says what is wrong)."""
-    from PIL import Image, ImageOps
+    from PIL import Image
 
     try:
         with Image.open(path) as im:
-            if exif_orientation(im) == 1:
-                return None
-            return np.asarray(ImageOps.exif_transpose(im))
+            return None if exif_orientation(im) == 1 else np.asarray(upright(im))
     except Exception:  # noqa: BLE001 - unreadable here: read_image's decoder gives the clean error
         return None

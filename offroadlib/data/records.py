@@ -56,9 +56,12 @@ from .scans import LABEL_SUFFIXES, LIDAR_SUFFIXES
 from ..errors import OffroadError
 from .transforms import check_rigid, pose_matrix
 
-__all__ = ["ClassInfo", "Calibration", "Pose", "Anchor", "Depth", "Frame", "GroundTruthMap", "QUAT_TOL"]
+__all__ = ["ClassInfo", "Calibration", "Pose", "Anchor", "Depth", "Frame", "GroundTruthMap", "QUAT_TOL",
+           "DISTORTION_COEFFICIENTS"]
 
 QUAT_TOL = 1e-3
+# how many coefficients each lens model takes (offroadlib.mapping.distortion applies them)
+DISTORTION_COEFFICIENTS = {"plumb_bob": (4, 5), "rational_polynomial": (8,), "equidistant": (4,)}
 
 
 class _Model(BaseModel):
@@ -120,7 +123,7 @@ class Calibration(_Model):
             if model == "equidistant":
                 raise ValueError("distortion_model equidistant (fisheye) needs distortion: [k1, k2, k3, k4]")
             return self
-        want = {None: (4, 5, 8), "plumb_bob": (4, 5), "rational_polynomial": (8,), "equidistant": (4,)}[model]
+        want = (4, 5, 8) if model is None else DISTORTION_COEFFICIENTS[model]
         if len(v) not in want or not np.all(np.isfinite(v)):
             raise ValueError(f"distortion must be {' or '.join(map(str, want))} finite coefficients of "
                              f"{model or 'plumb-bob [k1, k2, p1, p2, k3] or the rational polynomial [k1 ... k6]'}"

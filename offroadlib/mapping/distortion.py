@@ -24,9 +24,11 @@ from typing import Optional
 
 import numpy as np
 
+from ..data.records import DISTORTION_COEFFICIENTS
+
 __all__ = ["MODELS", "check_distortion", "distort_normalized", "undistort_normalized"]
 
-MODELS = ("plumb_bob", "rational_polynomial", "equidistant")
+MODELS = tuple(DISTORTION_COEFFICIENTS)
 _MAX_THETA = np.pi / 2 - 1e-3  # rays at 90 degrees and beyond have no point on the z = 1 plane
 
 
@@ -48,7 +50,7 @@ def check_distortion(d, model: Optional[str]) -> tuple[Optional[np.ndarray], str
         raise ValueError(f"distortion: expected 4 or 5 plumb-bob or 8 rational-polynomial coefficients (or, with "
                          f"distortion_model equidistant, 4 fisheye ones), got {d.size}")
     model = model or ("rational_polynomial" if d.size == 8 else "plumb_bob")
-    want = {"plumb_bob": (4, 5), "rational_polynomial": (8,), "equidistant": (4,)}.get(model)
+    want = DISTORTION_COEFFICIENTS.get(model)
     if want is None:
         raise ValueError(f"distortion model '{model}' is not one of {', '.join(MODELS)}")
     if d.size not in want or not np.all(np.isfinite(d)):

@@ -13,13 +13,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BAYER", "YUV422", "decode_bayer", "decode_yuv422"]
+__all__ = ["BAYER", "YUV422", "top_byte16", "decode_bayer", "decode_yuv422"]
 
 # ROS pattern (top-left cell, row by row) -> kornia's CFA member name
 BAYER = {"rggb": "BG", "bggr": "RG", "gbrg": "GR", "grbg": "GB"}
 YUV422 = {"yuv422": "uyvy", "uyvy": "uyvy", "UYVY": "uyvy", "yuv422_yuy2": "yuyv", "yuyv": "yuyv", "YUYV": "yuyv"}
 # BT.601, video range: [R, G, B] = 1.164 (Y - 16) + M @ [Cb - 128, Cr - 128]
 _M601 = np.array([[0.0, 1.596], [-0.391, -0.813], [2.018, 0.0]], np.float32)
+
+
+def top_byte16(rows: np.ndarray, h: int, w: int, big_endian: bool = False) -> np.ndarray:
+    """The ``(h, w)`` uint8 top bytes of 16-bit samples in ``rows (h, step)`` uint8 (``mono16`` and 16-bit Bayer)."""
+    v = rows[:, : 2 * w].copy().view(">u2" if big_endian else "<u2").reshape(h, w)
+    return (v >> 8).astype(np.uint8)
 
 
 def decode_bayer(rows: np.ndarray, encoding: str, h: int, w: int, big_endian: bool = False) -> np.ndarray:
@@ -38,10 +44,7 @@ def decode_bayer(rows: np.ndarray, encoding: str, h: int, w: int, big_endian: bo
         raise ValueError(f"Bayer encoding '{encoding}' is not one of bayer_{{{', '.join(BAYER)}}}{{8,16}}")
     if h % 2 or w % 2:
         raise ValueError(f"a Bayer image needs an even width and height, got {w}x{h}")
-    if bits == "16":
-        v = rows[:, : 2 * w].copy().view(">u2" if big_endian else "<u2").reshape(h, w) >> 8
-    else:
-        v = rows[:, :w]
+    v = top_byte16(rows, h, w, big_endian) if bits == "16" else rows[:, :w]
     x = torch.from_numpy(np.ascontiguousarray(v, np.float32) / 255.0)[None, None]
     rgb = raw_to_rgb(x, CFA[BAYER[pat]])[0].clamp_(0, 1).permute(1, 2, 0).numpy()
     return np.ascontiguousarray(np.rint(rgb * 255.0).astype(np.uint8))

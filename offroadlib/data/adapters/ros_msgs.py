@@ -48,14 +48,13 @@ def decode_image(msg: Any) -> np.ndarray:
     ``CompressedImage`` (any format Pillow reads; turned upright by an EXIF orientation, as
     :func:`offroadlib.io.read_image` reads the stored bytes later) -> ``(H, W, 3)`` uint8 RGB."""
     if hasattr(msg, "format") and not hasattr(msg, "encoding"):  # CompressedImage
-        from PIL import Image, ImageOps
+        from PIL import Image
 
-        from ...orientation import exif_orientation
+        from ...orientation import upright
 
         try:
             with Image.open(io.BytesIO(bytes(np.asarray(msg.data, np.uint8)))) as im:
-                up = ImageOps.exif_transpose(im) if exif_orientation(im) != 1 else im
-                return np.asarray(up.convert("RGB"))
+                return np.asarray(upright(im).convert("RGB"))
         except Exception as exc:  # PIL raises many types on a broken payload
             raise ValueError(f"cannot decode the compressed '{msg.format}' image ({type(exc).__name__})") from None
     enc, h, w, step = str(msg.encoding), int(msg.height), int(msg.width), int(msg.step)
@@ -64,9 +63,8 @@ def decode_image(msg: Any) -> np.ndarray:
         raise ValueError(f"image of {w}x{h}, step {step} needs {h * step} bytes, has {data.size}")
     rows = data[: h * step].reshape(h, step)
     if enc in ("mono16", "16UC1"):
-        big = bool(getattr(msg, "is_bigendian", 0))
-        v = rows[:, : 2 * w].copy().view(">u2" if big else "<u2").reshape(h, w)
-        return np.repeat((v >> 8).astype(np.uint8)[..., None], 3, axis=2)
+        v = raw_images.top_byte16(rows, h, w, bool(getattr(msg, "is_bigendian", 0)))
+        return np.repeat(v[..., None], 3, axis=2)
     if enc.startswith("bayer_"):
         return raw_images.decode_bayer(rows, enc, h, w, bool(getattr(msg, "is_bigendian", 0)))
     if enc in raw_images.YUV422:
