@@ -45,6 +45,8 @@ class BoxRecord:
     image_field: str = "image"       # the field naming the image in the tool's format
     kind: str = "rectangle"          # rectangle | point | polygon
     points: Optional[np.ndarray] = None  # point: (1, 2) the click; polygon: (n, 2) vertices [x, y]
+    frame_number: Optional[int] = None  # a video task's frame number (CVAT for video), matched by order
+    task_frames: Optional[int] = None   # the number of frames of that task, if the tool says it
 
 
 def default_box_size(width: int) -> int:
@@ -91,6 +93,8 @@ def _match(m: Manifest, idx: dict[str, list[Frame]], r: BoxRecord) -> Frame:
     if len(cands) > 1:  # same base name in several folders: use the tool's path as a suffix
         tail = name.lstrip("./")
         cands = [f for f in cands if (f.source or "").endswith(tail) or f.image.endswith(tail)] or cands
+    if not cands and r.frame_number is not None:
+        return _match_number(m, r)
     if not cands:
         raise fail(f"image '{r.image}' is not a frame of {m.path} (matched by file name, stem or frame id)",
                    r.file, r.record, r.image_field)
@@ -98,6 +102,20 @@ def _match(m: Manifest, idx: dict[str, list[Frame]], r: BoxRecord) -> Frame:
         raise fail(f"image '{r.image}' matches several frames ({', '.join(f.id for f in cands[:5])})",
                    r.file, r.record, r.image_field)
     return cands[0]
+
+
+def _match_number(m: Manifest, r: BoxRecord) -> Frame:
+    """Frame ``r.frame_number`` of a video task is the manifest's frame of that index, in manifest order."""
+    n = len(m.frames)
+    if r.task_frames is None or r.task_frames != n:
+        told = f"{r.task_frames} frames" if r.task_frames is not None else "no frame count (<meta><task><size>)"
+        raise fail(f"frame {r.frame_number} matches no frame name of {m.path}, and matching by number needs the task "
+                   f"and the manifest to have as many frames (the task: {told}, the manifest: {n}); import the "
+                   "export's images/ folder with 'import folder', or a folder of exactly the task's frames",
+                   r.file, r.record, r.image_field)
+    if not 0 <= r.frame_number < n:
+        raise fail(f"frame {r.frame_number} is outside the task's {n} frames", r.file, r.record, r.image_field)
+    return m.frames[r.frame_number]
 
 
 @dataclass

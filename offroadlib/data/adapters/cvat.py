@@ -4,6 +4,12 @@ points) and ``<polygon points="x,y;x,y;...">`` regions (boxes placed inside, as 
 polygons). Shapes that mark no region (polyline, mask, cuboid, ...) are skipped and reported;
 image-level ``<tag>`` s ignored.
 
+"CVAT for video" XML (a task annotated as a sequence) holds ``<track label>`` elements instead, each shape carrying
+its ``frame`` number; the shapes the annotator drew (keyframes) are imported, CVAT's interpolated ones are not.
+Frames match by name when the manifest was imported from the export's ``images/`` folder (``frame_000000.png``,
+...), else by number: frame ``n`` is the manifest's ``n``-th frame, allowed only when the task and the manifest
+have as many frames (CVAT sorts a task's images by name, as ``import folder`` does).
+
 XML is parsed with ``defusedxml`` when installed (it is, as an nbconvert dependency), which
 refuses entity declarations (billion laughs, external entities); without it, any document with a
 DOCTYPE or ENTITY declaration is refused before parsing.
@@ -69,16 +75,22 @@ def _float(el, key: str, path: Path, rec: str) -> float:
 
 
 def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRecord]:
-    """Box records of a CVAT-for-images XML file.
+    """Box records of a CVAT XML file: "CVAT for images 1.1" (``<image>`` elements) or "CVAT for video 1.1"
+    (``<track>`` elements; see :func:`_track_records`).
 
     Raises:
-        OffroadError: malformed XML, entity declarations, a root that is not ``<annotations>``,
-            images without ``name``, boxes with missing/non-numeric corners, polygons of < 3 points.
+        OffroadError: malformed XML, entity declarations, a root that is not ``<annotations>``, neither
+            ``<image>`` nor ``<track>`` elements, images without ``name``, boxes with missing/non-numeric
+            corners, polygons of < 3 points, track shapes without ``frame``.
     """
     path = Path(path)
     root = parse_xml(path)
     if root.tag != "annotations":
-        raise fail(f"root element is <{root.tag}>, expected <annotations> (CVAT for images 1.1)", path)
+        raise fail(f"root element is <{root.tag}>, expected <annotations> (CVAT for images or video 1.1)", path)
+    if root.find("image") is None and root.find("track") is not None:
+        return _track_records(root, path, box_size)
+    if root.find("image") is None:
+        raise fail("no <image> (CVAT for images) or <track> (CVAT for video) elements: nothing was annotated", path)
     out: list[BoxRecord] = []
     for i, im in enumerate(root.iter("image")):
         name = im.attrib.get("name")
@@ -88,44 +100,75 @@ def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRec
         if "width" in im.attrib and "height" in im.attrib:
             size = (int(_float(im, "width", path, f"image '{name}'")), int(_float(im, "height", path, f"image '{name}'")))
         for j, el in enumerate(im):
-            rec = f"image '{name}', <{el.tag}> {j}"
-            if el.tag in ("tag",):
-                continue
-            label = el.attrib.get("label", "").strip()
-            if el.tag in SHAPES_SKIPPED:
-                out.append(BoxRecord(name, label or "?", (0.0, 0.0, 1.0, 1.0), path, rec, el.tag, size, "name",
-                                     kind=f"unsupported:{el.tag}"))
-                continue
-            if el.tag not in ("box", "points", "polygon"):
-                continue  # unknown child elements (attributes, metadata) carry no box
-            if not label:
-                raise fail("missing or empty 'label'", path, rec, "label")
-            if el.tag == "polygon":
-                try:
-                    v = np.asarray([[float(t) for t in p.split(",")] for p in el.attrib["points"].split(";") if p],
-                                   np.float64)
-                    if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
-                        raise ValueError
-                except (KeyError, ValueError):
-                    raise fail(f"'points' must be 'x,y;x,y;x,y[;...]' (>= 3 points), got {el.attrib.get('points')!r}",
-                               path, rec, "points") from None
-                lo, hi = v.min(0), v.max(0)
-                out.append(BoxRecord(name, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "points",
-                                     size, "name", kind="polygon", points=v))
-                continue
-            if el.tag == "box":
-                x0, y0, x1, y1 = (_float(el, k, path, rec) for k in ("xtl", "ytl", "xbr", "ybr"))
-                out.append(BoxRecord(name, label, (x0, y0, x1 - x0, y1 - y0), path, rec, "xtl/ytl/xbr/ybr", size, "name"))
-            else:
-                try:
-                    pts = [tuple(float(v) for v in p.split(",")) for p in el.attrib["points"].split(";") if p]
-                except (KeyError, ValueError):
-                    raise fail("'points' must be 'x,y[;x,y...]'", path, rec, "points") from None
-                if not pts or any(len(p) != 2 for p in pts):
-                    raise fail(f"'points' must be 'x,y[;x,y...]', got {el.attrib['points']!r}", path, rec, "points")
-                if size is None:
-                    raise fail("points need the image's width/height to fit their boxes", path, rec, "width")
-                side = box_size or default_box_size(size[0])
-                out += [BoxRecord(name, label, point_box(p[0], p[1], side, *size), path, f"{rec}, point {k}", "points", size,
-                                  "name", kind="point", points=np.asarray(p, np.float64)) for k, p in enumerate(pts)]
+            out += _shape_records(el, el.attrib.get("label", ""), name, size, path, f"image '{name}', <{el.tag}> {j}",
+                                  box_size)
     return out
+
+
+def _track_records(root, path: Path, box_size: Optional[float]) -> list[BoxRecord]:
+    """A video task's tracks: every shape drawn by hand (``keyframe="1"``, ``outside="0"``; CVAT exports a single
+    shape as a one-frame track). The boxes CVAT interpolated between keyframes are left out: they are the
+    tool's guesses, not the annotator's. Frame ``n`` is named ``frame_%06d`` (the export's image names) and
+    carries its number, so an import without those names matches the manifest's ``n``-th frame
+    (``_anchors._match``); the frame size is the task's ``<original_size>``."""
+    size, frames = None, None
+    osz = root.find("meta//original_size")
+    if osz is not None:
+        try:
+            size = (int(float(osz.findtext("width"))), int(float(osz.findtext("height"))))
+        except (TypeError, ValueError):
+            raise fail("<original_size> needs numeric <width> and <height>", path, "meta", "original_size") from None
+    n = root.findtext("meta//size")
+    if n is not None and n.strip().isdigit():
+        frames = int(n)
+    out: list[BoxRecord] = []
+    for i, tr in enumerate(root.iter("track")):
+        label = tr.attrib.get("label", "")
+        for j, el in enumerate(tr):
+            rec = f"track {tr.attrib.get('id', i)}, <{el.tag}> {j}"
+            if el.attrib.get("outside", "0") == "1" or el.attrib.get("keyframe", "1") != "1":
+                continue
+            frame = int(_float(el, "frame", path, rec))
+            for r in _shape_records(el, label, f"frame_{frame:06d}", size, path, f"{rec}, frame {frame}", box_size):
+                r.image_field, r.frame_number, r.task_frames = "frame", frame, frames
+                out.append(r)
+    return out
+
+
+def _shape_records(el, label: str, name: str, size, path: Path, rec: str, box_size) -> list[BoxRecord]:
+    """The records of one shape element (``box``, ``points``, ``polygon``; skipped kinds reported)."""
+    if el.tag in ("tag",):
+        return []
+    label = label.strip()
+    if el.tag in SHAPES_SKIPPED:
+        return [BoxRecord(name, label or "?", (0.0, 0.0, 1.0, 1.0), path, rec, el.tag, size, "name",
+                          kind=f"unsupported:{el.tag}")]
+    if el.tag not in ("box", "points", "polygon"):
+        return []  # unknown child elements (attributes, metadata) carry no box
+    if not label:
+        raise fail("missing or empty 'label'", path, rec, "label")
+    if el.tag == "polygon":
+        try:
+            v = np.asarray([[float(t) for t in p.split(",")] for p in el.attrib["points"].split(";") if p], np.float64)
+            if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
+                raise ValueError
+        except (KeyError, ValueError):
+            raise fail(f"'points' must be 'x,y;x,y;x,y[;...]' (>= 3 points), got {el.attrib.get('points')!r}",
+                       path, rec, "points") from None
+        lo, hi = v.min(0), v.max(0)
+        return [BoxRecord(name, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "points", size,
+                          "name", kind="polygon", points=v)]
+    if el.tag == "box":
+        x0, y0, x1, y1 = (_float(el, k, path, rec) for k in ("xtl", "ytl", "xbr", "ybr"))
+        return [BoxRecord(name, label, (x0, y0, x1 - x0, y1 - y0), path, rec, "xtl/ytl/xbr/ybr", size, "name")]
+    try:
+        pts = [tuple(float(v) for v in p.split(",")) for p in el.attrib["points"].split(";") if p]
+    except (KeyError, ValueError):
+        raise fail("'points' must be 'x,y[;x,y...]'", path, rec, "points") from None
+    if not pts or any(len(p) != 2 for p in pts):
+        raise fail(f"'points' must be 'x,y[;x,y...]', got {el.attrib['points']!r}", path, rec, "points")
+    if size is None:
+        raise fail("points need the image's width/height to fit their boxes", path, rec, "width")
+    side = box_size or default_box_size(size[0])
+    return [BoxRecord(name, label, point_box(p[0], p[1], side, *size), path, f"{rec}, point {k}", "points", size,
+                      "name", kind="point", points=np.asarray(p, np.float64)) for k, p in enumerate(pts)]
