@@ -1,5 +1,5 @@
-"""Annotation files as people make them: polygons -> boxes inside, clipping reported, original file
-names matched after ``import folder``, colour masks through a table."""
+"""Annotation files as people make them: polygons and drawn masks -> boxes inside, clipping reported,
+original file names matched after ``import folder``, colour masks through a table."""
 from __future__ import annotations
 
 import json
@@ -80,14 +80,11 @@ def test_coco_and_cvat_polygons(tmp_path: Path, capsys):
             "categories": [{"id": 1, "name": "grass"}, {"id": 2, "name": "road"}],
             "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "bbox": [0, 50, 128, 46],
                              "segmentation": [[0, 95, 127, 95, 127, 50, 0, 50]]},
-                            {"id": 2, "image_id": 1, "category_id": 2, "bbox": [0, 0, 40, 40]},
-                            {"id": 3, "image_id": 1, "category_id": 2, "bbox": [0, 0, 1, 1],
-                             "segmentation": {"counts": [1, 2], "size": [H, W]}}]}
+                            {"id": 2, "image_id": 1, "category_id": 2, "bbox": [0, 0, 40, 40]}]}
     (tmp_path / "c.json").write_text(json.dumps(coco))
     out = m.with_name("c.yaml")
     assert main(["anchors", "import", "coco", "--manifest", str(m), "--input", str(tmp_path / "c.json"),
                  "--out", str(out), "--box-size", "12"]) == 0
-    assert "RLE" in capsys.readouterr().out
     f = load_manifest(out).frame("images__a")
     assert len(f.anchors) == 4 + 1 and len(set(f.anchor_labels().tolist())) == 2
     cvat = (f'<annotations><image id="0" name="b.png" width="{W}" height="{H}">'
@@ -120,3 +117,105 @@ def test_colour_masks_through_a_table(tmp_path: Path):
     with pytest.raises(OffroadError, match=r"a\.png.*\[1, 2, 3\] \(1 px\)"):
         import_folder(tmp_path / "img", tmp_path / "o2" / "m.yaml", masks=tmp_path / "masks", colors=tmp_path / "t.csv")
     assert not (tmp_path / "o2" / "m.yaml").exists()
+
+
+def _region_mask() -> np.ndarray:
+    """An L-shaped terrain region in the lower left of the W x H image, and a notch cut out of it."""
+    m = np.zeros((H, W), bool)
+    m[50:96, 0:70] = True
+    m[50:70, 40:70] = False
+    m[80:90, 10:20] = False
+    return m
+
+
+def _runs(bits: np.ndarray) -> list[int]:
+    """Run lengths of a flat bool array, unset first (a reference written out slowly, for the test)."""
+    out, cur, n = [], False, 0
+    for b in bits.tolist():
+        if b == cur:
+            n += 1
+        else:
+            out.append(n)
+            cur, n = b, 1
+    return out + [n]
+
+
+def _mask_inputs(tmp: Path, mask: np.ndarray) -> dict[str, tuple[str, Path]]:
+    """The same mask on frame a as each tool exports it: {tool: (format, file)}."""
+    import base64
+    import io
+
+    from PIL import Image
+    from pycocotools import mask as cmask
+
+    ys, xs = np.nonzero(mask)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    crop = mask[y0:y1, x0:x1]
+    files = {}
+    img = {"id": 1, "file_name": "a.png", "width": W, "height": H}
+    for name, counts in (("coco_list", _runs(mask.flatten(order="F"))),
+                         ("coco_string", cmask.encode(np.asfortranarray(mask.astype(np.uint8)))["counts"].decode())):
+        p = tmp / f"{name}.json"
+        p.write_text(json.dumps({"images": [img], "categories": [{"id": 3, "name": "mud"}], "annotations": [
+            {"id": 1, "image_id": 1, "category_id": 3, "bbox": [0, 0, 1, 1], "iscrowd": 1,
+             "segmentation": {"size": [H, W], "counts": counts}}]}))
+        files[name] = ("coco", p)
+    p = tmp / "cvat.xml"
+    p.write_text(f'<annotations><image id="0" name="a.png" width="{W}" height="{H}"><mask label="mud" source="manual" '
+                 f'rle="{", ".join(map(str, _runs(crop.flatten())))}" left="{x0}" top="{y0}" width="{x1 - x0}" '
+                 f'height="{y1 - y0}" z_order="0"/></image></annotations>')
+    files["cvat"] = ("cvat", p)
+    buf = io.BytesIO()
+    Image.fromarray(crop.astype(np.uint8) * 255).save(buf, format="PNG")
+    files["labelme"] = ("labelme", _labelme(tmp / "lm" / "a.json", "a.png", [
+        {"label": "mud", "shape_type": "mask", "points": [[int(x0), int(y0)], [int(x1 - 1), int(y1 - 1)]],
+         "mask": base64.b64encode(buf.getvalue()).decode()}]))
+    return files
+
+
+def test_drawn_masks_from_labelme_coco_and_cvat_give_the_same_boxes_inside(tmp_path: Path):
+    """A brush / SAM mask is a region like a polygon: the same mask, in each tool's own encoding, gives the
+    same boxes, each at least 90 % inside the mask (notch included)."""
+    m = _folder(tmp_path)
+    mask = _region_mask()
+    got = {}
+    for tool, (fmt, path) in _mask_inputs(tmp_path, mask).items():
+        out = m.with_name(f"{tool}.yaml")
+        assert main(["anchors", "import", fmt, "--manifest", str(m), "--input", str(path), "--out", str(out),
+                     "--box-size", "12", "--per-polygon", "4"]) == 0, tool
+        got[tool] = load_manifest(out).frame("images__a").anchor_boxes()
+    ref = got.pop("coco_list")
+    assert len(ref) == 4
+    for tool, boxes in got.items():
+        np.testing.assert_array_equal(boxes, ref, err_msg=tool)
+    for x, y, w, h in ref.astype(int):
+        assert mask[y:y + h, x:x + w].mean() >= 0.9
+
+
+@pytest.mark.parametrize("fmt, content, field, message", [
+    ("cvat", f'<annotations><image name="a.png" width="{W}" height="{H}"><mask label="x" rle="3, 4" left="0" top="0" '
+     'width="3" height="3"/></image></annotations>', "rle", "covers 7 pixels, its 3x3 box holds 9"),
+    ("cvat", f'<annotations><image name="a.png" width="{W}" height="{H}"><mask label="x" rle="9" left="0" top="0" '
+     'width="3" height="3"/></image></annotations>', "rle", "no pixel set"),
+    ("cvat", f'<annotations><image name="a.png"><mask label="x" rle="a,b" left="0" top="0" width="3" height="3"/>'
+     '</image></annotations>', "rle", "comma-separated run lengths"),
+    ("labelme", json.dumps({"imagePath": "a.png", "imageWidth": W, "imageHeight": H, "shapes": [
+        {"label": "x", "shape_type": "mask", "points": [[0, 0], [3, 3]], "mask": "not base64!"}]}), "mask", "base64"),
+    ("coco", json.dumps({"images": [{"id": 1, "file_name": "a.png", "width": W, "height": H}],
+                         "categories": [{"id": 1, "name": "x"}], "annotations": [
+        {"id": 1, "image_id": 1, "category_id": 1, "segmentation": {"size": [H, W], "counts": [1, 2]}}]}),
+     "segmentation", "summing to h x w"),
+    ("coco", json.dumps({"images": [{"id": 1, "file_name": "a.png", "width": W, "height": H}],
+                         "categories": [{"id": 1, "name": "x"}], "annotations": [
+        {"id": 1, "image_id": 1, "category_id": 1, "segmentation": {"size": [4, 4], "counts": [3, 13]}}]}),
+     "segmentation.size", "the mask is 4x4, its image 128x96"),
+])
+def test_malformed_masks_one_error_naming_the_field(tmp_path: Path, capsys, fmt, content, field, message):
+    m = _folder(tmp_path)
+    bad = tmp_path / ("bad.xml" if fmt == "cvat" else "bad.json")
+    bad.write_text(content)
+    out = m.with_name("x.yaml")
+    assert main(["anchors", "import", fmt, "--manifest", str(m), "--input", str(bad), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and bad.name in err and message in err and f"field '{field}'" in err, err
+    assert not out.exists()

@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     i.add_argument("--out", required=True, help="output manifest in the same folder as --manifest")
     i.add_argument("--box-size", type=int, help="side of boxes around clicks and inside polygons (default 32 per 640 px)")
     i.add_argument("--per-polygon", type=int, default=4, help="boxes placed inside each polygon (default 4)")
-    i.add_argument("--purity", type=float, default=0.9, help="share of a box inside its polygon (default 0.9)")
+    i.add_argument("--purity", type=float, default=0.9, help="share of a box inside its polygon or mask (default 0.9)")
     i.add_argument("--seed", type=int, default=0, help="seed of the box placement inside polygons")
 
 

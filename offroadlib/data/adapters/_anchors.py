@@ -26,9 +26,10 @@ from ...errors import fail
 from ...io import write_json
 from ..manifest import Manifest, save_manifest
 from ..records import Anchor, Frame
+from ._regions import MaskRegion
 
 __all__ = ["BoxRecord", "ImportSummary", "point_box", "frame_index", "import_records", "attach_anchors",
-           "default_box_size", "check_out_path"]
+           "default_box_size", "check_out_path", "mask_record"]
 
 TOL = 0.5
 
@@ -43,10 +44,25 @@ class BoxRecord:
     field: str                       # e.g. "points"
     size: Optional[tuple[int, int]] = None  # (W, H) the tool recorded, if any
     image_field: str = "image"       # the field naming the image in the tool's format
-    kind: str = "rectangle"          # rectangle | point | polygon
+    kind: str = "rectangle"          # rectangle | point | polygon | mask
     points: Optional[np.ndarray] = None  # point: (1, 2) the click; polygon: (n, 2) vertices [x, y]
+    region: Optional[object] = None  # mask: its _regions.MaskRegion
     frame_number: Optional[int] = None  # a video task's frame number (CVAT for video), matched by order
     task_frames: Optional[int] = None   # the number of frames of that task, if the tool says it
+
+
+def mask_record(image: str, label: str, x0: int, y0: int, mask: np.ndarray, file: Path, record: str, field: str,
+                size: Optional[tuple[int, int]], image_field: str):
+    """The :class:`~offroadlib.data.adapters._anchors.BoxRecord` of a drawn mask ``(h, w)`` placed at
+    ``(x0, y0)``, cut to its set pixels (its box is theirs). An empty mask is one error naming the record."""
+    m = np.asarray(mask, bool)
+    if m.ndim != 2 or not m.any():
+        raise fail("the mask has no pixel set", file, record, field)
+    rows, cols = np.flatnonzero(m.any(1)), np.flatnonzero(m.any(0))
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    reg = MaskRegion(int(x0) + int(c0), int(y0) + int(r0), m[r0:r1, c0:c1])
+    return BoxRecord(image, label, (float(reg.x0), float(reg.y0), float(c1 - c0), float(r1 - r0)), file, record,
+                     field, size, image_field, kind="mask", region=reg)
 
 
 def default_box_size(width: int) -> int:
@@ -164,7 +180,7 @@ def import_records(m: Manifest, records: Iterable[BoxRecord], out: str | Path, t
     Raises:
         OffroadError: unknown image names, size mismatch, non-finite or empty boxes, no box at all.
     """
-    from ._regions import clip_polygon_share, polygon_boxes
+    from ._regions import polygon_boxes, region_share_outside
 
     out = check_out_path(m, out)
     W, H = m.calibration.image_size
@@ -183,17 +199,17 @@ def import_records(m: Manifest, records: Iterable[BoxRecord], out: str | Path, t
         if r.size is not None and tuple(r.size) != (W, H):
             raise fail(f"the tool says the image is {r.size[0]}x{r.size[1]}, the manifest says {W}x{H}",
                        r.file, r.record, "width/height")
-        if r.kind == "polygon":
-            pts = np.asarray(r.points, np.float64)
-            if not np.all(np.isfinite(pts)):
+        if r.kind in ("polygon", "mask"):
+            reg = r.region if r.kind == "mask" else np.asarray(r.points, np.float64)
+            if r.kind == "polygon" and not np.all(np.isfinite(reg)):
                 raise fail("polygon vertices must be finite numbers", r.file, r.record, r.field)
-            share = clip_polygon_share(pts, (W, H))
+            share = region_share_outside(reg, (W, H))
             if share >= 1.0 - 1e-9:
-                summ.skipped.append(f"{_loc(r)}: polygon lies outside the {W}x{H} image")
+                summ.skipped.append(f"{_loc(r)}: {r.kind} lies outside the {W}x{H} image")
                 continue
             if share > 0.01:
-                summ.clipped.append(f"{_loc(r)}: {100 * share:.0f} % of the polygon lies outside the {W}x{H} image")
-            polys.setdefault(f.id, []).append(r)
+                summ.clipped.append(f"{_loc(r)}: {100 * share:.0f} % of the {r.kind} lies outside the {W}x{H} image")
+            polys.setdefault(f.id, []).append((r, reg))
             continue
         if r.kind == "point" and r.points is not None:
             px, py = (float(v) for v in np.asarray(r.points, np.float64).reshape(-1)[:2])
@@ -214,11 +230,10 @@ def import_records(m: Manifest, records: Iterable[BoxRecord], out: str | Path, t
                                 f"clipped to {[round(v, 2) for v in (x0, y0, x1 - x0, y1 - y0)]}")
         per.setdefault(f.id, []).append((str(r.label), (x0, y0, x1 - x0, y1 - y0)))
     for fid, rs in polys.items():  # one rasterisation per annotated image
-        boxes = polygon_boxes([np.asarray(r.points, np.float64) for r in rs], (W, H), side, per_polygon, purity,
-                              seed, key=fid)
-        for r, b in zip(rs, boxes):
+        boxes = polygon_boxes([reg for _, reg in rs], (W, H), side, per_polygon, purity, seed, key=fid)
+        for (r, _), b in zip(rs, boxes):
             if not len(b):
-                summ.skipped.append(f"{_loc(r)}: no {side} px box fits {100 * purity:.0f} % inside the polygon")
+                summ.skipped.append(f"{_loc(r)}: no {side} px box fits {100 * purity:.0f} % inside the {r.kind}")
             per.setdefault(fid, []).extend((str(r.label), tuple(float(v) for v in bb)) for bb in b.tolist())
             summ.polygon_boxes += len(b)
     if not any(per.values()):

@@ -1,7 +1,9 @@
-"""Polygons drawn in an annotation tool -> anchor boxes placed inside them.
+"""Regions drawn in an annotation tool (polygons and masks) -> anchor boxes placed inside them.
 
-A polygon marks one terrain region (LabelMe ``polygon``, COCO ``segmentation``, CVAT ``<polygon>``).
-The polygons of one image are rasterised in drawing order (a later polygon covers an earlier one,
+A polygon marks one terrain region (LabelMe ``polygon``, COCO ``segmentation``, CVAT ``<polygon>``); so does
+a mask (LabelMe ``mask``, COCO run-length ``segmentation``, CVAT ``<mask>``: what brush and SAM-style tools
+draw), held as :class:`MaskRegion`, a bit mask and the image position of its top-left pixel.
+The regions of one image are rasterised in drawing order (a later polygon covers an earlier one,
 as the tools display them), clipped to the image; inside each region the simulated annotator's
 purity rule places the boxes (:func:`offroadlib.data.annotate.simulate_anchors`): a box lies where at
 least ``purity`` of it is this region, boxes of one region overlap little, and the bottom half is
@@ -18,15 +20,44 @@ Examples:
 from __future__ import annotations
 
 import zlib
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Sequence, Union
 
 import numpy as np
 
-__all__ = ["rasterize_polygons", "polygon_boxes", "clip_polygon_share"]
+
+__all__ = ["MaskRegion", "rasterize_polygons", "polygon_boxes", "clip_polygon_share",
+           "region_share_outside"]
 
 
-def rasterize_polygons(polygons: Sequence[np.ndarray], size: tuple[int, int]) -> np.ndarray:
-    """``(H, W)`` int32 region index (0-based, drawing order; -1 = no polygon) of polygons ``(n_i, 2)`` [x, y].
+@dataclass(frozen=True)
+class MaskRegion:
+    """A drawn mask: ``mask (h, w)`` bool whose pixel (0, 0) is image pixel ``(x0, y0)`` (may lie outside)."""
+
+    x0: int
+    y0: int
+    mask: np.ndarray
+
+
+Region = Union[np.ndarray, MaskRegion]
+
+
+def _paint(out: np.ndarray, reg: MaskRegion, value: int) -> int:
+    """Set ``out`` to ``value`` where ``reg`` is set inside the image; returns how many of its pixels are inside."""
+    h, w = out.shape
+    mh, mw = reg.mask.shape
+    ys, xs = max(reg.y0, 0), max(reg.x0, 0)
+    ye, xe = min(reg.y0 + mh, h), min(reg.x0 + mw, w)
+    if ye <= ys or xe <= xs:
+        return 0
+    part = reg.mask[ys - reg.y0:ye - reg.y0, xs - reg.x0:xe - reg.x0]
+    out[ys:ye, xs:xe][part] = value
+    return int(part.sum())
+
+
+def rasterize_polygons(polygons: Sequence[Region], size: tuple[int, int]) -> np.ndarray:
+    """``(H, W)`` int32 region index (0-based, drawing order; -1 = no region) of polygons ``(n_i, 2)`` [x, y]
+    and :class:`MaskRegion` s.
 
     Pixel (i, j) belongs to a polygon when its centre (u, v) = (i, j) lies inside (scikit-image's
     scan-line fill), parts outside the ``size = (W, H)`` image are cut off.
@@ -35,11 +66,22 @@ def rasterize_polygons(polygons: Sequence[np.ndarray], size: tuple[int, int]) ->
 
     w, h = size
     out = np.full((h, w), -1, np.int32)
-    for k, p in enumerate(polygons):  # one fill per polygon (a handful per image)
+    for k, p in enumerate(polygons):  # one fill per region (a handful per image)
+        if isinstance(p, MaskRegion):
+            _paint(out, p, k)
+            continue
         p = np.asarray(p, np.float64)
         rr, cc = fill(p[:, 1], p[:, 0], shape=(h, w))
         out[rr, cc] = k
     return out
+
+
+def region_share_outside(region: Region, size: tuple[int, int]) -> float:
+    """Share of a polygon's area or a mask's pixels that lies outside the ``(W, H)`` image (0 = fully inside)."""
+    if isinstance(region, MaskRegion):
+        inside = _paint(np.zeros((size[1], size[0]), np.int8), region, 1)
+        return float(1.0 - inside / max(int(region.mask.sum()), 1))
+    return clip_polygon_share(region, size)
 
 
 def clip_polygon_share(polygon: np.ndarray, size: tuple[int, int]) -> float:
@@ -54,12 +96,12 @@ def clip_polygon_share(polygon: np.ndarray, size: tuple[int, int]) -> float:
     return float(max(0.0, 1.0 - len(rr) / area))
 
 
-def polygon_boxes(polygons: Sequence[np.ndarray], size: tuple[int, int], box_size: int, per_polygon: int = 4,
+def polygon_boxes(polygons: Sequence[Region], size: tuple[int, int], box_size: int, per_polygon: int = 4,
                   purity: float = 0.9, seed: int = 0, key: str = "") -> list[np.ndarray]:
     """Boxes ``(n_k, 4)`` float32 ``[x, y, w, h]`` inside each polygon of one image (``n_k <= per_polygon``).
 
     Args:
-        polygons: ``(n_i, 2)`` vertex arrays ``[x, y]`` in pixels, in drawing order.
+        polygons: ``(n_i, 2)`` vertex arrays ``[x, y]`` in pixels, or :class:`MaskRegion` s, in drawing order.
         size: image ``(W, H)``.
         box_size: box side (px).
         per_polygon: boxes wanted per polygon.

@@ -3,7 +3,8 @@
 ``segmentation``). Label text = the category name. An annotation with a polygon ``segmentation``
 (a list of ``[x0, y0, x1, y1, ...]`` rings) marks a terrain region: each ring becomes a polygon and
 boxes are placed inside it (:mod:`offroadlib.data.adapters._regions`) instead of using the ``bbox``;
-run-length (``{"counts", "size"}``) masks are skipped and reported.
+so does a run-length mask (``{"size": [h, w], "counts": ...}``, uncompressed list or COCO's compressed
+string, decoded by pycocotools).
 
 Examples:
     >>> import json, tempfile, pathlib
@@ -17,15 +18,46 @@ Examples:
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ...errors import fail
 from ...io import read_json
-from ._anchors import BoxRecord
+from ._anchors import BoxRecord, mask_record
 
 __all__ = ["read_coco"]
+
+
+def _rle(seg: dict, size, path: Path, rec: str) -> np.ndarray:
+    """A run-length ``segmentation`` -> ``(h, w)`` bool (pycocotools; column-major runs, unset first)."""
+    try:
+        from pycocotools import mask as cmask
+    except ImportError:  # pragma: no cover - in environment.txt
+        raise fail("run-length masks need pycocotools (pip install pycocotools, pinned in environment.txt)",
+                   path, rec, "segmentation") from None
+    try:
+        h, w = (int(v) for v in seg["size"])
+        counts = seg["counts"]
+        if isinstance(counts, list):
+            c = np.asarray(counts, np.int64)
+            if c.ndim != 1 or (c < 0).any() or c.sum() != h * w:
+                raise ValueError
+            rle = cmask.frPyObjects({"size": [h, w], "counts": [int(v) for v in c]}, h, w)
+        elif isinstance(counts, str) and counts:
+            rle = {"size": [h, w], "counts": counts.encode("ascii")}
+        else:
+            raise ValueError
+        with warnings.catch_warnings():  # pycocotools 2.0.11 under numpy 2: a DeprecationWarning about copy=False
+            warnings.simplefilter("ignore", DeprecationWarning)
+            bits = np.asarray(cmask.decode(rle), bool)
+    except (KeyError, TypeError, ValueError, UnicodeEncodeError):
+        raise fail("a run-length segmentation needs 'size' [h, w] and 'counts' (run lengths summing to h x w, or "
+                   "COCO's compressed string)", path, rec, "segmentation") from None
+    if size is not None and (w, h) != tuple(size):
+        raise fail(f"the mask is {w}x{h}, its image {size[0]}x{size[1]}", path, rec, "segmentation.size")
+    return bits
 
 
 def _list(d: dict, key: str, path: Path) -> list:
@@ -91,8 +123,8 @@ def read_coco(path: str | Path) -> list[BoxRecord]:
                                      kind="polygon", points=v))
             continue
         if isinstance(seg, dict):
-            out.append(BoxRecord(name, cats[a["category_id"]], (0.0, 0.0, 1.0, 1.0), path, f"{rec}, image '{name}'",
-                                 "segmentation", size, "file_name", kind="unsupported:RLE mask"))
+            out.append(mask_record(name, cats[a["category_id"]], 0, 0, _rle(seg, size, path, f"{rec}, image '{name}'"),
+                                   path, f"{rec}, image '{name}'", "segmentation", size, "file_name"))
             continue
         bb = a.get("bbox")
         try:

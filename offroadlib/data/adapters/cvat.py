@@ -1,7 +1,7 @@
 """CVAT "for images" XML -> anchors: ``<image name width height>`` elements holding
 ``<box label xtl ytl xbr ybr>``, single-click ``<points points="x,y">`` (boxed like LabelMe
-points) and ``<polygon points="x,y;x,y;...">`` regions (boxes placed inside, as for LabelMe
-polygons). Shapes that mark no region (polyline, mask, cuboid, ...) are skipped and reported;
+points), ``<polygon points="x,y;x,y;...">`` and ``<mask rle left top width height>`` regions (boxes placed
+inside, as for LabelMe polygons). Shapes that mark no region (polyline, cuboid, ...) are skipped and reported;
 image-level ``<tag>`` s ignored.
 
 "CVAT for video" XML (a task annotated as a sequence) holds ``<track label>`` elements instead, each shape carrying
@@ -32,11 +32,11 @@ from typing import Optional
 import numpy as np
 
 from ...errors import fail
-from ._anchors import BoxRecord, default_box_size, point_box
+from ._anchors import BoxRecord, default_box_size, mask_record, point_box
 
 __all__ = ["read_cvat", "parse_xml"]
 
-SHAPES_SKIPPED = ("polyline", "mask", "cuboid", "ellipse", "skeleton")
+SHAPES_SKIPPED = ("polyline", "cuboid", "ellipse", "skeleton")
 
 
 def parse_xml(path: Path):
@@ -135,6 +135,20 @@ def _track_records(root, path: Path, box_size: Optional[float]) -> list[BoxRecor
     return out
 
 
+def _mask_record(el, label: str, name: str, size, path: Path, rec: str) -> BoxRecord:
+    """A ``<mask rle left top width height>``: run lengths over its ``width x height`` box, row by row,
+    alternating unset and set pixels, unset first (CVAT's own run-length code, not COCO's)."""
+    left, top, w, h = (int(_float(el, k, path, rec)) for k in ("left", "top", "width", "height"))
+    try:
+        counts = np.asarray([int(t) for t in el.attrib["rle"].split(",") if t.strip()], np.int64)
+    except (KeyError, ValueError):
+        raise fail("'rle' must be comma-separated run lengths", path, rec, "rle") from None
+    if w < 1 or h < 1 or (counts < 0).any() or counts.sum() != w * h:
+        raise fail(f"'rle' covers {int(counts.sum())} pixels, its {w}x{h} box holds {w * h}", path, rec, "rle")
+    bits = np.repeat(np.arange(len(counts)) % 2 == 1, counts).reshape(h, w)
+    return mask_record(name, label, left, top, bits, path, rec, "rle", size, "name")
+
+
 def _shape_records(el, label: str, name: str, size, path: Path, rec: str, box_size) -> list[BoxRecord]:
     """The records of one shape element (``box``, ``points``, ``polygon``; skipped kinds reported)."""
     if el.tag in ("tag",):
@@ -143,10 +157,12 @@ def _shape_records(el, label: str, name: str, size, path: Path, rec: str, box_si
     if el.tag in SHAPES_SKIPPED:
         return [BoxRecord(name, label or "?", (0.0, 0.0, 1.0, 1.0), path, rec, el.tag, size, "name",
                           kind=f"unsupported:{el.tag}")]
-    if el.tag not in ("box", "points", "polygon"):
+    if el.tag not in ("box", "points", "polygon", "mask"):
         return []  # unknown child elements (attributes, metadata) carry no box
     if not label:
         raise fail("missing or empty 'label'", path, rec, "label")
+    if el.tag == "mask":
+        return [_mask_record(el, label, name, size, path, rec)]
     if el.tag == "polygon":
         try:
             v = np.asarray([[float(t) for t in p.split(",")] for p in el.attrib["points"].split(";") if p], np.float64)

@@ -1,12 +1,13 @@
-"""LabelMe JSON -> anchors: rectangles, clicks (``point``) and regions (``polygon``, ``circle``).
+"""LabelMe JSON -> anchors: rectangles, clicks (``point``) and regions (``polygon``, ``circle``, ``mask``).
 
 A LabelMe file describes one image: ``imagePath``, ``imageWidth``, ``imageHeight`` and ``shapes``,
 each ``{label, points, shape_type}``. ``rectangle``: two opposite corners -> ``[x, y, w, h]``.
 ``point``: one click -> a ``box_size`` square centred on it (shifted inward at the border), the
 way the authors annotate. ``polygon`` (LabelMe's default shape) and ``circle`` (centre and a point
 on the rim, as a 32-gon) mark one terrain region: the import places boxes inside it
-(:mod:`offroadlib.data.adapters._regions`). Lines, line strips and masks mark no region: they are
-skipped and reported, the rest of the file is imported.
+(:mod:`offroadlib.data.adapters._regions`); so does a ``mask`` (LabelMe 5's brush and AI-mask tools: a
+base64 PNG of its box). Lines and line strips mark no region: they are skipped and reported, the rest of
+the file is imported.
 
 Examples:
     >>> import json, tempfile, pathlib
@@ -26,7 +27,7 @@ import numpy as np
 
 from ...errors import fail
 from ...io import read_json
-from ._anchors import BoxRecord, point_box
+from ._anchors import BoxRecord, mask_record, point_box
 
 __all__ = ["read_labelme", "read_labelme_input"]
 
@@ -81,6 +82,9 @@ def read_labelme(path: str | Path, box_size: Optional[float] = None) -> list[Box
         if not isinstance(kind, str):
             raise fail(f"'shape_type' must be a string, got {kind!r}", path, rec, "shape_type")
         pts = _num_pairs(s.get("points"), path, rec)
+        if kind == "mask":
+            out.append(_mask_shape(s, pts, img, label.strip(), size, path, rec))
+            continue
         if kind in ("polygon", "circle"):
             if kind == "circle":
                 if len(pts) != 2:
@@ -117,6 +121,26 @@ def read_labelme(path: str | Path, box_size: Optional[float] = None) -> list[Box
                              kind="point" if kind == "point" else "rectangle",
                              points=np.asarray(pts, np.float64) if kind == "point" else None))
     return out
+
+
+def _mask_shape(s: dict, pts: list, img: str, label: str, size, path: Path, rec: str) -> BoxRecord:
+    """LabelMe's ``mask`` shape (5.x, its AI-mask tool too): ``points`` = the box's top-left and bottom-right
+    pixels, ``mask`` = a base64 PNG of that box (non-zero = set)."""
+    import base64
+    import binascii
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+
+    if len(pts) != 2:
+        raise fail(f"a mask has 2 corner points, got {len(pts)}", path, rec, "points")
+    try:
+        with Image.open(io.BytesIO(base64.b64decode(s.get("mask") or "", validate=True))) as im:
+            bits = np.asarray(im.convert("L")) > 0
+    except (binascii.Error, ValueError, OSError, UnidentifiedImageError):
+        raise fail("'mask' must be a base64-encoded PNG", path, rec, "mask") from None
+    x0, y0 = (int(round(min(a, b))) for a, b in zip(*pts))
+    return mask_record(img, label, x0, y0, bits, path, rec, "mask", size, "imagePath")
 
 
 def read_labelme_input(path: str | Path, box_size: Optional[float] = None) -> list[BoxRecord]:
