@@ -139,7 +139,7 @@ def _mask_shape(s: dict, pts: list, img: str, label: str, size, path: Path, rec:
             bits = np.asarray(im.convert("L")) > 0
     except (binascii.Error, ValueError, OSError, UnidentifiedImageError):
         raise fail("'mask' must be a base64-encoded PNG", path, rec, "mask") from None
-    x0, y0 = (int(round(min(a, b))) for a, b in zip(*pts))
+    x0, y0 = (int(np.floor(min(a, b))) for a, b in zip(*pts))  # LabelMe truncates the corner to whole pixels
     return mask_record(img, label, x0, y0, bits, path, rec, "mask", size, "imagePath")
 
 
