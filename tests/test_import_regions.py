@@ -207,6 +207,10 @@ def test_drawn_masks_from_labelme_coco_and_cvat_give_the_same_boxes_inside(tmp_p
      "segmentation", "summing to h x w"),
     ("coco", json.dumps({"images": [{"id": 1, "file_name": "a.png", "width": W, "height": H}],
                          "categories": [{"id": 1, "name": "x"}], "annotations": [
+        {"id": 1, "image_id": 1, "category_id": 1, "segmentation": {"size": [H, W], "counts": "0"}}]}),
+     "segmentation", "compressed string"),  # pycocotools would decode it, leaving the rest of the mask unset memory
+    ("coco", json.dumps({"images": [{"id": 1, "file_name": "a.png", "width": W, "height": H}],
+                         "categories": [{"id": 1, "name": "x"}], "annotations": [
         {"id": 1, "image_id": 1, "category_id": 1, "segmentation": {"size": [4, 4], "counts": [3, 13]}}]}),
      "segmentation.size", "the mask is 4x4, its image 128x96"),
 ])
@@ -219,3 +223,34 @@ def test_malformed_masks_one_error_naming_the_field(tmp_path: Path, capsys, fmt,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and bad.name in err and message in err and f"field '{field}'" in err, err
     assert not out.exists()
+
+
+def test_compressed_rle_strings_decode_as_pycocotools_does():
+    """COCO's compressed RLE strings, decoded here (checked, vectorised), against pycocotools' own decoder:
+    random masks, masks of one or two regions, an empty and a full mask, and a 1080 x 1920 frame."""
+    import warnings
+
+    from pycocotools import mask as cmask
+
+    from offroadlib.data.adapters.coco import _rle
+
+    rng = np.random.default_rng(0)
+    masks = [np.zeros((5, 7), np.uint8), np.ones((5, 7), np.uint8)]
+    for t in range(60):
+        h, w = (int(v) for v in rng.integers(1, 80, 2))
+        if t % 2:
+            masks.append((rng.random((h, w)) < rng.uniform(0.05, 0.95)).astype(np.uint8))
+        else:
+            b = np.zeros((h, w), np.uint8)
+            b[rng.integers(0, h):, rng.integers(0, w):] = 1
+            masks.append(b)
+    big = np.zeros((1080, 1920), np.uint8)
+    big[600:, :1300] = 1
+    big[700:800, 200:260] = 0
+    masks.append(big)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # pycocotools 2.0.11 under numpy 2
+        for b in masks:
+            enc = cmask.encode(np.asfortranarray(b))
+            got = _rle({"size": list(b.shape), "counts": enc["counts"].decode()}, None, Path("x.json"), "r")
+            np.testing.assert_array_equal(got, cmask.decode(enc).astype(bool))

@@ -3,8 +3,8 @@
 ``segmentation``). Label text = the category name. An annotation with a polygon ``segmentation``
 (a list of ``[x0, y0, x1, y1, ...]`` rings) marks a terrain region: each ring becomes a polygon and
 boxes are placed inside it (:mod:`offroadlib.data.adapters._regions`) instead of using the ``bbox``;
-so does a run-length mask (``{"size": [h, w], "counts": ...}``, uncompressed list or COCO's compressed
-string, decoded by pycocotools).
+so does a run-length mask (``{"size": [h, w], "counts": ...}``, an uncompressed list or COCO's compressed
+string, :func:`rle_string_counts`; checked against pycocotools in the tests).
 
 Examples:
     >>> import json, tempfile, pathlib
@@ -18,7 +18,6 @@ Examples:
 """
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -27,37 +26,57 @@ from ...errors import fail
 from ...io import read_json
 from ._anchors import BoxRecord, mask_record
 
-__all__ = ["read_coco"]
+__all__ = ["read_coco", "rle_string_counts"]
+
+
+def rle_string_counts(s: str) -> np.ndarray:
+    """Run lengths ``(n,)`` int64 of COCO's compressed RLE string (pycocotools' ``rleFrString``, vectorised).
+
+    Each count is a little-endian run of 5-bit groups (character - 48; bit 0x20: more groups follow; bit 0x10 of
+    the last group: negative), and from the third count on each is stored as its difference from the count two
+    before. pycocotools decodes such strings without checking them (a string whose runs do not fill the mask
+    leaves the rest of it unset memory), so the counts are decoded here and checked by the caller.
+
+    Examples:
+        >>> rle_string_counts("42101O").tolist()  # pycocotools.mask.encode of a 3 x 4 mask
+        [4, 2, 1, 2, 2, 1]
+    """
+    c = np.frombuffer(s.encode("ascii"), np.uint8).astype(np.int64) - 48
+    if not len(c) or (c < 0).any() or (c > 63).any() or c[-1] & 0x20:
+        raise ValueError("not a COCO RLE string")
+    last = (c & 0x20) == 0                        # the last 5-bit group of each count
+    group = np.concatenate([[0], np.cumsum(last)[:-1]])
+    first = np.flatnonzero(np.r_[True, last[:-1]])
+    k = np.arange(len(c)) - first[group]          # position of the group within its count
+    x = np.bincount(group, weights=((c & 0x1F) << (5 * k)).astype(np.float64)).astype(np.int64)
+    neg = (c[last] & 0x10) != 0
+    x[neg] -= np.left_shift(1, 5 * (k[last][neg] + 1))
+    out = x.copy()
+    out[2::2] = np.cumsum(x[2::2])                 # counts m > 2 are differences from count m - 2
+    out[3::2] = x[1] + np.cumsum(x[3::2]) if len(x) > 3 else x[3::2]
+    return out
 
 
 def _rle(seg: dict, size, path: Path, rec: str) -> np.ndarray:
-    """A run-length ``segmentation`` -> ``(h, w)`` bool (pycocotools; column-major runs, unset first)."""
-    try:
-        from pycocotools import mask as cmask
-    except ImportError:  # pragma: no cover - in environment.txt
-        raise fail("run-length masks need pycocotools (pip install pycocotools, pinned in environment.txt)",
-                   path, rec, "segmentation") from None
+    """A run-length ``segmentation`` ``{"size": [h, w], "counts": list or string}`` -> ``(h, w)`` bool
+    (column-major runs, unset first)."""
     try:
         h, w = (int(v) for v in seg["size"])
         counts = seg["counts"]
-        if isinstance(counts, list):
+        if isinstance(counts, str):
+            c = rle_string_counts(counts)
+        elif isinstance(counts, list) and counts:
             c = np.asarray(counts, np.int64)
-            if c.ndim != 1 or (c < 0).any() or c.sum() != h * w:
-                raise ValueError
-            rle = cmask.frPyObjects({"size": [h, w], "counts": [int(v) for v in c]}, h, w)
-        elif isinstance(counts, str) and counts:
-            rle = {"size": [h, w], "counts": counts.encode("ascii")}
         else:
             raise ValueError
-        with warnings.catch_warnings():  # pycocotools 2.0.11 under numpy 2: a DeprecationWarning about copy=False
-            warnings.simplefilter("ignore", DeprecationWarning)
-            bits = np.asarray(cmask.decode(rle), bool)
+        if c.ndim != 1 or (c < 0).any() or c.sum() != h * w:
+            raise ValueError
     except (KeyError, TypeError, ValueError, UnicodeEncodeError):
         raise fail("a run-length segmentation needs 'size' [h, w] and 'counts' (run lengths summing to h x w, or "
-                   "COCO's compressed string)", path, rec, "segmentation") from None
+                   "COCO's compressed string of them)", path, rec, "segmentation") from None
     if size is not None and (w, h) != tuple(size):
         raise fail(f"the mask is {w}x{h}, its image {size[0]}x{size[1]}", path, rec, "segmentation.size")
-    return bits
+    return np.repeat(np.arange(len(c)) % 2 == 1, c).reshape(w, h).T
 
 
 def _list(d: dict, key: str, path: Path) -> list:
