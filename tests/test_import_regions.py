@@ -254,3 +254,23 @@ def test_compressed_rle_strings_decode_as_pycocotools_does():
             enc = cmask.encode(np.asfortranarray(b))
             got = _rle({"size": list(b.shape), "counts": enc["counts"].decode()}, None, Path("x.json"), "r")
             np.testing.assert_array_equal(got, cmask.decode(enc).astype(bool))
+
+
+def test_cvat_ellipse_is_a_region(tmp_path: Path):
+    """A rotated CVAT ellipse: its boxes lie >= 90 % inside the ellipse itself, not only inside its bounding box."""
+    m = _folder(tmp_path)
+    cx, cy, rx, ry, rot = 64.0, 60.0, 50.0, 14.0, 30.0
+    (tmp_path / "e.xml").write_text(f'<annotations><image name="a.png" width="{W}" height="{H}"><ellipse label="mud" '
+                                    f'cx="{cx}" cy="{cy}" rx="{rx}" ry="{ry}" rotation="{rot}"/></image></annotations>')
+    out = m.with_name("e.yaml")
+    assert main(["anchors", "import", "cvat", "--manifest", str(m), "--input", str(tmp_path / "e.xml"), "--out", str(out),
+                 "--box-size", "10", "--per-polygon", "4"]) == 0
+    boxes = load_manifest(out).frame("images__a").anchor_boxes()
+    assert len(boxes) == 4
+    yy, xx = np.mgrid[0:H, 0:W]
+    a = np.deg2rad(rot)
+    u = (xx - cx) * np.cos(a) + (yy - cy) * np.sin(a)
+    v = -(xx - cx) * np.sin(a) + (yy - cy) * np.cos(a)
+    inside = (u / rx) ** 2 + (v / ry) ** 2 <= 1.0
+    for x, y, w, h in boxes.astype(int):
+        assert inside[y:y + h, x:x + w].mean() >= 0.9

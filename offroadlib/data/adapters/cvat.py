@@ -1,8 +1,8 @@
 """CVAT "for images" XML -> anchors: ``<image name width height>`` elements holding
 ``<box label xtl ytl xbr ybr>``, single-click ``<points points="x,y">`` (boxed like LabelMe
-points), ``<polygon points="x,y;x,y;...">`` and ``<mask rle left top width height>`` regions (boxes placed
-inside, as for LabelMe polygons). Shapes that mark no region (polyline, cuboid, ...) are skipped and reported;
-image-level ``<tag>`` s ignored.
+points), and regions (boxes placed inside, as for LabelMe polygons): ``<polygon points="x,y;x,y;...">``,
+``<ellipse cx cy rx ry rotation>`` and ``<mask rle left top width height>``. Shapes that mark no region
+(polyline, cuboid, skeleton) are skipped and reported; image-level ``<tag>`` s ignored.
 
 "CVAT for video" XML (a task annotated as a sequence) holds ``<track label>`` elements instead, each shape carrying
 its ``frame`` number; the shapes the annotator drew (keyframes) are imported, CVAT's interpolated ones are not.
@@ -36,7 +36,7 @@ from ._anchors import BoxRecord, default_box_size, mask_record, point_box
 
 __all__ = ["read_cvat", "parse_xml"]
 
-SHAPES_SKIPPED = ("polyline", "cuboid", "ellipse", "skeleton")
+SHAPES_SKIPPED = ("polyline", "cuboid", "skeleton")
 
 
 def parse_xml(path: Path):
@@ -157,12 +157,21 @@ def _shape_records(el, label: str, name: str, size, path: Path, rec: str, box_si
     if el.tag in SHAPES_SKIPPED:
         return [BoxRecord(name, label or "?", (0.0, 0.0, 1.0, 1.0), path, rec, el.tag, size, "name",
                           kind=f"unsupported:{el.tag}")]
-    if el.tag not in ("box", "points", "polygon", "mask"):
+    if el.tag not in ("box", "points", "polygon", "mask", "ellipse"):
         return []  # unknown child elements (attributes, metadata) carry no box
     if not label:
         raise fail("missing or empty 'label'", path, rec, "label")
     if el.tag == "mask":
         return [_mask_record(el, label, name, size, path, rec)]
+    if el.tag == "ellipse":  # centre, radii, rotation in degrees -> a 32-gon, as LabelMe circles
+        cx, cy, rx, ry = (_float(el, k, path, rec) for k in ("cx", "cy", "rx", "ry"))
+        rot = np.deg2rad(float(el.attrib.get("rotation", 0) or 0))
+        t = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+        ex, ey = rx * np.cos(t), ry * np.sin(t)
+        v = np.c_[cx + ex * np.cos(rot) - ey * np.sin(rot), cy + ex * np.sin(rot) + ey * np.cos(rot)]
+        lo, hi = v.min(0), v.max(0)
+        return [BoxRecord(name, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "cx/cy/rx/ry", size,
+                          "name", kind="polygon", points=v)]
     if el.tag == "polygon":
         try:
             v = np.asarray([[float(t) for t in p.split(",")] for p in el.attrib["points"].split(";") if p], np.float64)
