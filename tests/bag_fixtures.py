@@ -44,7 +44,8 @@ def write_bag(manifest_path: Path, bag: Path, ros: int = 1, storage: str = "sqli
     ``/lidar/points`` (x y z intensity float32), ``/odom`` (every ``odom_every``-th frame: the others are
     interpolated on import), ``/tf_static`` (base_link -> camera_optical, base_link -> velodyne) and, with
     ``with_tf_pose``, ``/tf`` world -> base_link at every frame. ``only``: write only these topics.
-    ``encoding``: ``rgb8``, or ``bayer_<pattern>8`` (the frames sampled into that mosaic by :func:`mosaic`)."""
+    ``encoding``: ``rgb8``, ``bayer_<pattern>8`` (the frames sampled into that mosaic by :func:`mosaic`), or
+    ``mono16`` (the frames' grey as 12-bit data, :func:`twelve_bit`)."""
     from offroadlib.data.transforms import invert_transform
     from offroadlib.data.manifest import load_manifest
 
@@ -103,7 +104,10 @@ def write_bag(manifest_path: Path, bag: Path, ros: int = 1, storage: str = "sqli
                 msg = T["sensor_msgs/msg/CompressedImage"](header=header(ns, "camera_optical"), format="png",
                                                            data=np.frombuffer(buf.getvalue(), np.uint8))
             else:
-                raw = img if encoding == "rgb8" else mosaic(img, encoding[len("bayer_"):len("bayer_") + 4])
+                if encoding == "mono16":  # 12-bit data in 16-bit samples: the frame's grey g as (g << 4) | (g >> 4)
+                    raw = np.ascontiguousarray(twelve_bit(img).astype("<u2")).view(np.uint8)
+                else:
+                    raw = img if encoding == "rgb8" else mosaic(img, encoding[len("bayer_"):len("bayer_") + 4])
                 msg = T["sensor_msgs/msg/Image"](header=header(ns, "camera_optical"), height=img.shape[0],
                                                  width=img.shape[1], encoding=encoding, is_bigendian=0,
                                                  step=raw.shape[1] * (3 if raw.ndim == 3 else 1),
@@ -129,6 +133,13 @@ def write_bag(manifest_path: Path, bag: Path, ros: int = 1, storage: str = "sqli
             if with_tf_pose:
                 put("/tf", T["tf2_msgs/msg/TFMessage"](transforms=[tf_msg(ns, "world", "base_link", pose)]), ns)
     return bag
+
+
+def twelve_bit(img: np.ndarray) -> np.ndarray:
+    """``(H, W)`` uint16 12-bit samples of an RGB frame's grey ``g`` (the channel mean, uint8): ``(g << 4) | (g >> 4)``,
+    so that their top 8 of 12 bits are ``g`` again."""
+    g = img.astype(np.uint16).mean(-1).astype(np.uint16)
+    return (g << 4) | (g >> 4)
 
 
 def mosaic(img: np.ndarray, pattern: str) -> np.ndarray:

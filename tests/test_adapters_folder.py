@@ -80,3 +80,69 @@ def test_hard_link_or_copy(tmp_path: Path):
     m = import_folder(tmp_path / "data", tmp_path / "c.yaml", link=False)
     assert os.stat(m.resolve(m.frames[0].image)).st_ino != os.stat(tmp_path / "data" / "a.png").st_ino
     assert linked or os.stat(tmp_path).st_dev != os.stat(tmp_path / "data").st_dev
+
+
+def _png16(path: Path, a: np.ndarray) -> Path:
+    """A 16-bit PNG of ``a`` ``(H, W, 3)`` or ``(H, W)`` uint16, written by hand (Pillow cannot write 16-bit RGB)."""
+    import struct
+    import zlib
+
+    h, w = a.shape[:2]
+    colour = 2 if a.ndim == 3 else 0
+    raw = b"".join(b"\x00" + a[i].astype(">u2").tobytes() for i in range(h))
+
+    def chunk(t: bytes, d: bytes) -> bytes:
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 16, colour, 0, 0, 0))
+                     + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+    return path
+
+
+@pytest.mark.parametrize("colour", [True, False])
+def test_twelve_bit_data_in_16_bit_pngs(tmp_path: Path, capsys, colour: bool):
+    """12-bit sensor data stored in 16-bit PNGs (colour and grey): read by their top byte they are nearly black,
+    and the import says so; with --bit-depth 12 each frame is the data's top 8 of 12 bits."""
+    from offroadlib.cli import main
+    from offroadlib.data.manifest import load_manifest
+
+    rng = np.random.default_rng(0)
+    shape = (24, 32, 3) if colour else (24, 32)
+    data = {n: rng.integers(0, 4096, shape).astype(np.uint16) for n in ("a", "b")}
+    for n, a in data.items():
+        _png16(tmp_path / "in" / f"{n}.png", a)
+    assert main(["import", "folder", "--root", str(tmp_path / "in"), "--out", str(tmp_path / "dark.yaml")]) == 0
+    said = capsys.readouterr().out
+    assert "note: the 16-bit images hold values up to 409" in said and "--bit-depth 12" in said, said
+    assert main(["import", "folder", "--root", str(tmp_path / "in"), "--out", str(tmp_path / "m.yaml"),
+                 "--bit-depth", "12"]) == 0
+    assert "note" not in capsys.readouterr().out
+    dark, m = load_manifest(tmp_path / "dark.yaml"), load_manifest(tmp_path / "m.yaml")
+    for f, d in zip(m.frames, dark.frames):
+        a = data[f.id]
+        want = (a >> 4).astype(np.uint8)
+        got = m.load_image(f)
+        assert np.array_equal(got if colour else got[..., 0], want)
+        assert dark.load_image(d).max() <= 15
+    assert main(["import", "folder", "--root", str(tmp_path / "in"), "--out", str(tmp_path / "x.yaml"),
+                 "--bit-depth", "10"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a.png" in err and "exceeds the 10-bit range" in err, err
+    assert not (tmp_path / "x.yaml").exists()
+
+
+def test_bit_depth_refuses_8_bit_images_and_other_importers(tmp_path: Path, capsys):
+    from offroadlib.cli import main
+    from offroadlib.io import write_png
+
+    write_png(tmp_path / "in" / "a.png", np.zeros((4, 6, 3), np.uint8))
+    assert main(["import", "folder", "--root", str(tmp_path / "in"), "--out", str(tmp_path / "m.yaml"),
+                 "--bit-depth", "12"]) == 1
+    err = capsys.readouterr().err
+    assert "a.png" in err and "field '--bit-depth'" in err and "uint8" in err, err
+    assert main(["import", "folder", "--root", str(tmp_path / "in"), "--out", str(tmp_path / "m.yaml"),
+                 "--bit-depth", "20"]) == 1
+    assert "must be 9-16" in capsys.readouterr().err
+    assert main(["import", "rugd", "--root", str(tmp_path), "--out", str(tmp_path / "r.yaml"), "--bit-depth", "12"]) == 1
+    assert "not 'rugd'" in capsys.readouterr().err

@@ -88,3 +88,55 @@ def test_a_bag_of_bayer_frames_imports_to_the_demosaiced_frames(tiny_drive, tmp_
         a, b = m.load_image(f), src.load_image(g)
         assert np.array_equal(a, decode_bayer(mosaic(b, "rggb"), "bayer_rggb8", *b.shape[:2]))
         assert np.abs(a.astype(int) - b.astype(int)).mean() < 6  # measured 2.6-2.7 (a wrong pattern: 15-19)
+
+
+def test_sixteen_bit_samples_of_fewer_bits_scale_by_their_top_eight():
+    from offroadlib.data.adapters.raw_images import scale16
+
+    v = np.arange(4096, dtype=np.uint16)
+    assert np.array_equal(scale16(v, 12), (np.arange(4096) // 16).astype(np.uint8))
+    assert np.array_equal(scale16(v, 16), np.zeros(4096, np.uint8) + (np.arange(4096) >> 8).astype(np.uint8))
+    with pytest.raises(ValueError, match="4096 exceeds the 12-bit range"):
+        scale16(np.array([4096], np.uint16), 12)
+    with pytest.raises(ValueError, match="must be 9-16"):
+        scale16(v, 8)
+    # a mono16 message of 12-bit data and a 16-bit Bayer mosaic, at bits=12
+    g = np.arange(12 * 8, dtype=np.uint16).reshape(12, 8) * 40  # 0..3800
+    data = g.astype("<u2").view(np.uint8).ravel()
+    out = rm.decode_image(NS(encoding="mono16", height=12, width=8, step=16, data=data, is_bigendian=0), 12)
+    assert np.array_equal(out[..., 0], (g >> 4).astype(np.uint8)) and np.array_equal(out[..., 2], out[..., 0])
+    img = _smooth()
+    m16 = (mosaic(img, "rggb").astype(np.uint16) << 4) | 0x7  # 12-bit samples whose top 8 are the 8-bit mosaic
+    out = rm.decode_image(NS(encoding="bayer_rggb16", height=24, width=32, step=64, is_bigendian=0,
+                             data=m16.astype("<u2").view(np.uint8).ravel()), 12)
+    assert np.array_equal(out, decode_bayer(mosaic(img, "rggb"), "bayer_rggb8", 24, 32))
+    for msg in (NS(encoding="rgb8", height=1, width=1, step=3, data=np.zeros(3, np.uint8)),
+                NS(format="png", data=np.zeros(3, np.uint8))):
+        with pytest.raises(ValueError, match="is for raw 16-bit images"):
+            rm.decode_image(msg, 12)
+
+
+def test_a_bag_of_twelve_bit_frames_says_so_and_imports_with_bit_depth(tiny_drive, tmp_path, capsys):
+    from offroadlib.cli import main
+    from offroadlib.data.manifest import load_manifest
+
+    from bag_fixtures import twelve_bit
+
+    man, _ = tiny_drive
+    src = load_manifest(man)
+    bag = write_bag(man, tmp_path / "drive.bag", encoding="mono16")
+    args = ["import", "rosbag", "--bag", str(bag), "--image-topic", "/camera/image"]
+    assert main(args + ["--out", str(tmp_path / "a" / "m.yaml")]) == 0
+    said = capsys.readouterr().out
+    assert "note: the 16-bit images hold values up to" in said and "--bit-depth 12" in said, said
+    dark = load_manifest(tmp_path / "a" / "m.yaml")
+    assert main(args + ["--out", str(tmp_path / "b" / "m.yaml"), "--bit-depth", "12"]) == 0
+    assert "--bit-depth" not in capsys.readouterr().out
+    m = load_manifest(tmp_path / "b" / "m.yaml")
+    for f, d, g in zip(m.frames, dark.frames, src.frames):
+        v = twelve_bit(src.load_image(g))
+        assert np.array_equal(m.load_image(f)[..., 0], (v >> 4).astype(np.uint8))  # the frame's grey, back
+        assert np.array_equal(dark.load_image(d)[..., 0], (v >> 8).astype(np.uint8))  # the top byte: <= 15
+    assert main(args + ["--out", str(tmp_path / "c" / "m.yaml"), "--bit-depth", "10"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "exceeds the 10-bit range" in err and "message 0" in err, err

@@ -53,6 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--tf", dest="tf_frame", metavar="FRAME", help="rosbag: vehicle poses = pose of FRAME in tf")
     r.add_argument("--camera-info-topic", help="rosbag: sensor_msgs/CameraInfo topic (K, distortion)")
     r.add_argument("--rate", type=float, help="rosbag: at most this many frames per second (default: every image)")
+    p.add_argument("--bit-depth", type=int, help="rosbag, folder: the bits 16-bit images' data use (e.g. 12 for a "
+                   "12-bit sensor; default 16); they are scaled to 8 bits by their top 8")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             if not v:
                 raise fail(f"'import rosbag' needs {flag}", None, None, flag)
         m, notes = import_rosbag(args.bag, args.out, args.image_topic, args.cloud_topic, args.odom_topic, args.tf_frame,
-                                 args.camera_info_topic, args.rate)
+                                 args.camera_info_topic, args.rate, bit_depth=16 if args.bit_depth is None else args.bit_depth)
         c = m.calibration
         print(f"wrote {m.path}: {len(m.frames)} frames {c.width}x{c.height}, {sum(f.lidar is not None for f in m.frames)} "
               f"with a scan, {sum(f.pose is not None for f in m.frames)} with a pose; calibration: "
@@ -86,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.root:
         raise fail(f"'import {args.kind}' needs --root DIR", None, None, "--root")
+    if args.bit_depth is not None and args.kind != "folder":
+        raise fail(f"--bit-depth is for 'import folder' and 'import rosbag', not '{args.kind}'", None, None, "--bit-depth")
+    notes: list[str] = []
     tests = tuple(s for s in args.test_sequences.split(",") if s)
     common = dict(split=args.split, split_column=args.split_column, test_sequences=tests, link=not args.copy)
     if args.kind == "rugd":
@@ -109,11 +114,13 @@ def run(args: argparse.Namespace) -> int:
         from ..data.adapters.folder import import_folder
 
         m = import_folder(args.root, args.out, masks=args.masks, dataset=args.dataset, pattern=args.pattern,
-                          colors=args.colors, **common)
+                          colors=args.colors, bit_depth=args.bit_depth, notes=notes, **common)
     splits = Counter(f.split or "-" for f in m.frames)
     seqs = sorted({f.sequence for f in m.frames if f.sequence})
     print(f"wrote {m.path}: {len(m.frames)} frames ({', '.join(f'{k} {v}' for k, v in sorted(splits.items()))}), "
           f"{len(seqs)} sequences, {len(m.classes or [])} classes, {sum(f.mask is not None for f in m.frames)} masks")
+    for n in notes:
+        print(f"note: {n}")
     if args.groups is not None:
         table = load_groups(args.groups or None)
         out = m.path.with_name(m.path.stem + "_groups.yaml")

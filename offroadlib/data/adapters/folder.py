@@ -43,7 +43,8 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path] = None,
                   split: Optional[str | Path] = None, split_column: Optional[str] = None,
                   test_sequences: tuple[str, ...] = (), dataset: str = "folder", pattern: str = "**/*",
-                  link: bool = True, colors: Optional[str | Path] = None) -> Manifest:
+                  link: bool = True, colors: Optional[str | Path] = None, bit_depth: Optional[int] = None,
+                  notes: Optional[list] = None) -> Manifest:
     """Turn a folder of images into a manifest.
 
     Args:
@@ -53,6 +54,10 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
         colors: class colour table for colour masks (see the module docstring).
         pattern: glob below ``root`` selecting the images (e.g. ``"*/image_left_color/*.png"``).
         link: hard-link images into the output when possible (False: copy).
+        bit_depth: the images are 16-bit with data of this many bits (9-16, e.g. 12 for a 12-bit sensor): each is
+            written as an 8-bit PNG of its top 8 bits instead of linked (16-bit files are otherwise read by their
+            top byte). Without it, 16-bit images whose top two bits stay unused get a line in ``notes``.
+        notes: a list the import appends its remarks to.
     Returns:
         The written manifest (validated).
     Raises:
@@ -84,6 +89,11 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
     if colors and mroot is None:
         raise fail("--colors needs --masks (the colour masks to convert)", colors, None, "--colors")
     classes = read_color_table(colors) if colors else None
+    if bit_depth is not None and not 9 <= int(bit_depth) <= 16:
+        raise fail(f"--bit-depth must be 9-16 (the bits a 16-bit image's data use), got {bit_depth}", None, None,
+                   "--bit-depth")
+    if bit_depth is None and notes is not None:
+        notes.extend(_low_bits_note(imgs[:10]))
     lay = output_layout(out)
     frames = []
     from skimage import io as skio
@@ -93,9 +103,12 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
             rel = p.relative_to(root)
             fid = "__".join(rel.with_suffix("").parts)
             seq = "/".join(rel.parts[:-1]) or None
-            place_file(p, stage / "images" / f"{fid}{p.suffix.lower()}", link=link)
-            f = Frame(id=fid, image=lay.rel(lay.data / "images" / f"{fid}{p.suffix.lower()}"), sequence=seq,
-                      source=rel.as_posix())
+            suf = ".png" if bit_depth is not None else p.suffix.lower()
+            if bit_depth is not None:
+                write_png(stage / "images" / f"{fid}.png", _scaled(p, int(bit_depth)))
+            else:
+                place_file(p, stage / "images" / f"{fid}{suf}", link=link)
+            f = Frame(id=fid, image=lay.rel(lay.data / "images" / f"{fid}{suf}"), sequence=seq, source=rel.as_posix())
             if p.stem in mask_of:
                 mp = mask_of[p.stem]
                 m = read_pixels(mp, "mask")
@@ -112,6 +125,43 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
                     str(split) if split else "--test-sequences")
         m = Manifest(dataset=dataset, calibration=Calibration(image_size=(w, h)), frames=frames, classes=classes)
     return write_manifest(m, lay)
+
+
+def _read16(p: Path) -> np.ndarray:
+    """An image's samples at their stored depth: PNGs through kornia-rs (Pillow reads 16-bit RGB PNGs as 8 bits),
+    grey ``(H, W)`` or colour ``(H, W, C)``; other files through scikit-image."""
+    if p.suffix.lower() == ".png":
+        try:
+            from kornia_rs import io as kio
+
+            px = np.asarray(kio.read_image(str(p)))
+            return px[..., 0] if px.ndim == 3 and px.shape[2] == 1 else px
+        except Exception:  # noqa: BLE001  (kornia-rs refuses some PNGs: scikit-image reads them or says why)
+            pass
+    return read_pixels(p, "image")
+
+
+def _scaled(p: Path, bits: int) -> np.ndarray:
+    """A 16-bit image of ``bits``-bit data as uint8 (its top 8 bits); anything else is one error naming the file."""
+    from .raw_images import scale16
+
+    px = _read16(p)
+    if px.dtype != np.uint16:
+        raise fail(f"--bit-depth {bits} is for 16-bit images; this one holds {px.dtype} samples", p, None, "--bit-depth")
+    try:
+        return scale16(px, bits)
+    except ValueError as exc:
+        raise fail(str(exc), p, None, "--bit-depth") from None
+
+
+def _low_bits_note(paths: list[Path]) -> list[str]:
+    """A note when the first images are 16-bit and their samples leave the top two bits unused (12-bit data)."""
+    tops = [int(px.max()) for px in (_read16(p) for p in paths) if px.dtype == np.uint16 and px.size]
+    if not tops or max(tops) >= 1 << 14:
+        return []
+    bits = max(9, max(tops).bit_length())
+    return [f"the 16-bit images hold values up to {max(tops)} ({bits} bits; the first {len(tops)} read), so they read "
+            f"at most {100 * (max(tops) + 1) / 65536:.0f} % bright; import again with --bit-depth {bits}"]
 
 
 def read_color_table(path: str | Path) -> list[ClassInfo]:

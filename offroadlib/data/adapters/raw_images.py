@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BAYER", "YUV422", "top_byte16", "decode_bayer", "decode_yuv422"]
+__all__ = ["BAYER", "YUV422", "scale16", "top_byte16", "decode_bayer", "decode_yuv422"]
 
 # ROS pattern (top-left cell, row by row) -> kornia's CFA member name
 BAYER = {"rggb": "BG", "bggr": "RG", "gbrg": "GR", "grbg": "GB"}
@@ -22,14 +22,33 @@ YUV422 = {"yuv422": "uyvy", "uyvy": "uyvy", "UYVY": "uyvy", "yuv422_yuy2": "yuyv
 _M601 = np.array([[0.0, 1.596], [-0.391, -0.813], [2.018, 0.0]], np.float32)
 
 
-def top_byte16(rows: np.ndarray, h: int, w: int, big_endian: bool = False) -> np.ndarray:
-    """The ``(h, w)`` uint8 top bytes of 16-bit samples in ``rows (h, step)`` uint8 (``mono16`` and 16-bit Bayer)."""
+def scale16(v: np.ndarray, bits: int = 16) -> np.ndarray:
+    """16-bit samples holding ``bits``-bit data (9-16; a 12-bit sensor's values in the low 12 bits) -> uint8,
+    their top 8 bits: ``v >> (bits - 8)``. A sample beyond the ``bits``-bit range is a ValueError.
+
+    Examples:
+        >>> scale16(np.array([0, 2048, 4095], np.uint16), 12).tolist()
+        [0, 128, 255]
+    """
+    if not 9 <= int(bits) <= 16:
+        raise ValueError(f"the bit depth of 16-bit samples must be 9-16, got {bits}")
+    top = int(v.max()) if v.size else 0
+    if top >= 1 << int(bits):
+        raise ValueError(f"a sample of {top} exceeds the {bits}-bit range (at most {(1 << int(bits)) - 1})")
+    return (v >> (int(bits) - 8)).astype(np.uint8)
+
+
+def top_byte16(rows: np.ndarray, h: int, w: int, big_endian: bool = False, bits: int = 16) -> np.ndarray:
+    """The ``(h, w)`` uint8 top bytes of ``bits``-bit samples stored as 16 bits in ``rows (h, step)`` uint8
+    (``mono16`` and 16-bit Bayer; :func:`scale16`)."""
     v = rows[:, : 2 * w].copy().view(">u2" if big_endian else "<u2").reshape(h, w)
-    return (v >> 8).astype(np.uint8)
+    return scale16(v, bits)
 
 
-def decode_bayer(rows: np.ndarray, encoding: str, h: int, w: int, big_endian: bool = False) -> np.ndarray:
-    """A Bayer mosaic (``rows (h, step)`` uint8, ``encoding`` like ``bayer_rggb8``) -> ``(h, w, 3)`` uint8 RGB.
+def decode_bayer(rows: np.ndarray, encoding: str, h: int, w: int, big_endian: bool = False,
+                 bits: int = 16) -> np.ndarray:
+    """A Bayer mosaic (``rows (h, step)`` uint8, ``encoding`` like ``bayer_rggb8``) -> ``(h, w, 3)`` uint8 RGB
+    (``bits``: the data's bit depth in 16-bit mosaics).
 
     Examples:
         >>> m = np.tile(np.array([[200, 100], [100, 50]], np.uint8), (2, 2))  # R G / G B, a flat colour
@@ -39,12 +58,12 @@ def decode_bayer(rows: np.ndarray, encoding: str, h: int, w: int, big_endian: bo
     import torch
     from kornia.color import CFA, raw_to_rgb
 
-    pat, bits = encoding[len("bayer_"):len("bayer_") + 4], encoding[len("bayer_") + 4:]
-    if not encoding.startswith("bayer_") or pat not in BAYER or bits not in ("8", "16"):
+    pat, depth = encoding[len("bayer_"):len("bayer_") + 4], encoding[len("bayer_") + 4:]
+    if not encoding.startswith("bayer_") or pat not in BAYER or depth not in ("8", "16"):
         raise ValueError(f"Bayer encoding '{encoding}' is not one of bayer_{{{', '.join(BAYER)}}}{{8,16}}")
     if h % 2 or w % 2:
         raise ValueError(f"a Bayer image needs an even width and height, got {w}x{h}")
-    v = top_byte16(rows, h, w, big_endian) if bits == "16" else rows[:, :w]
+    v = top_byte16(rows, h, w, big_endian, bits) if depth == "16" else rows[:, :w]
     x = torch.from_numpy(np.ascontiguousarray(v, np.float32) / 255.0)[None, None]
     rgb = raw_to_rgb(x, CFA[BAYER[pat]])[0].clamp_(0, 1).permute(1, 2, 0).numpy()
     return np.ascontiguousarray(np.rint(rgb * 255.0).astype(np.uint8))

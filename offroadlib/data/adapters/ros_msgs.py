@@ -19,7 +19,7 @@ import numpy as np
 
 from . import raw_images
 
-__all__ = ["stamp_ns", "decode_image", "decode_cloud", "pose_of", "transform_of", "camera_info",
+__all__ = ["stamp_ns", "SIXTEEN_BIT", "max_sample16", "decode_image", "decode_cloud", "pose_of", "transform_of", "camera_info",
            "IMAGE_TYPES", "CLOUD_TYPES", "ODOM_TYPES", "INFO_TYPES", "TF_TYPES"]
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
@@ -42,12 +42,31 @@ def stamp_ns(msg: Any) -> int:
     return int(getattr(st, "sec", 0)) * 1_000_000_000 + int(getattr(st, "nanosec", getattr(st, "nsec", 0)))
 
 
-def decode_image(msg: Any) -> np.ndarray:
+SIXTEEN_BIT = ("mono16", "16UC1", "bayer_rggb16", "bayer_bggr16", "bayer_gbrg16", "bayer_grbg16")
+
+
+def max_sample16(msg: Any) -> int:
+    """The largest sample of a raw 16-bit image message (:data:`SIXTEEN_BIT`), -1 for any other image."""
+    if not hasattr(msg, "encoding") or str(msg.encoding) not in SIXTEEN_BIT:
+        return -1
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    rows = np.asarray(msg.data, np.uint8)[: h * step].reshape(h, step)
+    return int(rows[:, : 2 * w].copy().view(">u2" if getattr(msg, "is_bigendian", 0) else "<u2").max())
+
+
+def decode_image(msg: Any, bits: int = 16) -> np.ndarray:
     """``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8, mono16/16UC1 scaled to 8 bit, Bayer and YUV 4:2:2:
     :mod:`.raw_images`) or
     ``CompressedImage`` (any format Pillow reads; turned upright by an EXIF orientation, as
-    :func:`offroadlib.io.read_image` reads the stored bytes later) -> ``(H, W, 3)`` uint8 RGB."""
-    if hasattr(msg, "format") and not hasattr(msg, "encoding"):  # CompressedImage
+    :func:`offroadlib.io.read_image` reads the stored bytes later) -> ``(H, W, 3)`` uint8 RGB.
+    ``bits``: the bit depth of the data in 16-bit images (:data:`SIXTEEN_BIT`; e.g. 12 for a 12-bit sensor);
+    another value than 16 for any other image is a ValueError."""
+    compressed = hasattr(msg, "format") and not hasattr(msg, "encoding")
+    if int(bits) != 16 and (compressed or str(msg.encoding) not in SIXTEEN_BIT):
+        what = f"compressed '{msg.format}'" if compressed else f"'{msg.encoding}'"
+        raise ValueError(f"a bit depth of {bits} is for raw 16-bit images ({', '.join(SIXTEEN_BIT)}); "
+                         f"this image is {what}")
+    if compressed:
         from PIL import Image
 
         from ...orientation import upright
@@ -63,10 +82,10 @@ def decode_image(msg: Any) -> np.ndarray:
         raise ValueError(f"image of {w}x{h}, step {step} needs {h * step} bytes, has {data.size}")
     rows = data[: h * step].reshape(h, step)
     if enc in ("mono16", "16UC1"):
-        v = raw_images.top_byte16(rows, h, w, bool(getattr(msg, "is_bigendian", 0)))
+        v = raw_images.top_byte16(rows, h, w, bool(getattr(msg, "is_bigendian", 0)), bits)
         return np.repeat(v[..., None], 3, axis=2)
     if enc.startswith("bayer_"):
-        return raw_images.decode_bayer(rows, enc, h, w, bool(getattr(msg, "is_bigendian", 0)))
+        return raw_images.decode_bayer(rows, enc, h, w, bool(getattr(msg, "is_bigendian", 0)), bits)
     if enc in raw_images.YUV422:
         return raw_images.decode_yuv422(rows, enc, h, w)
     if enc not in _CH:

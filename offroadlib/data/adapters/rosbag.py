@@ -2,10 +2,11 @@
 pure-Python ``rosbags`` library (no ROS install).
 
 ``import_rosbag(bag, out, image_topic, cloud_topic=None, odom_topic=None | tf_frame=None,
-camera_info_topic=None, rate=None)``:
+camera_info_topic=None, rate=None, bit_depth=16)``:
 
 - frames: the image topic's messages (``sensor_msgs/Image`` raw, or ``CompressedImage`` whose
-  bytes are kept as they are), at most ``rate`` per second of message time (``header.stamp``,
+  bytes are kept as they are; 16-bit raw images hold ``bit_depth``-bit data, scaled to 8 bits by their top 8
+  bits, and a note says when they look like fewer bits than that), at most ``rate`` per second of message time (``header.stamp``,
   the bag's receive time when the header has none); each frame records ``timestamp`` (s) and
   ``source`` (``bag:topic@stamp_ns``);
 - LiDAR: the ``PointCloud2`` nearest in time (within ``max_lidar_dt`` s) -> ``lidar/F.bin``
@@ -109,7 +110,7 @@ def _time(msg: Any, bag_ns: int) -> int:
 def import_rosbag(bag: str | Path, out: str | Path, image_topic: str, cloud_topic: Optional[str] = None,
                   odom_topic: Optional[str] = None, tf_frame: Optional[str] = None,
                   camera_info_topic: Optional[str] = None, rate: Optional[float] = None,
-                  max_lidar_dt: float = 0.1, max_pose_gap: float = 0.5, dataset: str = "rosbag"):
+                  max_lidar_dt: float = 0.1, max_pose_gap: float = 0.5, dataset: str = "rosbag", bit_depth: int = 16):
     """Convert a bag into a manifest (see the module docstring). Returns ``(manifest, notes)``.
 
     Raises:
@@ -125,6 +126,10 @@ def import_rosbag(bag: str | Path, out: str | Path, image_topic: str, cloud_topi
         raise fail("give --odom-topic or --tf, not both", None, None, "--odom-topic/--tf")
     if rate is not None and not rate > 0:
         raise fail(f"--rate must be > 0 frames per second, got {rate}", None, None, "--rate")
+    if not 9 <= int(bit_depth) <= 16:
+        raise fail(f"--bit-depth must be 9-16 (the bits a 16-bit image's data use), got {bit_depth}", None, None,
+                   "--bit-depth")
+    top16 = -1  # the largest 16-bit sample seen (for the note on data of fewer bits)
     reader = open_bag(bag)
     notes: list[str] = []
     try:
@@ -184,7 +189,8 @@ def import_rosbag(bag: str | Path, out: str | Path, image_topic: str, cloud_topi
                 if last is not None and ts - last < period * 0.999:
                     continue
                 try:
-                    img = rm.decode_image(msg)
+                    img = rm.decode_image(msg, bit_depth)
+                    top16 = max(top16, rm.max_sample16(msg))
                 except ValueError as exc:
                     raise fail(str(exc), bag, f"topic '{image_topic}'", f"message {i}") from None
                 hw = (img.shape[1], img.shape[0])
@@ -205,6 +211,10 @@ def import_rosbag(bag: str | Path, out: str | Path, image_topic: str, cloud_topi
                                     sequence=bag.stem, source=f"{bag.name}:{image_topic}@{ts}"))
             if not frames:
                 raise fail("the image topic has no messages", bag, f"topic '{image_topic}'", "--image-topic")
+            if 0 <= top16 < 1 << (int(bit_depth) - 2):  # two top bits unused: the frames read at <= 1/4 brightness
+                notes.append(f"the 16-bit images hold values up to {top16} ({max(9, top16.bit_length())} bits), so at "
+                             f"{bit_depth} bits they read at most {100 * (top16 + 1) / (1 << int(bit_depth)):.0f} % "
+                             f"bright; import again with --bit-depth {max(9, top16.bit_length())}")
             times = np.array([round(f.timestamp * 1e9) for f in frames], np.int64)
             if cloud_c:
                 ct = np.asarray(cloud_t, np.int64)
