@@ -172,3 +172,32 @@ def test_video_task_matches_the_exports_frame_names(tmp_path: Path):
     np.testing.assert_allclose(by_id["f2"].anchor_boxes(), [[1, 2, 20, 10], [36, 26, 8, 8]])  # frame_000000
     np.testing.assert_allclose(by_id["f0"].anchor_boxes(), [[30, 30, 20, 10]])  # frame_000001
     assert not by_id["f1"].anchors
+
+
+JOB = """<annotations><version>1.1</version>
+  <meta><job><size>2</size><start_frame>10</start_frame><stop_frame>12</stop_frame>
+    <frame_filter>step=2</frame_filter></job>
+    <original_size><width>64</width><height>48</height></original_size></meta>
+  <track id="0" label="gravel"><box frame="10" outside="0" keyframe="1" xtl="1" ytl="2" xbr="21" ybr="12"/></track>
+  <track id="1" label="bush"><box frame="12" outside="0" keyframe="1" xtl="30" ytl="30" xbr="50" ybr="40"/></track>
+  {extra}
+</annotations>"""
+
+
+def test_video_job_with_start_frame_and_step_numbers_the_tasks_frames(tmp_path: Path, capsys):
+    """A job export numbers shapes by the video's frames (start_frame + n * step): frame 10 is the first frame
+    of the task, 12 the second; a frame between the steps is one error."""
+    m = tiny_manifest(tmp_path)
+    f = tmp_path / "job.xml"
+    f.write_text(JOB.format(extra=""))
+    out = tmp_path / "m2.yaml"
+    assert main(["anchors", "import", "cvat", "--manifest", str(m), "--input", str(f), "--out", str(out)]) == 0
+    fa, fb = load_manifest(out).frames
+    np.testing.assert_allclose(fa.anchor_boxes(), [[1, 2, 20, 10]])
+    np.testing.assert_allclose(fb.anchor_boxes(), [[30, 30, 20, 10]])
+    f.write_text(JOB.format(extra='<track id="2" label="x"><box frame="11" keyframe="1" xtl="1" ytl="1" xbr="5" '
+                                  'ybr="5"/></track>'))
+    assert main(["anchors", "import", "cvat", "--manifest", str(m), "--input", str(f), "--out",
+                 str(tmp_path / "m3.yaml")]) == 1
+    err = capsys.readouterr().err
+    assert "frame 11 is not one of the task's frames (start_frame 10, step 2)" in err and "field 'frame'" in err, err

@@ -108,9 +108,10 @@ def read_cvat(path: str | Path, box_size: Optional[float] = None) -> list[BoxRec
 def _track_records(root, path: Path, box_size: Optional[float]) -> list[BoxRecord]:
     """A video task's tracks: every shape drawn by hand (``keyframe="1"``, ``outside="0"``; CVAT exports a single
     shape as a one-frame track). The boxes CVAT interpolated between keyframes are left out: they are the
-    tool's guesses, not the annotator's. Frame ``n`` is named ``frame_%06d`` (the export's image names) and
-    carries its number, so an import without those names matches the manifest's ``n``-th frame
-    (``_anchors._match``); the frame size is the task's ``<original_size>``."""
+    tool's guesses, not the annotator's. A shape on video frame ``f`` is named ``frame_%06d`` (the export's image
+    names) and carries the task's frame number ``(f - start_frame) / step`` (:func:`_frame_range`), so an import
+    without those names matches the manifest's frame of that index (``_anchors._match``); the frame size is the
+    task's ``<original_size>``."""
     size, frames = None, None
     osz = root.find("meta//original_size")
     if osz is not None:
@@ -121,6 +122,7 @@ def _track_records(root, path: Path, box_size: Optional[float]) -> list[BoxRecor
     n = root.findtext("meta//size")
     if n is not None and n.strip().isdigit():
         frames = int(n)
+    start, step = _frame_range(root, path)
     out: list[BoxRecord] = []
     for i, tr in enumerate(root.iter("track")):
         label = tr.attrib.get("label", "")
@@ -129,8 +131,11 @@ def _track_records(root, path: Path, box_size: Optional[float]) -> list[BoxRecor
             if el.attrib.get("outside", "0") == "1" or el.attrib.get("keyframe", "1") != "1":
                 continue
             frame = int(_float(el, "frame", path, rec))
+            if frame < start or (frame - start) % step:
+                raise fail(f"frame {frame} is not one of the task's frames (start_frame {start}, step {step})",
+                           path, rec, "frame")
             for r in _shape_records(el, label, f"frame_{frame:06d}", size, path, f"{rec}, frame {frame}", box_size):
-                r.image_field, r.frame_number, r.task_frames = "frame", frame, frames
+                r.image_field, r.frame_number, r.task_frames = "frame", (frame - start) // step, frames
                 out.append(r)
     return out
 
@@ -147,6 +152,24 @@ def _mask_record(el, label: str, name: str, size, path: Path, rec: str) -> BoxRe
         raise fail(f"'rle' covers {int(counts.sum())} pixels, its {w}x{h} box holds {w * h}", path, rec, "rle")
     bits = np.repeat(np.arange(len(counts)) % 2 == 1, counts).reshape(h, w)
     return mask_record(name, label, left, top, bits, path, rec, "rle", size, "name")
+
+
+def _frame_range(root, path: Path) -> tuple[int, int]:
+    """A video task's (or job's) ``<start_frame>`` and ``<frame_filter>step=K</frame_filter>``: shapes carry the
+    video's own frame numbers, so the task's ``n``-th frame is ``start + n * step`` (defaults 0 and 1)."""
+    start, step = 0, 1
+    s = root.findtext("meta//start_frame")
+    if s is not None and s.strip():
+        if not s.strip().isdigit():
+            raise fail(f"<start_frame> must be a frame number, got {s!r}", path, "meta", "start_frame")
+        start = int(s)
+    f = root.findtext("meta//frame_filter")
+    m = re.fullmatch(r"\s*step\s*=\s*(\d+)\s*", f or "")
+    if f and f.strip():
+        if not m or int(m.group(1)) < 1:
+            raise fail(f"<frame_filter> must be 'step=K', got {f!r}", path, "meta", "frame_filter")
+        step = int(m.group(1))
+    return start, step
 
 
 def _shape_records(el, label: str, name: str, size, path: Path, rec: str, box_size) -> list[BoxRecord]:
