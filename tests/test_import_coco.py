@@ -70,3 +70,27 @@ def test_malformed_inputs_one_error_each_and_no_output(tmp_path: Path, capsys, c
     if field:
         assert f"field '{field}'" in err, err
     assert not out.exists()
+
+
+def test_label_studio_upload_prefix_is_dropped(tmp_path: Path):
+    """Label Studio renames an uploaded 'a.png' to '1a2b3c4d-a.png' and its COCO export names that file: it
+    matches frame a; a name that matches nothing, prefix dropped or not, is still one error."""
+    from offroadlib.data.adapters._anchors import import_records
+    from offroadlib.data.adapters.coco import read_coco
+    from offroadlib.errors import OffroadError
+    from offroadlib.data.manifest import load_manifest
+
+    from test_import_labelme import tiny_manifest
+
+    m = tiny_manifest(tmp_path)
+    coco = {"images": [{"id": 1, "file_name": "images/1a2b3c4d-a.png", "width": 64, "height": 48}],
+            "categories": [{"id": 1, "name": "dirt"}],
+            "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "bbox": [1, 2, 30, 20]}]}
+    p = tmp_path / "ls.json"
+    p.write_text(json.dumps(coco))
+    new, _ = import_records(load_manifest(m), read_coco(p), tmp_path / "m2.yaml")
+    assert new.frame("fa").anchor_boxes().tolist() == [[1, 2, 30, 20]]
+    coco["images"][0]["file_name"] = "images/1a2b3c4d-zz.png"
+    p.write_text(json.dumps(coco))
+    with pytest.raises(OffroadError, match="'images/1a2b3c4d-zz.png' is not a frame"):
+        import_records(load_manifest(m), read_coco(p), tmp_path / "m3.yaml")

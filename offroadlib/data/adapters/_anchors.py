@@ -5,7 +5,8 @@ text, an ``[x, y, w, h]`` box in pixels (for a polygon its bounding box, with th
 ``points``), and where it came from (file, record, field) for errors and the summary.
 :func:`import_records` matches image names to frames (by the frame's ``source``, the file it was
 imported from, then by its image's file name, stem or frame id: an annotation made on the
-original folder matches after ``import folder`` renamed the frames), turns polygons into boxes
+original folder matches after ``import folder`` renamed the frames; Label Studio's upload prefix
+``1a2b3c4d-`` is dropped when the full name matches nothing), turns polygons and masks into boxes
 inside them (:mod:`offroadlib.data.adapters._regions`, the simulated annotator's purity rule), clips
 shapes that run past the image edge and reports them, skips (and reports) shapes with nothing
 inside the image, turns label texts into per-frame integer ids (sorted label names -> 0, 1, ...:
@@ -16,6 +17,7 @@ Malformed files, unknown images and size mismatches are errors (one line naming 
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Optional
@@ -32,6 +34,7 @@ __all__ = ["BoxRecord", "ImportSummary", "point_box", "frame_index", "import_rec
            "default_box_size", "check_out_path", "mask_record"]
 
 TOL = 0.5
+UPLOAD_PREFIX = re.compile(r"[0-9a-f]{8}-")  # the prefix Label Studio gives uploaded files
 
 
 @dataclass
@@ -106,6 +109,9 @@ def _match(m: Manifest, idx: dict[str, list[Frame]], r: BoxRecord) -> Frame:
     name = r.image.replace("\\", "/")
     base = name.rsplit("/", 1)[-1]
     cands = idx.get(base) or idx.get(Path(base).stem) or []
+    up = UPLOAD_PREFIX.match(base)
+    if not cands and up:  # Label Studio renames an uploaded 'a.png' to '1a2b3c4d-a.png'
+        cands = idx.get(base[up.end():]) or idx.get(Path(base[up.end():]).stem) or []
     if len(cands) > 1:  # same base name in several folders: use the tool's path as a suffix
         tail = name.lstrip("./")
         cands = [f for f in cands if (f.source or "").endswith(tail) or f.image.endswith(tail)] or cands
