@@ -20,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "synth": ("offroadlib.commands.synth", "generate a synthetic off-road dataset and its manifest"),
     "train": ("offroadlib.commands.train", "train the patch encoder on a manifest's anchors"),
     "import": ("offroadlib.commands.import_data", "turn a dataset folder (rugd, rellis3d, orfd, folder) into a manifest"),
-    "anchors": ("offroadlib.commands.anchors", "simulate or import anchors (LabelMe, COCO, CVAT)"),
+    "anchors": ("offroadlib.commands.anchors", "simulate or import anchors (LabelMe, COCO, CVAT, Label Studio)"),
     "study": ("offroadlib.commands.study", "run the numbered notebooks as a parameterised report"),
     "bench": ("offroadlib.commands.bench", "benchmarks: dense segmentation, training step, BEV accumulation"),
     "segment": ("offroadlib.commands.segment", "segment every frame of a drive with a trained run folder"),

@@ -7,7 +7,7 @@ traversability groups. Box side: 32 px per 640 px of image width unless ``--box-
 frame's draw is seeded by ``(seed, crc32(frame id))``: the same seed gives the same anchors
 whatever the frame order or selection.
 
-``import labelme|coco|cvat --manifest M --input FILE_OR_DIR --out M2`` reads boxes from an
+``import labelme|coco|cvat|labelstudio --manifest M --input FILE_OR_DIR --out M2`` reads boxes from an
 annotation tool (label text -> per-frame integer id; names in ``<M2 stem>.anchor_labels.json``).
 The new manifest must lie in M's folder (paths stay relative to it); it is written atomically.
 """
@@ -35,8 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--box-size", type=int, help="box side in px (default 32 per 640 px of width)")
     s.add_argument("--purity", type=float, default=0.9, help="minimum fraction of the box in one label")
     s.add_argument("--out", help="output manifest in the same folder (default: update --manifest in place)")
-    i = sub.add_parser("import", help="anchors from LabelMe JSON, COCO JSON or CVAT XML")
-    i.add_argument("format", choices=("labelme", "coco", "cvat"))
+    i = sub.add_parser("import", help="anchors from LabelMe JSON, COCO JSON, CVAT XML or Label Studio JSON")
+    i.add_argument("format", choices=("labelme", "coco", "cvat", "labelstudio"))
     i.add_argument("--manifest", required=True)
     i.add_argument("--input", required=True, help="annotation file (LabelMe: file or folder of .json)")
     i.add_argument("--out", required=True, help="output manifest in the same folder as --manifest")
@@ -70,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
         from ..data.adapters.coco import read_coco
 
         recs = read_coco(args.input)
+    elif args.format == "labelstudio":
+        from ..data.adapters.labelstudio import read_labelstudio
+
+        recs = read_labelstudio(args.input, args.box_size)
     else:
         from ..data.adapters.cvat import read_cvat
 
