@@ -67,8 +67,9 @@ def test_each_result_type_lands_in_pixels(tmp_path: Path, capsys):
 def test_rotated_rectangle_is_the_region_its_corners_enclose(tmp_path: Path):
     """Label Studio rotates a rectangle about its top-left corner: at 90 degrees a 20 x 10 box at (30, 5)
     covers x in [20, 30], y in [5, 25]."""
-    (tmp_path / "r.json").write_text(json.dumps([_task("a.png", [_res(
-        "rectanglelabels", "x", x=100 * 30 / W, y=100 * 5 / H, width=100 * 20 / W, height=100 * 10 / H, rotation=90)])]))
+    box = _res("rectanglelabels", "x", x=100 * 30 / W, y=100 * 5 / H, width=100 * 20 / W, height=100 * 10 / H,
+               rotation=90)
+    (tmp_path / "r.json").write_text(json.dumps([_task("a.png", [box])]))
     r = read_labelstudio(tmp_path / "r.json")[0]
     assert r.kind == "polygon"
     np.testing.assert_allclose(r.box, (20, 5, 10, 20), atol=1e-9)
@@ -79,7 +80,8 @@ def test_rotated_rectangle_is_the_region_its_corners_enclose(tmp_path: Path):
     ([{"image": "a.png", "grass": []}], None, "JSON-MIN"),
     ([{"data": {}, "annotations": []}], "data.image", "needs 'data.image'"),
     ([_task("a.png", [{"type": "rectanglelabels", "value": {"x": 1, "y": 1, "width": 1, "height": 1,
-                                                            "rectanglelabels": ["g"]}}])], "original_width", "original_width"),
+                                                            "rectanglelabels": ["g"]}}])],
+     "original_width", "original_width"),
     ([_task("a.png", [_res("rectanglelabels", "g", x="q", y=1, width=1, height=1)])], "value.x", "needs a number 'x'"),
     ([_task("a.png", [{**_res("polygonlabels", "g", points=[[1, 1], [2, 2]])}])], "value.points", ">= 3"),
     ([_task("a.png", [{**_res("rectanglelabels", "g", x=1, y=1, width=1, height=1), "value": {"x": 1, "y": 1,

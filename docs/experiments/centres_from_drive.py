@@ -32,14 +32,12 @@ import numpy as np
 
 from offroadlib.data.manifest import load_manifest
 from offroadlib.data.splits import frames_of
-from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
 
 sys.path.insert(0, str(Path(__file__).parent))
-from feature_limits import print_rows  # noqa: E402
-from recipe_table import verdict  # noqa: E402
+from feature_limits import add_row, print_verdicts, val_aris  # noqa: E402
 
 PER_FRAME = 20
 
@@ -72,16 +70,9 @@ def main(runs: str, data: str) -> int:
                  "anchors+drive": np.concatenate([anchors, drive_windows(fn, yc, unlabelled, cfg.fg_size)]),
                  "drive": drive_windows(fn, yc, train, cfg.fg_size)}
         for name, x in feats.items():
-            c = fit_centres(x, 6, s)
-            sc = {dn: anchor_scores(embed_anchors(embed_at_width(fn, mm.calibration.width, yc.calibration.width),
-                                                  mm, "val"), c)["ari"] for dn, mm in (("ycor", yc), ("rugd", ru))}
-            rows.setdefault(f"{name} ycor val", []).append(sc["ycor"])
-            rows.setdefault(f"{name} rugd val", []).append(sc["rugd"])
-            means.setdefault(name, []).append((sc["ycor"] + sc["rugd"]) / 2)
-            print(f"seed {s} {name} ({len(x)} windows): ycor {sc['ycor']:.3f} rugd {sc['rugd']:.3f}", flush=True)
-    print_rows(rows, 20)
-    for name, v in means.items():
-        print(f"{name:14s} mean {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]  rule: {verdict(v, means['anchors'])}")
+            sc = val_aris(fn, fit_centres(x, 6, s), yc, ru)
+            add_row(rows, means, name, sc, f"seed {s} {name} ({len(x)} windows)")
+    print_verdicts(rows, means, "anchors", 20, 14)
     return 0
 
 

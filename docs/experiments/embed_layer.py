@@ -34,14 +34,12 @@ import torch
 import torch.nn.functional as F
 
 from offroadlib.data.manifest import load_manifest
-from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
 
 sys.path.insert(0, str(Path(__file__).parent))
-from feature_limits import print_rows  # noqa: E402
-from recipe_table import verdict  # noqa: E402
+from feature_limits import add_row, print_verdicts, val_aris  # noqa: E402
 
 LAYERS = ("head", "fc7", "fc6", "conv5")
 
@@ -70,10 +68,7 @@ class LayerView(torch.nn.Module):
 
 
 def score(fn, yc, ru, kseed: int) -> dict[str, float]:
-    tw = yc.calibration.width
-    c = fit_centres(embed_anchors(fn, yc, "train").features, 6, kseed)
-    return {dn: anchor_scores(embed_anchors(embed_at_width(fn, m.calibration.width, tw), m, "val"), c)["ari"]
-            for dn, m in (("ycor", yc), ("rugd", ru))}
+    return val_aris(fn, fit_centres(embed_anchors(fn, yc, "train").features, 6, kseed), yc, ru)
 
 
 def main(runs: str, data: str) -> int:
@@ -86,13 +81,8 @@ def main(runs: str, data: str) -> int:
         for layer in LAYERS:
             view = LayerView(model, layer)
             sc = score(encoder_embed_fn(view, cfg), yc, ru, s)
-            rows.setdefault(f"{layer} ycor val", []).append(sc["ycor"])
-            rows.setdefault(f"{layer} rugd val", []).append(sc["rugd"])
-            means.setdefault(layer, []).append((sc["ycor"] + sc["rugd"]) / 2)
-            print(f"seed {s} {layer} ({view.dim}-d): ycor {sc['ycor']:.3f} rugd {sc['rugd']:.3f}", flush=True)
-    print_rows(rows, 16)
-    for name, v in means.items():
-        print(f"{name:8s} mean {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]  rule: {verdict(v, means['head'])}")
+            add_row(rows, means, layer, sc, f"seed {s} {layer} ({view.dim}-d)")
+    print_verdicts(rows, means, "head", 16, 8)
     return 0
 
 

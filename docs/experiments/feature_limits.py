@@ -94,5 +94,29 @@ def print_rows(rows: dict[str, list[float]], width: int) -> None:
         print(f"{k:{width}s} {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]")
 
 
+def val_aris(fn, centres: np.ndarray, yc, ru) -> dict[str, float]:
+    """YCOR and RUGD validation ARI of ``fn`` against ``centres`` (argmax cosine; RUGD windows scaled to its width)."""
+    return {dn: anchor_scores(embed_anchors(embed_at_width(fn, m.calibration.width, yc.calibration.width), m, "val"),
+                              centres)["ari"] for dn, m in (("ycor", yc), ("rugd", ru))}
+
+
+def add_row(rows: dict, means: dict, name: str, sc: dict[str, float], what: str) -> None:
+    """Record (and print, as ``what``) one seed of row ``name``: its two validation ARIs and their mean."""
+    print(f"{what}: ycor {sc['ycor']:.3f} rugd {sc['rugd']:.3f}", flush=True)
+    rows.setdefault(f"{name} ycor val", []).append(sc["ycor"])
+    rows.setdefault(f"{name} rugd val", []).append(sc["rugd"])
+    means.setdefault(name, []).append((sc["ycor"] + sc["rugd"]) / 2)
+
+
+def print_verdicts(rows: dict, means: dict, base: str, width: int, name_width: int) -> None:
+    """The rows' lines, then each row's mean [min, max] and the recipe rule's verdict against row ``base``."""
+    from recipe_table import verdict
+
+    print_rows(rows, width)
+    for name, v in means.items():
+        rule = verdict(v, means[base])
+        print(f"{name:{name_width}s} mean {np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]  rule: {rule}")
+
+
 if __name__ == "__main__":
     sys.exit(main(*sys.argv[1:3]))
