@@ -17,6 +17,7 @@ run_dir = "runs/dev"
 manifests = ["data/A/manifest.yaml"]
 seeds = [0, 1, 2]
 device = "auto"
+bf16 = "off"
 variant = "BG256"
 fg_size_1920 = 96
 input_size = 64
@@ -38,7 +39,7 @@ from offroadlib.study import pipeline, present, seeds as seed_runs, write_metric
 
 main = pipeline.load_manifests(manifests)[0]
 hyper = dict(fg_size_1920=fg_size_1920, input_size=input_size, n_neg=n_neg, batch_size=batch_size, steps=steps,
-             lr=lr, tau=tau, dim=dim, device=device)
+             lr=lr, tau=tau, dim=dim, device=device, bf16=bf16)
 if recipe:
     from offroadlib.method.recipe import recipe_from_profile
 

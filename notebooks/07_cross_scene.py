@@ -20,6 +20,7 @@ manifests = ["data/A/manifest.yaml", "data/B/manifest.yaml", "data/C/manifest.ya
 seed = 0
 cross_seeds = [0, 1]
 device = "auto"
+bf16 = "off"
 fg_size_1920 = 96
 input_size = 64
 cross_n_neg = 16
@@ -52,7 +53,7 @@ res = cross_scene.run_cross_scene(
     subsets, cross_variants, RunDir(run_dir).cross_scene, fg_size_1920=fg_size_1920, input_size=input_size,
     n_neg=cross_n_neg, batch_size=cross_batch_size, steps=cross_steps, lr=lr, tau=tau,
     dim=dim, K=K, ks=k_sweep, stride=stride, n_seg_frames=cross_seg_frames,
-    segmentation_path=segmentation_path, seed=seed, seeds=cross_seeds, device=device)
+    segmentation_path=segmentation_path, seed=seed, seeds=cross_seeds, device=device, bf16=bf16)
 display(Markdown("Training length per variant: " + "; ".join(
     f"{r}: {res.steps[r]} steps, " + ", ".join(f"{t} {s:.0f} s" for t, s in res.train_seconds[r].items())
     for r in res.rows if res.steps[r])))

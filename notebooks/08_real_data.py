@@ -17,6 +17,7 @@ run_dir = "runs/dev"
 manifests = ["data/A/manifest.yaml"]
 seed = 0
 device = "auto"
+bf16 = "off"
 variant = "BG256"
 fg_size_1920 = 96
 input_size = 64
@@ -72,7 +73,7 @@ if ms:
         result, cfg = run["result"], run["config"]
     else:
         cfg = pipeline.train_config(variant, rugd.calibration.width, fg_size_1920, input_size, n_neg, batch_size,
-                                    real_steps, lr, tau, dim, seed, device)
+                                    real_steps, lr, tau, dim, seed, device, bf16=bf16)
         result = train(rugd, cfg, RunDir(run_dir).real / "model", progress=False)
     fig = plots.loss_figure({"RUGD": [h["loss"] for h in result.history]})
     present.figure(fig, None, None, f"Loss of the RUGD encoder: {len(result.history)} steps in "

@@ -257,7 +257,8 @@ class StudyParameters(_Config):
     notebooks' defaults (``make lab``). Profiles set the study's sizes; the runner sets ``run_dir``, ``manifests``.
 
     Training keys are :class:`TrainConfig` fields (their defaults are its defaults) except
-    ``fg_size_1920`` (``fg_size`` at 1920 px width) and ``variant`` (:mod:`offroadlib.method.variants`);
+    ``fg_size_1920`` (``fg_size`` at 1920 px width), ``variant`` (:mod:`offroadlib.method.variants`) and ``bf16``
+    (auto / on / off, resolved per device: :func:`offroadlib.device.use_bf16`);
     ``cross_*`` are the cross-scene variants' (notebook 07), ``real_*`` the real-data notebook's (08).
     """
 
@@ -265,6 +266,7 @@ class StudyParameters(_Config):
     seed: int = TrainConfig.seed
     seeds: tuple = (0, 1, 2)  # training seeds of the main model (headline numbers: mean and spread over them)
     device: str = TrainConfig.device
+    bf16: str = "off"             # notebooks 02, 07, 08: bf16 autocast (auto: where the CPU has native bf16)
     variant: str = "BG256"
     fg_size_1920: float = EncoderConfig.fg_size * REFERENCE_WIDTH / 640  # 96: the 640 px default
     input_size: int = EncoderConfig.input_size

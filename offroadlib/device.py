@@ -15,13 +15,15 @@ import os
 import platform
 import shutil
 import warnings
+from pathlib import Path
 from typing import Iterator
 
 import torch
 
 from .errors import OffroadError
 
-__all__ = ["resolve_device", "gpu_present", "gpu_warning", "configure_streaming", "release_memory", "warm_vml"]
+__all__ = ["resolve_device", "gpu_present", "gpu_warning", "configure_streaming", "release_memory", "warm_vml",
+           "bf16_supported", "use_bf16"]
 
 _warned = False
 
@@ -178,3 +180,31 @@ def warm_vml() -> int:
 
 
 warm_vml()
+
+
+def bf16_supported() -> bool:
+    """Whether this CPU runs bf16 matrix products natively (AMX or AVX512-BF16), per ``/proc/cpuinfo``."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def use_bf16(value, device: torch.device) -> bool:
+    """bf16 autocast for ``value`` ``"auto"`` (on where the CPU has native bf16, off on other devices), ``"on"`` /
+    ``True`` or ``"off"`` / ``False``; anything else is one error.
+
+    Examples:
+        >>> cpu, cuda = torch.device("cpu"), torch.device("cuda")
+        >>> use_bf16("off", cpu), use_bf16("on", cpu), use_bf16("auto", cuda)
+        (False, True, False)
+    """
+    if value in (True, "on"):
+        return True
+    if value in (False, "off"):
+        return False
+    if value != "auto":
+        raise OffroadError(f"bf16 must be auto, on or off, got {value!r}")
+    return device.type == "cpu" and bf16_supported()
+

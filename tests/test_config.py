@@ -55,9 +55,14 @@ def test_every_study_parameter_is_used_by_a_notebook():
 
 def test_study_defaults_are_the_library_defaults():
     """A training key of the study defaults to the TrainConfig field of the same name (one source)."""
+    import torch
+
+    from offroadlib.device import use_bf16
+
     s, t = StudyParameters(), TrainConfig()
-    for k in STUDY & {f.name for f in fields(TrainConfig)}:
+    for k in STUDY & {f.name for f in fields(TrainConfig)} - {"bf16"}:
         assert getattr(s, k) == getattr(t, k), k
+    assert use_bf16(s.bf16, torch.device("cpu")) is t.bf16  # the study's setting (auto / on / off) -> the flag
     assert at_width(s.fg_size_1920, 640) == t.fg_size  # the 640 px default, given at 1920 px
     assert s.cross_n_neg == t.n_neg
 

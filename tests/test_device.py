@@ -86,3 +86,22 @@ def test_warm_vml_calls_every_mkl_function_serially_and_sqrt_is_accurate_on_two_
     assert {(f, d) for f, d, _ in calls} == {(f, d) for f in dv._VML_FUNCTIONS for d in (torch.float32, torch.float64)}
     assert max(n for _, _, n in calls) < 2048  # below every grain size: the calls run on this thread alone
     assert _sqrt_rel_error() < 2e-7
+
+
+def test_bf16_setting_resolves_per_device_and_reaches_the_study_config(monkeypatch):
+    """``bf16: auto`` follows the CPU's flags (on a CUDA device it stays off), on / off are as said, anything else
+    is one error; the study's ``pipeline.train_config`` hands the resolved value to the TrainConfig."""
+    from offroadlib import device as dv
+    from offroadlib.errors import OffroadError
+    from offroadlib.study import pipeline
+
+    cpu = torch.device("cpu")
+    for has in (True, False):
+        monkeypatch.setattr(dv, "bf16_supported", lambda has=has: has)
+        assert dv.use_bf16("auto", cpu) is has
+        assert dv.use_bf16("auto", torch.device("cuda")) is False
+        assert pipeline.train_config("BG256", 640, 96, 32, 4, 4, 2, 1e-3, 0.07, 8, 0, "cpu", bf16="auto").bf16 is has
+    assert dv.use_bf16("on", cpu) and dv.use_bf16(True, cpu) and not dv.use_bf16("off", cpu)
+    assert pipeline.train_config("BG256", 640, 96, 32, 4, 4, 2, 1e-3, 0.07, 8, 0, "cpu").bf16 is False  # default off
+    with pytest.raises(OffroadError, match="bf16 must be auto, on or off"):
+        dv.use_bf16("fast", cpu)

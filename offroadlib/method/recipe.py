@@ -25,20 +25,12 @@ import torch
 
 from ..checks import check_config_keys, check_view_scales
 from ..config import _Config
+from ..device import bf16_supported, use_bf16
 from ..errors import OffroadError
 from ..io import write_json
 from ..data.manifest import Manifest
 
 __all__ = ["Recipe", "recipe_from_profile", "train_recipe", "bf16_supported"]
-
-
-def bf16_supported() -> bool:
-    """Whether this CPU runs bf16 matrix products natively (AMX or AVX512-BF16), per ``/proc/cpuinfo``."""
-    try:
-        flags = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return "amx_bf16" in flags or "avx512_bf16" in flags
 
 
 @dataclass
@@ -89,11 +81,7 @@ class Recipe(_Config):
                                f"{self.K}, {self.steps}, {self.pretrain_steps}, {self.clip_1920}")
 
     def use_bf16(self, device: torch.device) -> bool:
-        if self.bf16 in (True, "on"):
-            return True
-        if self.bf16 in (False, "off"):
-            return False
-        return device.type == "cpu" and bf16_supported()
+        return use_bf16(self.bf16, device)
 
     def train_config(self, image_width: int, device: Optional[torch.device] = None):
         """The :class:`~offroadlib.method.train.TrainConfig` for frames ``image_width`` px wide."""

@@ -113,8 +113,9 @@ def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_
                     fg_size_1920: float, input_size: int, n_neg: int, batch_size: int, steps: int,
                     lr: float, tau: float, dim: int, K: int, ks: Sequence[int], stride: int,
                     n_seg_frames: int, segmentation_path: str = "fast", seed: int = 0,
-                    seeds: Optional[Sequence[int]] = None, device: str = "auto", baselines: bool = True,
-                    keep_models: bool = False, n_boot: int = 2000, log=print) -> CrossSceneResult:
+                    seeds: Optional[Sequence[int]] = None, device: str = "auto", bf16: str = "off",
+                    baselines: bool = True, keep_models: bool = False, n_boot: int = 2000,
+                    log=print) -> CrossSceneResult:
     """Train every variant on every subset with every seed of ``seeds`` (default ``[seed]``) and score
     every (train, test) pair on the test subset's new drive; see the module docstring.
 
@@ -136,7 +137,7 @@ def run_cross_scene(manifests: Sequence[Manifest], variants: Sequence[str], out_
             for s in seeds:  # one training run per seed
                 cfg = pipeline.train_config(row if row in PAPER_TABLE else "BG256", tm.calibration.width,
                                             fg_size_1920, input_size, n_neg, batch_size, steps, lr,
-                                            tau, dim, s, device)
+                                            tau, dim, s, device, bf16=bf16)
                 sc, sw, secs, n_steps = _one_seed(row, tname, tm, ms, cfg, Path(out_dir) / row / tname / f"seed{s}",
                                                   K, ks, stride, n_seg_frames, segmentation_path, seed, keep_models)
                 res.train_seconds[row][tname] = res.train_seconds[row].get(tname, 0.0) + secs

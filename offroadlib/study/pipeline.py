@@ -62,7 +62,7 @@ def subset_name(m: Manifest) -> str:
 
 def train_config(variant: str, image_width: int, fg_size_1920: float, input_size: int, n_neg: int,
                  batch_size: int, steps: int, lr: float, tau: float, dim: int, seed: int,
-                 device: str = "auto", **extra: Any):
+                 device: str = "auto", bf16: str = "off", **extra: Any):
     """The :class:`~offroadlib.config.TrainConfig` of ``variant`` for frames ``image_width`` px wide.
 
     The arguments are the study parameters of the same names (:class:`~offroadlib.config.StudyParameters`).
@@ -70,7 +70,8 @@ def train_config(variant: str, image_width: int, fg_size_1920: float, input_size
     scaled to the frames (:func:`~offroadlib.config.at_width`; the background is ``bg_scale`` times the
     clip, per variant). A checkpoint is written every ``steps_per_epoch`` steps: the largest divisor of
     ``steps`` up to 50. The positive/negative centre jitter is half the clip side (the authors' code:
-    +-32 px around a 64 px clip), unless ``extra`` sets it.
+    +-32 px around a 64 px clip), unless ``extra`` sets it. ``bf16`` (auto / on / off) is resolved for ``device``
+    (:func:`offroadlib.device.use_bf16`).
 
     Examples:
         >>> c = train_config("BG256", 640, 96, 64, 16, 8, 120, 1e-3, 0.07, 32, 0)
@@ -78,8 +79,10 @@ def train_config(variant: str, image_width: int, fg_size_1920: float, input_size
         (32.0, 4.0, 16.0, 120, 40)
     """
     from ..config import at_width
+    from ..device import resolve_device, use_bf16
     from ..method.variants import variant_config
 
+    extra["bf16"] = use_bf16(bf16, resolve_device(device))
     spe = max(1, min(int(steps), 50))
     while steps % spe:
         spe -= 1
