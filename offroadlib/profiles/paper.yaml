@@ -18,6 +18,7 @@ parameters:                 # names and defaults: offroadlib/config.py, StudyPar
   seed: 0
   seeds: [0, 1, 2]          # training seeds of the main model: headline numbers are mean ± std over them
   device: auto
+  bf16: "off"
   variant: BG256
   fg_size_1920: 64         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 224

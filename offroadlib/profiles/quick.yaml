@@ -17,6 +17,7 @@ parameters:                 # names and defaults: offroadlib/config.py, StudyPar
   seed: 0
   seeds: [0, 1, 2]          # training seeds of the main model: headline numbers are mean ± std over them
   device: auto
+  bf16: "off"              # "auto": 13 min 18 s instead of 20 min 11 s on a 2-core AMD EPYC, but lower val ARI (README, quick profile)
   variant: BG256
   fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 32

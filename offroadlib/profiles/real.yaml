@@ -51,6 +51,7 @@ parameters:                 # plain values handed to the notebooks (names and de
   seed: 0
   seeds: [0, 1, 2]
   device: auto
+  bf16: "off"
   recipe: real              # notebooks 02 and 08 train the recipe above (the sizes below are then for 07's variants)
   recipe_overrides: {}
   recipe_ablation: {pretrain_steps: 300}   # 02 trains every seed again with 300 steps of self-supervised pretraining; 03 scores both (val, then test)

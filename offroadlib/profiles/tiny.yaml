@@ -17,6 +17,7 @@ parameters:                 # plain values handed to the notebooks (each takes t
   seed: 0
   seeds: [0, 1]          # training seeds of the main model: headline numbers are mean ± std over them
   device: auto
+  bf16: "off"
   variant: BG256            # the main model of notebooks 02-06 (base, base_DA, BG192, BG256, BG320)
   fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 32            # encoder input (paper 224)
