@@ -23,7 +23,7 @@ import torch
 from .errors import OffroadError
 
 __all__ = ["resolve_device", "gpu_present", "gpu_warning", "configure_streaming", "release_memory", "warm_vml",
-           "bf16_supported", "use_bf16"]
+           "BF16_SETTINGS", "bf16_supported", "use_bf16"]
 
 _warned = False
 
@@ -182,6 +182,9 @@ def warm_vml() -> int:
 warm_vml()
 
 
+BF16_SETTINGS = ("auto", "on", "off", True, False)  # a recipe's or a study's bf16 (YAML may give a bool)
+
+
 def bf16_supported() -> bool:
     """Whether this CPU runs bf16 matrix products natively (AMX or AVX512-BF16), per ``/proc/cpuinfo``."""
     try:
@@ -200,11 +203,9 @@ def use_bf16(value, device: torch.device) -> bool:
         >>> use_bf16("off", cpu), use_bf16("on", cpu), use_bf16("auto", cuda)
         (False, True, False)
     """
-    if value in (True, "on"):
-        return True
-    if value in (False, "off"):
-        return False
-    if value != "auto":
+    if value not in BF16_SETTINGS:
         raise OffroadError(f"bf16 must be auto, on or off, got {value!r}")
+    if value in (True, False, "on", "off"):
+        return value in (True, "on")
     return device.type == "cpu" and bf16_supported()
 

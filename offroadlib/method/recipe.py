@@ -25,12 +25,12 @@ import torch
 
 from ..checks import check_config_keys, check_view_scales
 from ..config import _Config
-from ..device import bf16_supported, use_bf16
+from ..device import BF16_SETTINGS, use_bf16
 from ..errors import OffroadError
 from ..io import write_json
 from ..data.manifest import Manifest
 
-__all__ = ["Recipe", "recipe_from_profile", "train_recipe", "bf16_supported"]
+__all__ = ["Recipe", "recipe_from_profile", "train_recipe"]
 
 
 @dataclass
@@ -74,7 +74,7 @@ class Recipe(_Config):
 
     def __post_init__(self) -> None:
         self.view_scales = check_view_scales(self.view_scales, "recipe")
-        if self.bf16 not in ("auto", True, False, "on", "off"):
+        if self.bf16 not in BF16_SETTINGS:
             raise OffroadError(f"recipe bf16 must be auto, on or off, got {self.bf16!r}")
         if int(self.K) < 2 or int(self.steps) < 1 or int(self.pretrain_steps) < 0 or not self.clip_1920 > 0:
             raise OffroadError(f"recipe needs K >= 2, steps >= 1, pretrain_steps >= 0, clip_1920 > 0; got "

@@ -31,7 +31,8 @@ from ..records import Anchor, Frame
 from ._regions import MaskRegion
 
 __all__ = ["BoxRecord", "ImportSummary", "point_box", "frame_index", "import_records", "attach_anchors",
-           "default_box_size", "check_out_path", "mask_record"]
+           "default_box_size", "check_out_path", "mask_record",
+           "polygon_record"]
 
 TOL = 0.5
 UPLOAD_PREFIX = re.compile(r"[0-9a-f]{8}-")  # the prefix Label Studio gives uploaded files
@@ -54,9 +55,18 @@ class BoxRecord:
     task_frames: Optional[int] = None   # the number of frames of that task, if the tool says it
 
 
+def polygon_record(image: str, label: str, vertices: np.ndarray, file: Path, record: str, field: str,
+                   size: Optional[tuple[int, int]], image_field: str) -> BoxRecord:
+    """The :class:`BoxRecord` of a drawn region given by its ``(n, 2)`` vertices ``[x, y]`` (its box: theirs)."""
+    v = np.asarray(vertices, np.float64)
+    lo, hi = v.min(0), v.max(0)
+    return BoxRecord(image, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), file, record, field, size, image_field,
+                     kind="polygon", points=v)
+
+
 def mask_record(image: str, label: str, x0: int, y0: int, mask: np.ndarray, file: Path, record: str, field: str,
                 size: Optional[tuple[int, int]], image_field: str):
-    """The :class:`~offroadlib.data.adapters._anchors.BoxRecord` of a drawn mask ``(h, w)`` placed at
+    """The :class:`BoxRecord` of a drawn mask ``(h, w)`` placed at
     ``(x0, y0)``, cut to its set pixels (its box is theirs). An empty mask is one error naming the record."""
     m = np.asarray(mask, bool)
     if m.ndim != 2 or not m.any():
@@ -108,10 +118,13 @@ def frame_index(m: Manifest) -> dict[str, list[Frame]]:
 def _match(m: Manifest, idx: dict[str, list[Frame]], r: BoxRecord) -> Frame:
     name = r.image.replace("\\", "/")
     base = name.rsplit("/", 1)[-1]
-    cands = idx.get(base) or idx.get(Path(base).stem) or []
+    def lookup(b: str) -> list[Frame]:
+        return idx.get(b) or idx.get(Path(b).stem) or []
+
+    cands = lookup(base)
     up = UPLOAD_PREFIX.match(base)
     if not cands and up:  # Label Studio renames an uploaded 'a.png' to '1a2b3c4d-a.png'
-        cands = idx.get(base[up.end():]) or idx.get(Path(base[up.end():]).stem) or []
+        cands = lookup(base[up.end():])
     if len(cands) > 1:  # same base name in several folders: use the tool's path as a suffix
         tail = name.lstrip("./")
         cands = [f for f in cands if (f.source or "").endswith(tail) or f.image.endswith(tail)] or cands

@@ -27,7 +27,7 @@ import numpy as np
 
 
 __all__ = ["MaskRegion", "rasterize_polygons", "polygon_boxes", "clip_polygon_share",
-           "region_share_outside"]
+           "region_share_outside", "rotate_about", "ellipse_polygon", "runs_to_mask"]
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,36 @@ class MaskRegion:
 
 
 Region = Union[np.ndarray, MaskRegion]
+
+
+def _rotate(d: np.ndarray, degrees: float) -> np.ndarray:
+    a = np.deg2rad(degrees)
+    return np.c_[d[:, 0] * np.cos(a) - d[:, 1] * np.sin(a), d[:, 0] * np.sin(a) + d[:, 1] * np.cos(a)]
+
+
+def rotate_about(x0: float, y0: float, pts: np.ndarray, degrees: float) -> np.ndarray:
+    """``pts (n, 2)`` rotated by ``degrees`` about ``(x0, y0)``, clockwise on screen (image y points down), as
+    CVAT and Label Studio rotate shapes."""
+    return np.array([x0, y0]) + _rotate(np.asarray(pts, np.float64) - [x0, y0], degrees)
+
+
+def ellipse_polygon(cx: float, cy: float, rx: float, ry: float, degrees: float = 0.0, n: int = 32) -> np.ndarray:
+    """An ellipse (centre, radii, rotation as :func:`rotate_about`) as an ``(n, 2)`` polygon: the LabelMe circle,
+    the CVAT and the Label Studio ellipse.
+
+    Examples:
+        >>> ellipse_polygon(10, 5, 2, 1, n=4).round(6).tolist()
+        [[12.0, 5.0], [10.0, 6.0], [8.0, 5.0], [10.0, 4.0]]
+    """
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.array([cx, cy]) + _rotate(np.c_[rx * np.cos(t), ry * np.sin(t)], degrees)
+
+
+def runs_to_mask(counts: np.ndarray, h: int, w: int, column_major: bool = False) -> np.ndarray:
+    """``(h, w)`` bool of run lengths that alternate unset and set pixels, unset first, row by row (CVAT's masks)
+    or ``column_major`` (COCO's). The runs must sum to ``h * w`` (checked by the callers, who name the field)."""
+    bits = np.repeat(np.arange(len(counts)) % 2 == 1, counts)
+    return bits.reshape(w, h).T if column_major else bits.reshape(h, w)
 
 
 def _paint(out: np.ndarray, reg: MaskRegion, value: int) -> int:

@@ -24,7 +24,8 @@ import numpy as np
 
 from ...errors import fail
 from ...io import read_json
-from ._anchors import BoxRecord, mask_record
+from ._anchors import BoxRecord, mask_record, polygon_record
+from ._regions import runs_to_mask
 
 __all__ = ["read_coco", "rle_string_counts"]
 
@@ -76,7 +77,7 @@ def _rle(seg: dict, size, path: Path, rec: str) -> np.ndarray:
                    "COCO's compressed string of them)", path, rec, "segmentation") from None
     if size is not None and (w, h) != tuple(size):
         raise fail(f"the mask is {w}x{h}, its image {size[0]}x{size[1]}", path, rec, "segmentation.size")
-    return np.repeat(np.arange(len(c)) % 2 == 1, c).reshape(w, h).T
+    return runs_to_mask(c, h, w, column_major=True)
 
 
 def _list(d: dict, key: str, path: Path) -> list:
@@ -136,10 +137,8 @@ def read_coco(path: str | Path) -> list[BoxRecord]:
                 except (TypeError, ValueError):
                     raise fail(f"segmentation[{k}] must be [x0, y0, x1, y1, ...] with >= 3 points, got {str(ring)[:80]}",
                                path, rec, f"segmentation[{k}]") from None
-                lo, hi = v.min(0), v.max(0)
-                out.append(BoxRecord(name, cats[a["category_id"]], (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path,
-                                     f"{rec}, image '{name}'", f"segmentation[{k}]", size, "file_name",
-                                     kind="polygon", points=v))
+                out.append(polygon_record(name, cats[a["category_id"]], v, path, f"{rec}, image '{name}'",
+                                          f"segmentation[{k}]", size, "file_name"))
             continue
         if isinstance(seg, dict):
             out.append(mask_record(name, cats[a["category_id"]], 0, 0, _rle(seg, size, path, f"{rec}, image '{name}'"),

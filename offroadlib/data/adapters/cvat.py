@@ -32,7 +32,8 @@ from typing import Optional
 import numpy as np
 
 from ...errors import fail
-from ._anchors import BoxRecord, default_box_size, mask_record, point_box
+from ._anchors import BoxRecord, default_box_size, mask_record, point_box, polygon_record
+from ._regions import ellipse_polygon, runs_to_mask
 
 __all__ = ["read_cvat", "parse_xml"]
 
@@ -150,8 +151,7 @@ def _mask_record(el, label: str, name: str, size, path: Path, rec: str) -> BoxRe
         raise fail("'rle' must be comma-separated run lengths", path, rec, "rle") from None
     if w < 1 or h < 1 or (counts < 0).any() or counts.sum() != w * h:
         raise fail(f"'rle' covers {int(counts.sum())} pixels, its {w}x{h} box holds {w * h}", path, rec, "rle")
-    bits = np.repeat(np.arange(len(counts)) % 2 == 1, counts).reshape(h, w)
-    return mask_record(name, label, left, top, bits, path, rec, "rle", size, "name")
+    return mask_record(name, label, left, top, runs_to_mask(counts, h, w), path, rec, "rle", size, "name")
 
 
 def _frame_range(root, path: Path) -> tuple[int, int]:
@@ -188,13 +188,8 @@ def _shape_records(el, label: str, name: str, size, path: Path, rec: str, box_si
         return [_mask_record(el, label, name, size, path, rec)]
     if el.tag == "ellipse":  # centre, radii, rotation in degrees -> a 32-gon, as LabelMe circles
         cx, cy, rx, ry = (_float(el, k, path, rec) for k in ("cx", "cy", "rx", "ry"))
-        rot = np.deg2rad(float(el.attrib.get("rotation", 0) or 0))
-        t = np.linspace(0, 2 * np.pi, 32, endpoint=False)
-        ex, ey = rx * np.cos(t), ry * np.sin(t)
-        v = np.c_[cx + ex * np.cos(rot) - ey * np.sin(rot), cy + ex * np.sin(rot) + ey * np.cos(rot)]
-        lo, hi = v.min(0), v.max(0)
-        return [BoxRecord(name, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "cx/cy/rx/ry", size,
-                          "name", kind="polygon", points=v)]
+        v = ellipse_polygon(cx, cy, rx, ry, float(el.attrib.get("rotation", 0) or 0))
+        return [polygon_record(name, label, v, path, rec, "cx/cy/rx/ry", size, "name")]
     if el.tag == "polygon":
         try:
             v = np.asarray([[float(t) for t in p.split(",")] for p in el.attrib["points"].split(";") if p], np.float64)
@@ -203,9 +198,7 @@ def _shape_records(el, label: str, name: str, size, path: Path, rec: str, box_si
         except (KeyError, ValueError):
             raise fail(f"'points' must be 'x,y;x,y;x,y[;...]' (>= 3 points), got {el.attrib.get('points')!r}",
                        path, rec, "points") from None
-        lo, hi = v.min(0), v.max(0)
-        return [BoxRecord(name, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "points", size,
-                          "name", kind="polygon", points=v)]
+        return [polygon_record(name, label, v, path, rec, "points", size, "name")]
     if el.tag == "box":
         x0, y0, x1, y1 = (_float(el, k, path, rec) for k in ("xtl", "ytl", "xbr", "ybr"))
         return [BoxRecord(name, label, (x0, y0, x1 - x0, y1 - y0), path, rec, "xtl/ytl/xbr/ybr", size, "name")]

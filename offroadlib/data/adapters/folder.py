@@ -32,6 +32,7 @@ from ...errors import fail
 from ...io import write_png
 from ..manifest import Manifest
 from ..records import Calibration, ClassInfo, Frame
+from .raw_images import check_bit_depth, low_bits_note, scale16
 from ._common import (apply_split, check_one_size, image_size, output_layout, place_file, read_split_file,
                       read_pixels, staged_output, write_manifest)
 
@@ -89,10 +90,9 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
     if colors and mroot is None:
         raise fail("--colors needs --masks (the colour masks to convert)", colors, None, "--colors")
     classes = read_color_table(colors) if colors else None
-    if bit_depth is not None and not 9 <= int(bit_depth) <= 16:
-        raise fail(f"--bit-depth must be 9-16 (the bits a 16-bit image's data use), got {bit_depth}", None, None,
-                   "--bit-depth")
-    if bit_depth is None and notes is not None:
+    if bit_depth is not None:
+        bit_depth = check_bit_depth(bit_depth)
+    elif notes is not None:
         notes.extend(_low_bits_note(imgs[:10]))
     lay = output_layout(out)
     frames = []
@@ -105,7 +105,7 @@ def import_folder(root: str | Path, out: str | Path, masks: Optional[str | Path]
             seq = "/".join(rel.parts[:-1]) or None
             suf = ".png" if bit_depth is not None else p.suffix.lower()
             if bit_depth is not None:
-                write_png(stage / "images" / f"{fid}.png", _scaled(p, int(bit_depth)))
+                write_png(stage / "images" / f"{fid}.png", _scaled(p, bit_depth))
             else:
                 place_file(p, stage / "images" / f"{fid}{suf}", link=link)
             f = Frame(id=fid, image=lay.rel(lay.data / "images" / f"{fid}{suf}"), sequence=seq, source=rel.as_posix())
@@ -143,8 +143,6 @@ def _read16(p: Path) -> np.ndarray:
 
 def _scaled(p: Path, bits: int) -> np.ndarray:
     """A 16-bit image of ``bits``-bit data as uint8 (its top 8 bits); anything else is one error naming the file."""
-    from .raw_images import scale16
-
     px = _read16(p)
     if px.dtype != np.uint16:
         raise fail(f"--bit-depth {bits} is for 16-bit images; this one holds {px.dtype} samples", p, None, "--bit-depth")
@@ -157,11 +155,7 @@ def _scaled(p: Path, bits: int) -> np.ndarray:
 def _low_bits_note(paths: list[Path]) -> list[str]:
     """A note when the first images are 16-bit and their samples leave the top two bits unused (12-bit data)."""
     tops = [int(px.max()) for px in (_read16(p) for p in paths) if px.dtype == np.uint16 and px.size]
-    if not tops or max(tops) >= 1 << 14:
-        return []
-    bits = max(9, max(tops).bit_length())
-    return [f"the 16-bit images hold values up to {max(tops)} ({bits} bits; the first {len(tops)} read), so they read "
-            f"at most {100 * (max(tops) + 1) / 65536:.0f} % bright; import again with --bit-depth {bits}"]
+    return low_bits_note(max(tops), read=f"; the first {len(tops)} read") if tops else []
 
 
 def read_color_table(path: str | Path) -> list[ClassInfo]:

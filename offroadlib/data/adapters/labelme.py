@@ -27,7 +27,8 @@ import numpy as np
 
 from ...errors import fail
 from ...io import read_json
-from ._anchors import BoxRecord, mask_record, point_box
+from ._anchors import BoxRecord, mask_record, point_box, polygon_record
+from ._regions import ellipse_polygon
 
 __all__ = ["read_labelme", "read_labelme_input"]
 
@@ -90,16 +91,13 @@ def read_labelme(path: str | Path, box_size: Optional[float] = None) -> list[Box
                 if len(pts) != 2:
                     raise fail(f"a circle has 2 points (centre, rim), got {len(pts)}", path, rec, "points")
                 (cx, cy), (px, py) = pts
-                t = np.linspace(0, 2 * np.pi, 32, endpoint=False)
                 rad = float(np.hypot(px - cx, py - cy))
-                poly = np.c_[cx + rad * np.cos(t), cy + rad * np.sin(t)]
+                poly = ellipse_polygon(cx, cy, rad, rad)
             else:
                 if len(pts) < 3:
                     raise fail(f"a polygon needs at least 3 points, got {len(pts)}", path, rec, "points")
                 poly = np.asarray(pts, np.float64)
-            lo, hi = poly.min(0), poly.max(0)
-            out.append(BoxRecord(img, label.strip(), (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, "points",
-                                 size, "imagePath", kind="polygon", points=poly))
+            out.append(polygon_record(img, label.strip(), poly, path, rec, "points", size, "imagePath"))
             continue
         if kind == "rectangle":
             if len(pts) != 2:

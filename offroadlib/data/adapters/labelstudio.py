@@ -31,7 +31,8 @@ import numpy as np
 
 from ...errors import fail
 from ...io import read_json
-from ._anchors import BoxRecord, default_box_size, point_box
+from ._anchors import BoxRecord, default_box_size, point_box, polygon_record
+from ._regions import ellipse_polygon, rotate_about
 
 __all__ = ["read_labelstudio"]
 
@@ -52,19 +53,6 @@ def _num(v: dict, key: str, path: Path, rec: str) -> float:
     if not np.isfinite(x):
         raise fail(f"value '{key}' must be finite, got {x}", path, rec, f"value.{key}")
     return x
-
-
-def _rotated(x0: float, y0: float, pts: np.ndarray, deg: float) -> np.ndarray:
-    """``pts (n, 2)`` rotated by ``deg`` (clockwise on screen, y down) about ``(x0, y0)``."""
-    a = np.deg2rad(deg)
-    d = pts - [x0, y0]
-    return np.c_[x0 + d[:, 0] * np.cos(a) - d[:, 1] * np.sin(a), y0 + d[:, 0] * np.sin(a) + d[:, 1] * np.cos(a)]
-
-
-def _polygon(name, label, v: np.ndarray, path, rec, size, field) -> BoxRecord:
-    lo, hi = v.min(0), v.max(0)
-    return BoxRecord(name, label, (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), path, rec, field, size, "data.image",
-                     kind="polygon", points=v)
 
 
 def _result(res: dict, name: str, path: Path, rec: str, box_size: Optional[float]) -> list[BoxRecord]:
@@ -94,7 +82,7 @@ def _result(res: dict, name: str, path: Path, rec: str, box_size: Optional[float
                 raise ValueError
         except (KeyError, TypeError, ValueError):
             raise fail("'points' must be >= 3 [x, y] pairs in percent", path, rec, "value.points") from None
-        return [_polygon(name, label, pts, path, rec, (W, H), "value.points")]
+        return [polygon_record(name, label, pts, path, rec, "value.points", (W, H), "data.image")]
     x, y = _num(v, "x", path, rec) * sx, _num(v, "y", path, rec) * sy
     rot = float(v.get("rotation") or 0.0)
     if kind == "keypointlabels":
@@ -103,13 +91,13 @@ def _result(res: dict, name: str, path: Path, rec: str, box_size: Optional[float
                           kind="point", points=np.asarray([x, y], np.float64))]
     if kind == "ellipselabels":
         rx, ry = _num(v, "radiusX", path, rec) * sx, _num(v, "radiusY", path, rec) * sy
-        t = np.linspace(0, 2 * np.pi, 32, endpoint=False)
-        return [_polygon(name, label, _rotated(x, y, np.c_[x + rx * np.cos(t), y + ry * np.sin(t)], rot), path, rec,
-                         (W, H), "value.radiusX")]
+        return [polygon_record(name, label, ellipse_polygon(x, y, rx, ry, rot), path, rec, "value.radiusX", (W, H),
+                               "data.image")]
     w, h = _num(v, "width", path, rec) * sx, _num(v, "height", path, rec) * sy
     if rot % 360:  # a rotated rectangle: the region its corners enclose
         corners = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
-        return [_polygon(name, label, _rotated(x, y, corners, rot), path, rec, (W, H), "value.rotation")]
+        return [polygon_record(name, label, rotate_about(x, y, corners, rot), path, rec, "value.rotation", (W, H),
+                               "data.image")]
     return [BoxRecord(name, label, (x, y, w, h), path, rec, "value.x/y/width/height", (W, H), "data.image")]
 
 

@@ -13,13 +13,42 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BAYER", "YUV422", "scale16", "top_byte16", "decode_bayer", "decode_yuv422"]
+from ...errors import fail
+
+__all__ = ["BAYER", "YUV422", "check_bit_depth", "scale16", "low_bits_note", "samples16", "top_byte16",
+           "decode_bayer", "decode_yuv422"]
 
 # ROS pattern (top-left cell, row by row) -> kornia's CFA member name
 BAYER = {"rggb": "BG", "bggr": "RG", "gbrg": "GR", "grbg": "GB"}
 YUV422 = {"yuv422": "uyvy", "uyvy": "uyvy", "UYVY": "uyvy", "yuv422_yuy2": "yuyv", "yuyv": "yuyv", "YUYV": "yuyv"}
 # BT.601, video range: [R, G, B] = 1.164 (Y - 16) + M @ [Cb - 128, Cr - 128]
 _M601 = np.array([[0.0, 1.596], [-0.391, -0.813], [2.018, 0.0]], np.float32)
+
+
+def check_bit_depth(bits: int) -> int:
+    """``--bit-depth`` as an int, 9-16 (the bits a 16-bit image's data use); anything else is one error."""
+    if not 9 <= int(bits) <= 16:
+        raise fail(f"--bit-depth must be 9-16 (the bits a 16-bit image's data use), got {bits}", None, None,
+                   "--bit-depth")
+    return int(bits)
+
+
+def low_bits_note(top: int, bits: int = 16, read: str = "") -> list[str]:
+    """The import's note when 16-bit samples of at most ``top`` leave the top two of ``bits`` bits unused (12-bit
+    data read as 16 bits is nearly black), naming the ``--bit-depth`` to import them with; ``read`` says what was
+    looked at. No note for ``top < 0`` (no 16-bit image) or brighter data.
+
+    Examples:
+        >>> low_bits_note(4095)[0].split(";")[-1]
+        ' import again with --bit-depth 12'
+        >>> low_bits_note(40000), low_bits_note(-1)
+        ([], [])
+    """
+    if not 0 <= top < 1 << (int(bits) - 2):
+        return []
+    need = max(9, int(top).bit_length())
+    return [f"the 16-bit images hold values up to {top} ({need} bits{read}), so at {bits} bits they read at most "
+            f"{100 * (top + 1) / (1 << int(bits)):.0f} % bright; import again with --bit-depth {need}"]
 
 
 def scale16(v: np.ndarray, bits: int = 16) -> np.ndarray:
@@ -38,11 +67,15 @@ def scale16(v: np.ndarray, bits: int = 16) -> np.ndarray:
     return (v >> (int(bits) - 8)).astype(np.uint8)
 
 
+def samples16(rows: np.ndarray, h: int, w: int, big_endian: bool = False) -> np.ndarray:
+    """The ``(h, w)`` uint16 samples stored in ``rows (h, step)`` uint8 (``mono16`` and 16-bit Bayer)."""
+    return rows[:, : 2 * w].copy().view(">u2" if big_endian else "<u2").reshape(h, w)
+
+
 def top_byte16(rows: np.ndarray, h: int, w: int, big_endian: bool = False, bits: int = 16) -> np.ndarray:
     """The ``(h, w)`` uint8 top bytes of ``bits``-bit samples stored as 16 bits in ``rows (h, step)`` uint8
-    (``mono16`` and 16-bit Bayer; :func:`scale16`)."""
-    v = rows[:, : 2 * w].copy().view(">u2" if big_endian else "<u2").reshape(h, w)
-    return scale16(v, bits)
+    (:func:`samples16`, :func:`scale16`)."""
+    return scale16(samples16(rows, h, w, big_endian), bits)
 
 
 def decode_bayer(rows: np.ndarray, encoding: str, h: int, w: int, big_endian: bool = False,

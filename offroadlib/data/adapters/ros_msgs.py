@@ -51,7 +51,7 @@ def max_sample16(msg: Any) -> int:
         return -1
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     rows = np.asarray(msg.data, np.uint8)[: h * step].reshape(h, step)
-    return int(rows[:, : 2 * w].copy().view(">u2" if getattr(msg, "is_bigendian", 0) else "<u2").max())
+    return int(raw_images.samples16(rows, h, w, bool(getattr(msg, "is_bigendian", 0))).max())
 
 
 def decode_image(msg: Any, bits: int = 16) -> np.ndarray:

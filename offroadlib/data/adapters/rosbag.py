@@ -31,7 +31,7 @@ from typing import Any, Iterator, Optional
 import numpy as np
 
 from ...errors import fail
-from . import ros_msgs as rm
+from . import raw_images, ros_msgs as rm
 from ._common import output_layout, staged_output, write_manifest
 from .rosbag_tf import TfTree, interpolate_poses
 
@@ -126,9 +126,7 @@ def import_rosbag(bag: str | Path, out: str | Path, image_topic: str, cloud_topi
         raise fail("give --odom-topic or --tf, not both", None, None, "--odom-topic/--tf")
     if rate is not None and not rate > 0:
         raise fail(f"--rate must be > 0 frames per second, got {rate}", None, None, "--rate")
-    if not 9 <= int(bit_depth) <= 16:
-        raise fail(f"--bit-depth must be 9-16 (the bits a 16-bit image's data use), got {bit_depth}", None, None,
-                   "--bit-depth")
+    bit_depth = raw_images.check_bit_depth(bit_depth)
     top16 = -1  # the largest 16-bit sample seen (for the note on data of fewer bits)
     reader = open_bag(bag)
     notes: list[str] = []
@@ -211,10 +209,7 @@ def import_rosbag(bag: str | Path, out: str | Path, image_topic: str, cloud_topi
                                     sequence=bag.stem, source=f"{bag.name}:{image_topic}@{ts}"))
             if not frames:
                 raise fail("the image topic has no messages", bag, f"topic '{image_topic}'", "--image-topic")
-            if 0 <= top16 < 1 << (int(bit_depth) - 2):  # two top bits unused: the frames read at <= 1/4 brightness
-                notes.append(f"the 16-bit images hold values up to {top16} ({max(9, top16.bit_length())} bits), so at "
-                             f"{bit_depth} bits they read at most {100 * (top16 + 1) / (1 << int(bit_depth)):.0f} % "
-                             f"bright; import again with --bit-depth {max(9, top16.bit_length())}")
+            notes += raw_images.low_bits_note(top16, bit_depth)
             times = np.array([round(f.timestamp * 1e9) for f in frames], np.int64)
             if cloud_c:
                 ct = np.asarray(cloud_t, np.int64)
