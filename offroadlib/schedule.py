@@ -1,9 +1,13 @@
-"""Learning-rate schedules shared by the encoder's training and the dense student's distillation."""
+"""The optimiser and learning-rate schedule shared by the encoder's training, its pretraining and the dense
+student's distillation."""
 from __future__ import annotations
 
 import math
+from typing import Iterable
 
-__all__ = ["cosine_decay"]
+import torch
+
+__all__ = ["adam", "cosine_decay"]
 
 
 def cosine_decay(value: float, step: int, total: int) -> float:
@@ -15,3 +19,16 @@ def cosine_decay(value: float, step: int, total: int) -> float:
         [1.0, 0.5, 0.0, 0.0]
     """
     return value * 0.5 * (1.0 + math.cos(math.pi * min(step, total) / total))
+
+
+def adam(params: Iterable[torch.nn.Parameter], lr: float, weight_decay: float = 0.0) -> torch.optim.Adam:
+    """Adam with the multi-tensor (``foreach``) update on every device. On CPU torch defaults to one
+    update per tensor; the multi-tensor one gives the same weights bit for bit (a test trains both) with
+    fewer kernel launches, which matters for the short cross-scene trainings of small batches.
+
+    Examples:
+        >>> opt = adam([torch.nn.Parameter(torch.zeros(2))], lr=0.1)
+        >>> opt.defaults["foreach"]
+        True
+    """
+    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, foreach=True)

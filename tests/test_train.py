@@ -97,6 +97,19 @@ def test_resume_is_bit_exact(manifest, tmp_path, extra):
     assert res.log["resumed_from_epoch"] == 1
 
 
+def test_without_checkpoints_same_weights_no_file(manifest, tmp_path):
+    """``checkpoints=False`` (cross-scene variants) writes no checkpoint and trains the same weights."""
+    cfg = TrainConfig(**TINY)
+    ref = train(manifest, cfg, tmp_path / "ref", progress=False)
+    res = train(manifest, cfg, tmp_path / "none", progress=False, checkpoints=False)
+    assert not (tmp_path / "none" / "checkpoint.pt").exists() and "checkpoint" not in res.paths
+    assert (tmp_path / "none" / "model.safetensors").is_file()
+    a, b = ref.model.state_dict(), res.model.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(OffroadError, match="without checkpoints"):
+        train(manifest, cfg, tmp_path / "ref", resume=True, progress=False, checkpoints=False)
+
+
 def test_resume_with_more_steps_continues(manifest, tmp_path):
     """Extending a finished run (more steps) continues from its checkpoint and step count."""
     cfg = {**TINY, "steps": 3}

@@ -40,7 +40,7 @@ from ..io import atomic_path, read_json, write_json
 from ..data.manifest import Manifest
 from ..method.patches import to_image_tensor
 from .segment import resolve_roi
-from ..schedule import cosine_decay
+from ..schedule import adam, cosine_decay
 
 __all__ = ["DistillConfig", "DistillResult", "train_student", "save_student", "load_student", "target_centers"]
 
@@ -193,7 +193,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
     student = DenseStudent(dcfg).to(device).to(memory_format=torch.channels_last)
     if init is not None:
         student.load_state_dict(init.state_dict())
-    opt = torch.optim.Adam(student.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = adam(student.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: cosine_decay(1.0, s, cfg.steps))
     gen = torch.Generator().manual_seed(cfg.seed)
     history: list[dict[str, float]] = []

@@ -32,6 +32,7 @@ from .augment import AugmentConfig, apply_params, draw_params
 from ..errors import OffroadError
 from ..data.manifest import Manifest
 from .patches import ScaledFrames, to_image_tensor
+from ..schedule import adam
 
 __all__ = ["PretrainConfig", "pretrain_frames", "contrastive_pairs_loss", "pretrain"]
 
@@ -142,7 +143,7 @@ def pretrain(model: torch.nn.Module, frames: Sequence[tuple[Manifest, Any]], tra
     sf = ScaledFrames(ims, sides, train_cfg.input_size)
     del ims
     rng, gen = np.random.default_rng(seed + 7919), torch.Generator().manual_seed(seed + 7919)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    opt = adam(model.parameters(), lr=cfg.lr)
     acfg, b = cfg.augment, int(cfg.batch_size)
     hist = []
     model.train()

@@ -34,7 +34,7 @@ from ..gitinfo import git_commit
 from ..io import write_json, write_text
 from .losses import info_nce
 from ..data.manifest import Manifest
-from ..schedule import cosine_decay
+from ..schedule import adam, cosine_decay
 from .ema import ema_copy, ema_momentum, ema_update
 from .train_data import prepare, step_inputs, sync
 
@@ -84,13 +84,13 @@ def _setup(cfg: TrainConfig) -> tuple[torch.device, PatchEncoder, torch.optim.Op
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     model = build_model(cfg).to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     return device, model, opt, np.random.default_rng(cfg.seed), torch.Generator().manual_seed(cfg.seed + 1)
 
 
 def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
           split: str = "train", progress: bool = True, stop_after_epoch: Optional[int] = None,
-          init_state: Optional[dict[str, torch.Tensor]] = None) -> TrainResult:
+          init_state: Optional[dict[str, torch.Tensor]] = None, checkpoints: bool = True) -> TrainResult:
     """Train an encoder; write ``checkpoint.pt`` (every epoch), ``model.safetensors``/``.json``, ``loss.csv``,
     ``loss.png``, ``train_log.json`` in ``out_dir``.
 
@@ -103,6 +103,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
             stretches the remaining cosine schedule to the new end.
         stop_after_epoch: stop after this many checkpoint intervals of ``steps_per_epoch`` steps (a
             time-boxed part of the run; ``resume`` continues it).
+        checkpoints: write ``checkpoint.pt`` every interval (``False``: none, for a short run that is
+            never resumed, such as a cross-scene variant; the weights are the same either way).
     Returns:
         :class:`TrainResult` (model in eval mode, per-step history, paths, config, log).
     Raises:
@@ -113,6 +115,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OffroadError(f"{out}: field '--out': exists and is not a folder")
+    if resume and not checkpoints:
+        raise OffroadError(f"{out}: cannot resume a run trained without checkpoints")
     device, model, opt, rng, gen = _setup(cfg)
     data = prepare(manifests, split, device)
     data.use_scaled_frames(cfg)
@@ -170,16 +174,18 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
                             "lr": float(opt.param_groups[0]["lr"])})
             bar.set_postfix(loss=f"{history[-1]['loss']:.4f}")
         epoch_s.append(time.perf_counter() - t_ep)
-        save_checkpoint(ck_path, {
-            "model": model.state_dict(), "optimizer": opt.state_dict(), "rng": rng_state(rng, gen),
-            **({"ema": ema.state_dict()} if ema is not None else {}),
-            "epoch": epoch + 1, "step": step, "history": history, "epoch_s": epoch_s, "config": cfg.to_dict(),
-            "manifest_hashes": data.manifest_hashes, "git_commit": git_commit()})
+        if checkpoints:
+            save_checkpoint(ck_path, {
+                "model": model.state_dict(), "optimizer": opt.state_dict(), "rng": rng_state(rng, gen),
+                **({"ema": ema.state_dict()} if ema is not None else {}),
+                "epoch": epoch + 1, "step": step, "history": history, "epoch_s": epoch_s, "config": cfg.to_dict(),
+                "manifest_hashes": data.manifest_hashes, "git_commit": git_commit()})
     total = time.perf_counter() - t_run
     if ema is not None:  # the averaged weights are the run's model
         model = ema
     model.eval()
-    paths = {"checkpoint": ck_path, "loss_csv": out / "loss.csv", "log": out / "train_log.json"}
+    paths = {**({"checkpoint": ck_path} if checkpoints else {}), "loss_csv": out / "loss.csv",
+             "log": out / "train_log.json"}
     paths["model"], paths["model_json"] = save_model(out, model, cfg.to_dict(), {
         "manifest_hashes": data.manifest_hashes, "git_commit": git_commit(), "frames": data.frames})
     buf = io.StringIO()

@@ -85,11 +85,10 @@ def _one_seed(row: str, tname: str, tm: Manifest, ms: dict[str, Manifest], cfg, 
     from ..method.train import train
 
     if row in PAPER_TABLE:
-        result = train(tm, cfg, out_dir, progress=False)
+        result = train(tm, cfg, out_dir, progress=False, checkpoints=False)  # never resumed: no checkpoints
         fn = ev.encoder_embed_fn(result.model, cfg)
         centres, tr = ev.train_centres(fn, tm, K, seed)
         secs, steps = float(result.log["total_s"]), len(result.history)
-        result.paths["checkpoint"].unlink(missing_ok=True)
         if not keep_models:
             result.paths["model"].unlink(missing_ok=True)
     else:
