@@ -119,7 +119,7 @@ write_metrics(run_dir, "02_training", {
 # Change one thing and rerun: `python -m offroadlib study --profile quick --resume --set KEY=VALUE`
 # (`--resume` reruns only the notebooks the change reaches), or papermill `-p KEY VALUE` on this notebook.
 #
-# - `steps=60`: a quarter of the quick profile's training; expect a higher final loss and a lower
+# - `steps=100`: a quarter of the quick profile's training; expect a higher final loss and a lower
 #   held-out anchor accuracy in notebook 03 (the cosine schedule then decays four times faster).
 # - `n_neg=4`: an easier task; the chance level falls to log 5 = 1.61 and the loss with it, which
 #   says nothing about better features: compare notebook 03's scores instead.

@@ -130,7 +130,7 @@ write_metrics(run_dir, "07_cross_scene", dict(
 # Change one thing and rerun: `python -m offroadlib study --profile quick --resume --set KEY=VALUE`
 # (`--resume` reruns only the notebooks the change reaches), or papermill `-p KEY VALUE` on this notebook.
 #
-# - `cross_steps=80`: each variant trains four times as long; the paper's gaps between variants come from
+# - `cross_steps=240`: each variant trains four times as long; the paper's gaps between variants come from
 #   full training, so watch whether ours widen or close.
 # - `cross_variants=[base_DA, BG256]`: two variants only, about 2/5 of the time; the summary then
 #   compares just those.

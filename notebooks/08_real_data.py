@@ -133,7 +133,7 @@ write_metrics(run_dir, "08_real_data", dict(
 # Change one thing and rerun: `python -m offroadlib study --profile quick --resume --set KEY=VALUE`
 # (`--resume` reruns only the notebooks the change reaches), or papermill `-p KEY VALUE` on this notebook.
 #
-# - `real_steps=24`: a fifth of the quick profile's RUGD training; compare the RUGD and RELLIS rows
+# - `real_steps=40`: a fifth of the quick profile's RUGD training; compare the RUGD and RELLIS rows
 #   (this project once measured RELLIS mIoU 0.354 at 60 steps against 0.172 at 300: one frame decides).
 # - `real_test_sequences=[trail-9]`: more RUGD sequences train, fewer test; the held-out scores rest
 #   on fewer frames.

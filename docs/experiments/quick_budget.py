@@ -22,6 +22,13 @@ Rule, declared before B was trained and before either was timed: a candidate is 
 most 14 min 0 s (a minute's margin: this VM's speed swings by 10-25 % between runs). Of the eligible ones, the one
 with the higher mean over subsets A, B, C of the mean validation ARI of the 3 seeds is adopted; within 0.005 of
 each other, B (no precision change). If neither is eligible, neither is adopted and the profile stays as it is.
+
+Added after the verdict (B) was read, so not part of the declared rule: the cross-scene variants' validation
+score, notebook 07's mean anchor R on the other subsets' validation drives at K = 6 (`sweep`, validation drives
+only). The rule looked at the main model alone, but B also cut the cross-scene training, which the main model's
+score cannot see. Its output showed that at 20 steps the trained variants score at the random-init encoder's level
+(B: 0.529-0.637, random init 0.532), while A keeps the fp32 profile's level; so B was not adopted (README, quick
+profile; docs/experiments/README.md, twelfth session).
 """
 from __future__ import annotations
 
@@ -52,6 +59,11 @@ def main(ref: str, a_run: str, a_log: str, b_run: str, b_log: str) -> None:
         t = f"{int(secs // 60)} min {secs % 60:.0f} s" if secs is not None else "-"
         print(f"{name}: " + " | ".join(f"{s} {[round(x, 3) for x in v[s]]} mean {per[s]:.3f}" for s in v)
               + f" | mean over subsets {means[name]:.3f} | study {t}")
+    for name, run in (("ref", ref), ("A", a_run), ("B", b_run)):  # added after the verdict (see the docstring)
+        cs = json.load(open(f"{run}/metrics.json"))["07_cross_scene"]["result"]
+        k6 = cs["ks"].index(6)
+        print(f"{name} cross-scene val R at K = 6, mean on other subsets: "
+              + ", ".join(f"{r} {cs['sweep'][r][k6]:.3f}" for r in cs["rows"]))
     eligible = [n for n in ("A", "B") if rows[n][1] <= 14 * 60]
     print("eligible (<= 14 min 0 s):", eligible or "none")
     if not eligible:
