@@ -101,6 +101,8 @@ def test_without_checkpoints_same_weights_no_file(manifest, tmp_path):
     """``checkpoints=False`` (cross-scene variants) writes no checkpoint and trains the same weights."""
     cfg = TrainConfig(**TINY)
     ref = train(manifest, cfg, tmp_path / "ref", progress=False)
+    (tmp_path / "none").mkdir()
+    (tmp_path / "none" / "checkpoint.pt").write_bytes(b"an older run's")
     res = train(manifest, cfg, tmp_path / "none", progress=False, checkpoints=False)
     assert not (tmp_path / "none" / "checkpoint.pt").exists() and "checkpoint" not in res.paths
     assert (tmp_path / "none" / "model.safetensors").is_file()

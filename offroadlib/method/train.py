@@ -104,7 +104,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
         stop_after_epoch: stop after this many checkpoint intervals of ``steps_per_epoch`` steps (a
             time-boxed part of the run; ``resume`` continues it).
         checkpoints: write ``checkpoint.pt`` every interval (``False``: none, for a short run that is
-            never resumed, such as a cross-scene variant; the weights are the same either way).
+            never resumed, such as a cross-scene variant; the weights are the same either way, and an older
+            ``checkpoint.pt`` in ``out_dir``, which would no longer match its model, is removed).
     Returns:
         :class:`TrainResult` (model in eval mode, per-step history, paths, config, log).
     Raises:
@@ -149,6 +150,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
             ema.load_state_dict(ck["ema"])
         set_rng_state(ck["rng"], rng, gen)
         start_epoch, step, history, epoch_s = ck["epoch"], ck["step"], list(ck["history"]), list(ck["epoch_s"])
+    if not checkpoints:
+        ck_path.unlink(missing_ok=True)
     t_run = time.perf_counter()
     spe = cfg.steps_per_epoch
     start_step = step
