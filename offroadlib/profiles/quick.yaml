@@ -18,7 +18,7 @@ parameters:                 # names and defaults: offroadlib/config.py, StudyPar
   seed: 0
   seeds: [0, 1, 2]          # training seeds of the main model: headline numbers are mean ± std over them
   device: auto
-  bf16: "auto"             # bf16 autocast on CPUs with avx512_bf16 / AMX: fits the 15 min; fp32 ("off") took 18-20 min (quick_budget.py)
+  bf16: "auto"             # bf16 autocast where the CPU has it: fits 15 min; fp32 took 18-20 min (quick_budget.py)
   variant: BG256
   fg_size_1920: 96         # foreground clip side at 1920 px width, scaled to the frames (paper 64)
   input_size: 32
