@@ -208,4 +208,3 @@ def use_bf16(value, device: torch.device) -> bool:
     if value in (True, False, "on", "off"):
         return value in (True, "on")
     return device.type == "cpu" and bf16_supported()
-

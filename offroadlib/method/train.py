@@ -91,8 +91,8 @@ def _setup(cfg: TrainConfig) -> tuple[torch.device, PatchEncoder, torch.optim.Op
 def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
           split: str = "train", progress: bool = True, stop_after_epoch: Optional[int] = None,
           init_state: Optional[dict[str, torch.Tensor]] = None, checkpoints: bool = True) -> TrainResult:
-    """Train an encoder; write ``checkpoint.pt`` (every epoch), ``model.safetensors``/``.json``, ``loss.csv``,
-    ``loss.png``, ``train_log.json`` in ``out_dir``.
+    """Train an encoder; write ``checkpoint.pt`` (every epoch, unless ``checkpoints=False``),
+    ``model.safetensors``/``.json``, ``loss.csv``, ``loss.png``, ``train_log.json`` in ``out_dir``.
 
     Args:
         manifests: one or more manifests; frames with anchors of ``split`` are used.

@@ -31,8 +31,7 @@ from ..records import Anchor, Frame
 from ._regions import MaskRegion
 
 __all__ = ["BoxRecord", "ImportSummary", "point_box", "frame_index", "import_records", "attach_anchors",
-           "default_box_size", "check_out_path", "mask_record",
-           "polygon_record"]
+           "default_box_size", "check_out_path", "mask_record", "polygon_record"]
 
 TOL = 0.5
 UPLOAD_PREFIX = re.compile(r"[0-9a-f]{8}-")  # the prefix Label Studio gives uploaded files
