@@ -29,6 +29,18 @@ def test_sizes_scale_with_width():
     assert Recipe(weight_decay=1e-3).train_config(1920, torch.device("cpu")).weight_decay == 1e-3
 
 
+def test_flips_reach_training_and_pretraining():
+    cpu = torch.device("cpu")
+    default = Recipe().train_config(1920, cpu).augment
+    assert (default.hflip, default.vflip) == (0.5, 0.5)
+    aug = Recipe(vflip=0.0, hflip=0.25).train_config(1920, cpu).augment
+    assert (aug.hflip, aug.vflip) == (0.25, 0.0)
+    pre = Recipe(hflip=0.25).pretrain_config().augment
+    assert (pre.hflip, pre.vflip) == (0.25, 0.0)  # pretraining never flips vertically
+    with pytest.raises(OffroadError):
+        Recipe(vflip=1.5).train_config(1920, cpu)
+
+
 def test_profile_recipe_and_bad_keys():
     r = recipe_from_profile("real")
     assert r.K == 6 and r.pretrain_steps == 0 and r.arch == "alexnet_s2"  # the validation choice (README)

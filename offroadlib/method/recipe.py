@@ -65,6 +65,8 @@ class Recipe(_Config):
     contrast: float = 0.0
     saturation: float = 0.0
     grey: float = 0.0
+    hflip: float = 0.5            # flip probabilities of the anchor training (the authors' code: 0.5 each)
+    vflip: float = 0.5
     view_scales: tuple = (1.0, 1.5)  # windows embedded at 1x and 1.5x the clip, averaged (validation, README)
     K: int = 6
     seed: int = 0
@@ -101,8 +103,9 @@ class Recipe(_Config):
     def _augment(self, **kw):
         from ..config import AugmentConfig
 
-        return AugmentConfig(hue=self.hue, brightness=self.brightness, contrast=self.contrast,
-                             saturation=self.saturation, grey=self.grey, **kw)
+        base = dict(hue=self.hue, brightness=self.brightness, contrast=self.contrast, saturation=self.saturation,
+                    grey=self.grey, hflip=self.hflip, vflip=self.vflip)
+        return AugmentConfig(**{**base, **kw})
 
     def pretrain_config(self):
         from .pretrain import PretrainConfig

@@ -41,6 +41,8 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   contrast: 0.0
   saturation: 0.0
   grey: 0.0
+  hflip: 0.5               # flip probabilities of the anchor training (the authors' code); pretraining never flips vertically
+  vflip: 0.5
   view_scales: [1.0, 1.5]  # each window embedded at 1x and 1.5x the clip, unit embeddings averaged; 3 seeds, val ARI YCOR 0.469 / RUGD 0.747 vs 0.423 / 0.687 with one view
   K: 6
   seed: 0
