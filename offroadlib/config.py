@@ -128,9 +128,10 @@ class AugmentConfig(_Config):
     contrast: float = 0.4
     saturation: float = 0.4
     hue: float = 0.0
+    rot90: float = 0.0  # a quarter turn's probability; 0.5 with both flips at 0.5: the square's 8 symmetries alike
 
     def __post_init__(self) -> None:
-        for k in ("hflip", "vflip", "grey"):
+        for k in ("hflip", "vflip", "grey", "rot90"):
             if not 0.0 <= getattr(self, k) <= 1.0:
                 raise OffroadError(f"augment {k} is a probability in [0, 1], got {getattr(self, k)}")
         for k in ("brightness", "contrast", "saturation"):
@@ -231,8 +232,7 @@ class TrainConfig(EncoderConfig):
         if self.lr_schedule not in LR_SCHEDULES:
             raise OffroadError(f"train config lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         if int(self.warmup_steps) < 0 or not 0.0 <= self.ema < 1.0:
-            raise OffroadError(f"train config needs warmup_steps >= 0 and 0 <= ema < 1, got "
-                               f"{self.warmup_steps}, {self.ema}")
+            raise OffroadError(f"train config needs warmup_steps >= 0, 0 <= ema < 1; got {self.warmup_steps}, {self.ema}")
         if not self.tau > MIN_TAU:
             raise OffroadError(f"temperature tau must be > {MIN_TAU}, got {self.tau}")
         if self.augment is not None and not isinstance(self.augment, AugmentConfig):

@@ -106,3 +106,27 @@ def test_fused_each_operation_and_hue_fallback():
     torch.testing.assert_close(apply_params(x, hue, "fused"), apply_params(x, hue, "kornia"), atol=0, rtol=0)
     with pytest.raises(OffroadError, match="impl"):
         apply_params(x, n, "numpy")
+
+
+def test_quarter_turn_both_halves_and_for_both_impls():
+    x = _x(3)
+    n = draw_params(3, NEUTRAL, torch.Generator().manual_seed(0))
+    assert not n["rot90"].any()  # off by default
+    p = {**n, "rot90": torch.tensor([True, False, True])}
+    for impl in ("kornia", "fused"):
+        y = apply_params(x, p, impl)
+        torch.testing.assert_close(y[0], x[0].rot90(1, (-2, -1)), atol=1e-6, rtol=0)  # clip, background alike
+        torch.testing.assert_close(y[1], x[1], atol=1e-6, rtol=0)
+    with pytest.raises(OffroadError, match="square"):
+        apply_params(torch.rand(2, 6, 8, 10), p | {"rot90": torch.tensor([True, False])} | {
+            k: v[:2] for k, v in n.items() if k != "rot90"})
+
+
+def test_quarter_turn_keeps_the_other_draws_and_gives_the_eight_symmetries():
+    a = draw_params(4000, AugmentConfig(), torch.Generator().manual_seed(3))
+    b = draw_params(4000, AugmentConfig(rot90=0.5), torch.Generator().manual_seed(3))
+    assert all(torch.equal(a[k], b[k]) for k in a if k != "rot90")  # a config without it draws as before
+    code = b["hflip"].long() * 4 + b["vflip"].long() * 2 + b["rot90"].long()
+    assert torch.bincount(code, minlength=8).min() > 4000 / 8 * 0.8  # all 8 elements of the square's group
+    with pytest.raises(OffroadError, match="rot90"):
+        AugmentConfig(rot90=1.5)

@@ -1,6 +1,6 @@
 """Augmentation of 6-channel samples with one parameter draw per sample for both halves (paper III-B3).
 
-Random horizontal flip, random vertical flip (the authors' code), random greyscale (p 0.2) and colour
+Random horizontal and vertical flips (the authors' code), an optional quarter turn, random greyscale (p 0.2) and colour
 jitter of brightness, contrast, saturation (0.4 each), hue optional (off by default, as in the paper;
 0.4 in the authors' code). The draw (:func:`draw_params`, seeded by a ``torch.Generator``) is kept
 apart from its application (:func:`apply_params`), so a notebook can print exactly what was applied,
@@ -42,19 +42,21 @@ def draw_params(batch: int, cfg: AugmentConfig, generator: torch.Generator) -> d
     """One parameter draw per sample, on the CPU.
 
     Returns:
-        dict of ``(B,)`` tensors: ``hflip``, ``vflip``, ``grey`` (bool), ``brightness``, ``contrast``,
-        ``saturation`` (factors in [1 - s, 1 + s]), ``hue`` (turns in [-h, h]).
+        dict of ``(B,)`` tensors: ``hflip``, ``vflip``, ``rot90``, ``grey`` (bool), ``brightness``, ``contrast``,
+        ``saturation`` (factors in [1 - s, 1 + s]), ``hue`` (turns in [-h, h]). ``rot90`` is drawn after the
+        others and only when its probability is above 0, so the other draws are those of a config without it.
 
     Examples:
         >>> p = draw_params(3, AugmentConfig(), torch.Generator().manual_seed(0))
         >>> sorted(p), tuple(p["brightness"].shape)
-        (['brightness', 'contrast', 'grey', 'hflip', 'hue', 'saturation', 'vflip'], (3,))
+        (['brightness', 'contrast', 'grey', 'hflip', 'hue', 'rot90', 'saturation', 'vflip'], (3,))
     """
     u = torch.rand((7, batch), generator=generator)
     def fac(row: torch.Tensor, s: float) -> torch.Tensor:
         return 1.0 + (2.0 * row - 1.0) * s
+    rot = torch.rand((batch,), generator=generator) < cfg.rot90 if cfg.rot90 > 0 else torch.zeros(batch, dtype=bool)
     return {
-        "hflip": u[0] < cfg.hflip, "vflip": u[1] < cfg.vflip, "grey": u[2] < cfg.grey,
+        "hflip": u[0] < cfg.hflip, "vflip": u[1] < cfg.vflip, "rot90": rot, "grey": u[2] < cfg.grey,
         "brightness": fac(u[3], cfg.brightness), "contrast": fac(u[4], cfg.contrast),
         "saturation": fac(u[5], cfg.saturation), "hue": (2.0 * u[6] - 1.0) * cfg.hue,
     }
@@ -67,11 +69,17 @@ def _per_half(t: torch.Tensor, halves: int, dtype: torch.dtype) -> torch.Tensor:
 
 def _flip_selected(v: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:
     """Flip, in place, the samples of ``v`` ``(B, halves, 3, S, S)`` selected by ``p["hflip"]`` /
-    ``p["vflip"]`` (both halves alike); returns ``v``."""
+    ``p["vflip"]``, then turn those of ``p["rot90"]`` (when given) a quarter counter-clockwise; both halves
+    alike. Returns ``v``."""
     for key, dim in (("hflip", -1), ("vflip", -2)):
         sel = p[key].nonzero(as_tuple=True)[0]
         if sel.numel():
             v[sel] = v[sel].flip(dim)
+    sel = p["rot90"].nonzero(as_tuple=True)[0] if "rot90" in p else sel[:0]
+    if sel.numel():
+        if v.shape[-1] != v.shape[-2]:
+            raise OffroadError(f"a quarter turn needs square samples, got {v.shape[-2]}x{v.shape[-1]}")
+        v[sel] = v[sel].rot90(1, (-2, -1))
     return v
 
 

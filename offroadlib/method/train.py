@@ -136,8 +136,11 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     ck_path = out / "checkpoint.pt"
     if resume:
         ck = load_checkpoint(ck_path, map_location=device)
-        old = {k: v for k, v in {**type(cfg)().to_dict(), **ck["config"]}.items()  # keys added since: defaults
-               if k not in RESUMABLE_CHANGES}
+        try:  # keys added since, nested ones too (augment's), take their defaults
+            stored = type(cfg).from_dict(ck["config"]).to_dict()
+        except OffroadError:
+            stored = ck["config"]
+        old = {k: v for k, v in {**type(cfg)().to_dict(), **stored}.items() if k not in RESUMABLE_CHANGES}
         new = {k: v for k, v in cfg.to_dict().items() if k not in RESUMABLE_CHANGES}
         diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         if diff:
