@@ -129,6 +129,7 @@ class AugmentConfig(_Config):
     saturation: float = 0.4
     hue: float = 0.0
     rot90: float = 0.0  # a quarter turn's probability; 0.5 with both flips at 0.5: the square's 8 symmetries alike
+    blur: float = 0.0  # Gaussian blur, sigma drawn in [0, blur] input pixels per sample (0: none)
 
     def __post_init__(self) -> None:
         for k in ("hflip", "vflip", "grey", "rot90"):
@@ -137,8 +138,8 @@ class AugmentConfig(_Config):
         for k in ("brightness", "contrast", "saturation"):
             if getattr(self, k) < 0:
                 raise OffroadError(f"augment {k} must be >= 0, got {getattr(self, k)}")
-        if not 0.0 <= self.hue <= 0.5:
-            raise OffroadError(f"augment hue must lie in [0, 0.5], got {self.hue}")
+        if not 0.0 <= self.hue <= 0.5 or self.blur < 0:
+            raise OffroadError(f"augment hue must lie in [0, 0.5] and blur be >= 0, got {self.hue}, {self.blur}")
 
 
 @dataclass
@@ -195,9 +196,8 @@ class TrainConfig(EncoderConfig):
     map per sample; ``"kornia"``: the step-wise reference, see :mod:`offroadlib.method.augment`). Windows are
     cut from frames resized once per window side (``fast_crop``, :class:`~offroadlib.method.patches.ScaledFrames`).
 
-    These defaults are the library's (640 px frames, a short CPU run); the study's profiles set their
-    own sizes (``offroadlib/profiles/*.yaml``). Why the cosine schedule and the weight average:
-    ``docs/experiments/README.md``.
+    These defaults are the library's (640 px frames, a short CPU run); the study's profiles set their own sizes
+    (``offroadlib/profiles/*.yaml``). Why the cosine schedule and the weight average: ``docs/experiments/README.md``.
     """
 
     _what = "train"

@@ -130,3 +130,23 @@ def test_quarter_turn_keeps_the_other_draws_and_gives_the_eight_symmetries():
     assert torch.bincount(code, minlength=8).min() > 4000 / 8 * 0.8  # all 8 elements of the square's group
     with pytest.raises(OffroadError, match="rot90"):
         AugmentConfig(rot90=1.5)
+
+
+def test_blur_is_kornias_on_the_drawn_samples_only():
+    from kornia.filters import gaussian_blur2d
+    x = _x(3)
+    n = draw_params(3, NEUTRAL, torch.Generator().manual_seed(0))
+    assert not n["blur"].any()  # off by default
+    p = {**n, "blur": torch.tensor([1.0, 0.0, 0.02])}  # under 0.05 px: left as it is
+    for impl in ("kornia", "fused"):
+        y = apply_params(x, p, impl)
+        torch.testing.assert_close(y[0], gaussian_blur2d(x[:1], (7, 7), torch.tensor([[1.0, 1.0]]))[0], atol=1e-6,
+                                   rtol=0)  # clip and background alike
+        torch.testing.assert_close(y[1:], x[1:], atol=1e-6, rtol=0)
+        assert float((y[0, :, 1:] - y[0, :, :-1]).abs().mean()) < float((x[0, :, 1:] - x[0, :, :-1]).abs().mean())
+    a = draw_params(2000, AugmentConfig(), torch.Generator().manual_seed(4))
+    b = draw_params(2000, AugmentConfig(rot90=0.5, blur=1.5), torch.Generator().manual_seed(4))
+    assert all(torch.equal(a[k], b[k]) for k in a if k not in ("rot90", "blur"))
+    assert 0.0 <= float(b["blur"].min()) and float(b["blur"].max()) <= 1.5 and float(b["blur"].mean()) > 0.6
+    with pytest.raises(OffroadError, match="blur"):
+        AugmentConfig(blur=-1.0)

@@ -1,8 +1,8 @@
 """Augmentation of 6-channel samples with one parameter draw per sample for both halves (paper III-B3).
 
-Random horizontal and vertical flips (the authors' code), an optional quarter turn, random greyscale (p 0.2) and colour
-jitter of brightness, contrast, saturation (0.4 each), hue optional (off by default, as in the paper;
-0.4 in the authors' code). The draw (:func:`draw_params`, seeded by a ``torch.Generator``) is kept
+Random horizontal and vertical flips (the authors' code), random greyscale (p 0.2) and colour jitter of
+brightness, contrast, saturation (0.4 each), hue optional (off by default, as in the paper; 0.4 in the
+authors' code); optional, off by default: a quarter turn and a Gaussian blur (kornia's, after the colour). The draw (:func:`draw_params`, seeded by a ``torch.Generator``) is kept
 apart from its application (:func:`apply_params`), so a notebook can print exactly what was applied,
 and the foreground and background of a sample always get the same transform: the sample is viewed as
 a 2-frame clip ``(B, 2, 3, S, S)`` and every per-sample parameter is broadcast over both frames (the
@@ -26,8 +26,10 @@ Two implementations of the same draw (``impl``):
 """
 from __future__ import annotations
 
+import math
+
 import torch
-from kornia import enhance
+from kornia import enhance, filters
 from kornia.color import rgb_to_grayscale
 
 from ..config import AUGMENT_IMPLS as IMPLS, AugmentConfig
@@ -43,19 +45,21 @@ def draw_params(batch: int, cfg: AugmentConfig, generator: torch.Generator) -> d
 
     Returns:
         dict of ``(B,)`` tensors: ``hflip``, ``vflip``, ``rot90``, ``grey`` (bool), ``brightness``, ``contrast``,
-        ``saturation`` (factors in [1 - s, 1 + s]), ``hue`` (turns in [-h, h]). ``rot90`` is drawn after the
-        others and only when its probability is above 0, so the other draws are those of a config without it.
+        ``saturation`` (factors in [1 - s, 1 + s]), ``hue`` (turns in [-h, h]), ``blur`` (Gaussian sigma in input
+        pixels). ``rot90`` and then ``blur`` are drawn after the others, each only when its setting is above 0, so
+        the other draws are those of a config without them.
 
     Examples:
         >>> p = draw_params(3, AugmentConfig(), torch.Generator().manual_seed(0))
         >>> sorted(p), tuple(p["brightness"].shape)
-        (['brightness', 'contrast', 'grey', 'hflip', 'hue', 'rot90', 'saturation', 'vflip'], (3,))
+        (['blur', 'brightness', 'contrast', 'grey', 'hflip', 'hue', 'rot90', 'saturation', 'vflip'], (3,))
     """
     u = torch.rand((7, batch), generator=generator)
     def fac(row: torch.Tensor, s: float) -> torch.Tensor:
         return 1.0 + (2.0 * row - 1.0) * s
     rot = torch.rand((batch,), generator=generator) < cfg.rot90 if cfg.rot90 > 0 else torch.zeros(batch, dtype=bool)
-    return {
+    blur = torch.rand((batch,), generator=generator) * cfg.blur if cfg.blur > 0 else torch.zeros(batch)
+    return {"blur": blur,
         "hflip": u[0] < cfg.hflip, "vflip": u[1] < cfg.vflip, "rot90": rot, "grey": u[2] < cfg.grey,
         "brightness": fac(u[3], cfg.brightness), "contrast": fac(u[4], cfg.contrast),
         "saturation": fac(u[5], cfg.saturation), "hue": (2.0 * u[6] - 1.0) * cfg.hue,
@@ -100,7 +104,7 @@ def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor], impl: str = "
         return x
     p = {k: v.to(x.device) for k, v in params.items()}
     if impl == "fused" and not bool((p["hue"] != 0).any()):
-        return _fused(x, p)
+        return _blur_selected(_fused(x, p), p)
     def per(t: torch.Tensor) -> torch.Tensor:
         return _per_half(t, c // 3, x.dtype)
     v = _flip_selected(x.reshape(b, c // 3, 3, h, w).clone(), p)  # (B, halves, 3, S, S): one 'clip' per sample
@@ -111,7 +115,21 @@ def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor], impl: str = "
     if bool((p["hue"] != 0).any()):
         f = enhance.adjust_hue(f, per(p["hue"]) * 2.0 * torch.pi)
     f = torch.where(per(p["grey"].float())[:, None, None, None] > 0.5, rgb_to_grayscale(f).expand_as(f), f)
-    return f.clamp(0.0, 1.0).reshape(b, c, h, w)
+    return _blur_selected(f.clamp(0.0, 1.0).reshape(b, c, h, w), p)
+
+
+def _blur_selected(x: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Gaussian blur (kornia) of the samples of ``x`` ``(B, 3k, S, S)`` whose ``p["blur"]`` sigma is at least
+    0.05 px, every half and channel alike; the others are returned as they are."""
+    sig = p.get("blur")
+    sel = (sig >= 0.05).nonzero(as_tuple=True)[0] if sig is not None else None
+    if sel is None or not sel.numel():
+        return x
+    s = sig[sel].to(x.dtype)
+    k = 2 * int(math.ceil(3.0 * float(s.max()))) + 1  # +-3 sigma of the widest
+    out = x.clone()
+    out[sel] = filters.gaussian_blur2d(x[sel], (k, k), torch.stack([s, s], 1))
+    return out
 
 
 def _fused(x: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -68,6 +68,7 @@ class Recipe(_Config):
     hflip: float = 0.5            # flip probabilities of the anchor training (the authors' code: 0.5 each)
     vflip: float = 0.5
     rot90: float = 0.0            # a quarter turn's probability (AugmentConfig.rot90)
+    blur: float = 0.0             # Gaussian blur's largest sigma, input pixels (AugmentConfig.blur)
     view_scales: tuple = (1.0, 1.5)  # windows embedded at 1x and 1.5x the clip, averaged (validation, README)
     K: int = 6
     seed: int = 0
@@ -105,7 +106,8 @@ class Recipe(_Config):
         from ..config import AugmentConfig
 
         base = dict(hue=self.hue, brightness=self.brightness, contrast=self.contrast, saturation=self.saturation,
-                    grey=self.grey, hflip=self.hflip, vflip=self.vflip, rot90=self.rot90)
+                    grey=self.grey, hflip=self.hflip, vflip=self.vflip, rot90=self.rot90,
+                    blur=self.blur)
         return AugmentConfig(**{**base, **kw})
 
     def pretrain_config(self):
