@@ -28,10 +28,10 @@ from .checks import check_config_keys, check_view_scales
 from .errors import OffroadError
 
 __all__ = ["EncoderConfig", "AugmentConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS", "LR_SCHEDULES",
-           "MIN_TAU", "at_width", "config_from_dict", "REFERENCE_WIDTH"]
+           "LOSSES", "MIN_TAU", "at_width", "config_from_dict", "REFERENCE_WIDTH"]
 
 AUGMENT_IMPLS = ("fused", "kornia")
-LR_SCHEDULES = ("constant", "cosine")
+LR_SCHEDULES, LOSSES = ("constant", "cosine"), ("info_nce", "supcon")
 MIN_TAU = 1e-3  # smallest InfoNCE temperature accepted (below it the logits overflow float32)
 REFERENCE_WIDTH = 1920  # ``*_1920`` sizes are pixels at this image width (the paper's frames)
 
@@ -212,6 +212,7 @@ class TrainConfig(EncoderConfig):
     ema: float = 0.995
     weight_decay: float = 0.0
     tau: float = 0.07
+    loss: str = "info_nce"  # eq. (1); "supcon": every same-frame pair of a step (offroadlib.method.losses)
     augment: Optional[AugmentConfig] = field(default_factory=AugmentConfig)
     augment_impl: str = "fused"
     fast_crop: bool = True
@@ -227,10 +228,9 @@ class TrainConfig(EncoderConfig):
                 raise OffroadError(f"train config {k} must be >= 1, got {getattr(self, k)}")
         if not self.lr > 0 or self.jitter < 0 or self.weight_decay < 0:
             raise OffroadError("train config needs lr > 0, jitter >= 0, width > 0, weight_decay >= 0")
-        if self.augment_impl not in AUGMENT_IMPLS:
-            raise OffroadError(f"train config augment_impl must be one of {AUGMENT_IMPLS}, got {self.augment_impl!r}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise OffroadError(f"train config lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        for k, allowed in (("augment_impl", AUGMENT_IMPLS), ("lr_schedule", LR_SCHEDULES), ("loss", LOSSES)):
+            if getattr(self, k) not in allowed:
+                raise OffroadError(f"train config {k} must be one of {allowed}, got {getattr(self, k)!r}")
         if int(self.warmup_steps) < 0 or not 0.0 <= self.ema < 1.0:
             raise OffroadError(f"train config needs warmup_steps >= 0, 0 <= ema < 1; got {self.warmup_steps}, {self.ema}")
         if not self.tau > MIN_TAU:

@@ -56,3 +56,42 @@ def test_validation():
         info_nce(q, q, q, 0.07)
     with pytest.raises(OffroadError, match="negatives"):
         info_nce(q, q[:1], q[:, None], 0.07)
+
+
+def _supcon_loop(z, group, frame, tau):
+    terms = []
+    for i in range(z.shape[0]):
+        others = [a for a in range(z.shape[0]) if a != i and frame[a] == frame[i]]
+        pos = [a for a in others if group[a] == group[i]]
+        if not pos or len(pos) == len(others):
+            continue
+        den = sum(math.exp(float(z[i] @ z[a]) / tau) for a in others)
+        terms.append(-sum(math.log(math.exp(float(z[i] @ z[p]) / tau) / den) for p in pos) / len(pos))
+    return sum(terms) / len(terms)
+
+
+@pytest.mark.parametrize("n,tau,seed", [(12, 0.07, 0), (30, 0.2, 1), (7, 0.5, 2)])
+def test_frame_supcon_matches_loop(n, tau, seed):
+    from offroadlib.method.losses import frame_supcon
+    g = torch.Generator().manual_seed(seed)
+    z = F.normalize(torch.randn(n, 8, generator=g, dtype=torch.float64), dim=1)
+    frame = torch.randint(0, 3, (n,), generator=g)
+    group = frame * 10 + torch.randint(0, 3, (n,), generator=g)  # labels mean something only within a frame
+    assert float(frame_supcon(z, group, frame, tau)) == pytest.approx(_supcon_loop(z, group, frame, tau), rel=1e-6)
+
+
+def test_frame_supcon_ignores_other_frames_and_keeps_finite_gradients():
+    from offroadlib.method.losses import frame_supcon
+    g = torch.Generator().manual_seed(5)
+    z = F.normalize(torch.randn(6, 4, generator=g), dim=1)
+    group, frame = torch.tensor([0, 0, 1, 1, 2, 3]), torch.tensor([0, 0, 0, 0, 1, 2])
+    base = frame_supcon(z[:4], group[:4], frame[:4])
+    zz = z.clone().requires_grad_(True)
+    out = frame_supcon(zz, group, frame)  # samples 4 and 5 are alone in their frames: no pair, no term
+    assert float(out.detach()) == pytest.approx(float(base), rel=1e-6)
+    out.backward()
+    assert torch.isfinite(zz.grad).all() and float(zz.grad[4:].abs().max()) == 0.0
+    with pytest.raises(OffroadError, match="no sample"):
+        frame_supcon(z[4:], group[4:], frame[4:])
+    with pytest.raises(OffroadError, match="expects"):
+        frame_supcon(z, group[:3], frame)

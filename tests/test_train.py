@@ -138,6 +138,15 @@ def test_same_seed_same_run_other_seed_differs(manifest, tmp_path):
     assert [h["loss"] for h in a] != [h["loss"] for h in c]
 
 
+def test_supcon_trains_the_same_draws_with_another_loss(manifest, tmp_path):
+    a = train(manifest, TrainConfig(**{**TINY, "steps": 3}), tmp_path / "a", progress=False).history
+    b = train(manifest, TrainConfig(**{**TINY, "steps": 3, "loss": "supcon"}), tmp_path / "b", progress=False).history
+    assert all(np.isfinite(h["loss"]) for h in b) and [h["loss"] for h in a] != [h["loss"] for h in b]
+    assert TrainConfig.from_dict(TrainConfig(loss="supcon").to_dict()).loss == "supcon"
+    with pytest.raises(OffroadError, match="loss must be one of"):
+        TrainConfig(loss="triplet")
+
+
 def test_config_validation_and_roundtrip():
     cfg = TrainConfig(bg_scale=None, steps=3)
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg and cfg.in_channels == 3
@@ -207,8 +216,12 @@ def test_fast_crop_matches_bilinear_training(manifest):
         data.scaled = None
         if fast:
             assert data.use_scaled_frames(cfg)
-        xs.append(step_inputs(data, cfg, np.random.default_rng(0), torch.Generator().manual_seed(0),
-                               torch.device("cpu")))
+        x, ids = step_inputs(data, cfg, np.random.default_rng(0), torch.Generator().manual_seed(0), torch.device("cpu"))
+        xs.append(x)
+    b, n = TINY["batch_size"], TINY["n_neg"]
+    ids = ids.reshape(b, 2 + n, 2)
+    assert (ids[..., 0] == ids[:, :1, 0]).all()  # [frame, group]: every sample of a query's tuple is of its frame
+    assert (ids[:, 1, 1] == ids[:, 0, 1]).all() and (ids[:, 2:, 1] != ids[:, :1, 1]).all()  # positive, negatives
     assert xs[0].shape == xs[1].shape == (TINY["batch_size"] * (2 + TINY["n_neg"]), 6, 32, 32)
     assert float((xs[0] - xs[1]).abs().mean()) < 0.03
     assert not data.use_scaled_frames(cfg, max_bytes=10) and "would not fit" in data.notes[-1]

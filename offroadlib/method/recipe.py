@@ -56,6 +56,7 @@ class Recipe(_Config):
     lr: float = 1e-3
     weight_decay: float = 0.0     # Adam's L2 weight decay (TrainConfig.weight_decay)
     tau: float = 0.07
+    loss: str = "info_nce"        # TrainConfig.loss: eq. (1), or "supcon" (every same-frame pair of a step)
     pretrain_steps: int = 0       # off by default (validation, README); the study trains every seed with it too
     pretrain_batch: int = 64
     pretrain_tau: float = 0.1
@@ -98,8 +99,8 @@ class Recipe(_Config):
                            arch=self.arch, width=self.width, dim=self.dim, view_scales=self.view_scales,
                            n_neg=self.n_neg,
                            batch_size=self.batch_size, steps=int(self.steps), steps_per_epoch=min(50, int(self.steps)),
-                           lr=self.lr, weight_decay=self.weight_decay, tau=self.tau, augment=self._augment(),
-                           seed=self.seed,
+                           lr=self.lr, weight_decay=self.weight_decay, tau=self.tau, loss=self.loss,
+                           augment=self._augment(), seed=self.seed,
                            device=str(dev), bf16=self.use_bf16(dev), num_threads=self.num_threads)
 
     def _augment(self, **kw):

@@ -57,7 +57,7 @@ class AnchorTable:
         labels: per frame, ``(N_k,)`` int (meaningful only within the frame).
     Attributes:
         frame, label, box, center: ``(A,)``, ``(A,)``, ``(A, 4)``, ``(A, 2)`` of usable anchors, sorted
-            by (frame, label); ``frame`` indexes the input lists.
+            by (frame, label); ``frame`` indexes the input lists. ``group``: ``(A,)``, one id per (frame, label).
         skipped_frames: indices of frames with anchors but a single label (no negatives).
     Raises:
         OffroadError: no frame has two labels.
@@ -97,6 +97,7 @@ class AnchorTable:
         new_group = np.r_[True, (self.frame[1:] != self.frame[:-1]) | (self.label[1:] != self.label[:-1])]
         new_frame = np.r_[True, self.frame[1:] != self.frame[:-1]]
         gid, fid = np.cumsum(new_group) - 1, np.cumsum(new_frame) - 1
+        self.group = gid  # (A,) one id per (frame, label)
         gstart, fstart = np.flatnonzero(new_group), np.flatnonzero(new_frame)
         gcount, fcount = np.diff(np.r_[gstart, a]), np.diff(np.r_[fstart, a])
         self.g_start, self.g_count = gstart[gid], gcount[gid]  # (A,) per anchor

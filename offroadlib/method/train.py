@@ -32,7 +32,7 @@ from .encoder import PatchEncoder, build_model
 from ..errors import OffroadError
 from ..gitinfo import git_commit
 from ..io import write_json, write_text
-from .losses import info_nce
+from .losses import frame_supcon, info_nce
 from ..data.manifest import Manifest
 from ..schedule import adam, cosine_decay
 from .ema import ema_copy, ema_momentum, ema_update
@@ -71,9 +71,13 @@ class TrainResult:
     log: dict[str, Any]
 
 
-def _loss(model: PatchEncoder, x: torch.Tensor, cfg: TrainConfig, device: torch.device) -> torch.Tensor:
+def _loss(model: PatchEncoder, x: torch.Tensor, ids: torch.Tensor, cfg: TrainConfig,
+          device: torch.device) -> torch.Tensor:
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
-        z = model(x).float().reshape(cfg.batch_size, 2 + cfg.n_neg, -1)  # (B, 2 + n, D)
+        z = model(x).float()  # (B (2 + n), D)
+    if cfg.loss == "supcon":  # every same-frame pair of the step (ids: [frame, group] per sample)
+        return frame_supcon(z, ids[:, 1], ids[:, 0], cfg.tau)
+    z = z.reshape(cfg.batch_size, 2 + cfg.n_neg, -1)  # (B, 2 + n, D)
     return info_nce(z[:, 0], z[:, 1], z[:, 2:], cfg.tau)
 
 
@@ -168,8 +172,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
         for _ in bar:
             for g in opt.param_groups:
                 g["lr"] = lr_at(cfg, step)
-            x = step_inputs(data, cfg, rng, gen, device)
-            loss = _loss(model, x, cfg, device)
+            x, ids = step_inputs(data, cfg, rng, gen, device)
+            loss = _loss(model, x, ids, cfg, device)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -231,9 +235,9 @@ def profile_step(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, ste
     for i in range(warmup + steps):
         if i == warmup:
             t = dict.fromkeys(t, 0.0)
-        x = step_inputs(data, cfg, rng, gen, device, t)
+        x, ids = step_inputs(data, cfg, rng, gen, device, t)
         t0 = time.perf_counter()
-        loss = _loss(model, x, cfg, device)
+        loss = _loss(model, x, ids, cfg, device)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

@@ -92,8 +92,9 @@ def prepare(manifests: Manifest | Sequence[Manifest], split: Optional[str] = "tr
 
 
 def step_inputs(data: TrainData, cfg: TrainConfig, rng: np.random.Generator, gen: torch.Generator,
-                 device: torch.device, timing: Optional[dict] = None) -> torch.Tensor:
-    """Draw, compose and augment one batch: ``(B * (2 + n), C, S, S)``."""
+                 device: torch.device, timing: Optional[dict] = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Draw, compose and augment one batch: ``(B * (2 + n), C, S, S)``, and per sample ``(B * (2 + n), 2)``
+    [frame, group] ids (a group is one (frame, label) of the anchor table)."""
     t0 = time.perf_counter()
     d = data.table.draw(cfg.batch_size, cfg.n_neg, cfg.jitter, rng)
     centers = torch.from_numpy(d.centers.reshape(-1, 2)).to(device)
@@ -109,4 +110,6 @@ def step_inputs(data: TrainData, cfg: TrainConfig, rng: np.random.Generator, gen
     if timing is not None:
         timing["sample_s"] += t1 - t0
         timing["augment_s"] += t2 - t1
-    return x
+    rows = np.concatenate([d.query_anchor[:, None], d.pos_anchor[:, None], d.neg_anchor], axis=1).reshape(-1)
+    ids = torch.from_numpy(np.stack([d.frame.reshape(-1), data.table.group[rows]], 1)).to(device)
+    return x, ids
