@@ -32,6 +32,7 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   lr: 0.001
   weight_decay: 0.0        # Adam's L2; 1e-4 and 1e-3: val ARI 0.564 / 0.567 vs 0.586 (3 seeds, AMD EPYC; README)
   tau: 0.07
+  loss: info_nce           # eq. (1); supcon (every same-frame pair), tau 0.1: 0.611 on seeds 0-2, +0.008 [-0.016, +0.038] on 3-8
   pretrain_steps: 0        # off: with 300 steps of it (weak jitter, 1000 steps) val ARI 0.448 / 0.564 vs 0.424 / 0.695; the study's ablation trains every seed with it
   pretrain_batch: 64
   pretrain_tau: 0.1
@@ -42,7 +43,9 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   saturation: 0.0
   grey: 0.0
   hflip: 0.5               # flip probabilities of the anchor training (the authors' code); pretraining never flips vertically
-  vflip: 0.5
+  vflip: 0.5               # vflip 0: val ARI 0.472 vs 0.586 (3 seeds, AMD EPYC; README)
+  rot90: 0.0               # a quarter turn; p 0.5: 0.486, p 0.25: 0.572
+  blur: 0.0                # Gaussian blur's largest sigma (input px); 1.0: 0.534, 0.5: 0.458
   view_scales: [1.0, 1.5]  # each window embedded at 1x and 1.5x the clip, unit embeddings averaged; 3 seeds, val ARI YCOR 0.469 / RUGD 0.747 vs 0.423 / 0.687 with one view
   K: 6
   seed: 0
