@@ -2,11 +2,12 @@
 
 Random horizontal and vertical flips (the authors' code), random greyscale (p 0.2) and colour jitter of
 brightness, contrast, saturation (0.4 each), hue optional (off by default, as in the paper; 0.4 in the
-authors' code); optional, off by default: a quarter turn and a Gaussian blur (kornia's, after the colour). The draw (:func:`draw_params`, seeded by a ``torch.Generator``) is kept
-apart from its application (:func:`apply_params`), so a notebook can print exactly what was applied,
-and the foreground and background of a sample always get the same transform: the sample is viewed as
-a 2-frame clip ``(B, 2, 3, S, S)`` and every per-sample parameter is broadcast over both frames (the
-same result as kornia's ``VideoSequential(same_on_frame=True)``, but with explicit, replayable draws).
+authors' code); optional, off by default: a quarter turn and a Gaussian blur (kornia's, after the colour).
+The draw (:func:`draw_params`, seeded by a ``torch.Generator``) is kept apart from its application
+(:func:`apply_params`), so a notebook can print exactly what was applied, and the foreground and
+background of a sample always get the same transform: the sample is viewed as a 2-frame clip
+``(B, 2, 3, S, S)`` and every per-sample parameter is broadcast over both frames (the same result as
+kornia's ``VideoSequential(same_on_frame=True)``, but with explicit, replayable draws).
 The pixel operations are kornia's (``kornia.enhance``: the same functions ``ColorJitter`` uses, with
 torchvision semantics: multiplicative brightness, contrast about the mean grey, saturation against
 the grey image); the colour steps run in a fixed order brightness, contrast, saturation, hue.
@@ -59,10 +60,10 @@ def draw_params(batch: int, cfg: AugmentConfig, generator: torch.Generator) -> d
         return 1.0 + (2.0 * row - 1.0) * s
     rot = torch.rand((batch,), generator=generator) < cfg.rot90 if cfg.rot90 > 0 else torch.zeros(batch, dtype=bool)
     blur = torch.rand((batch,), generator=generator) * cfg.blur if cfg.blur > 0 else torch.zeros(batch)
-    return {"blur": blur,
+    return {
         "hflip": u[0] < cfg.hflip, "vflip": u[1] < cfg.vflip, "rot90": rot, "grey": u[2] < cfg.grey,
         "brightness": fac(u[3], cfg.brightness), "contrast": fac(u[4], cfg.contrast),
-        "saturation": fac(u[5], cfg.saturation), "hue": (2.0 * u[6] - 1.0) * cfg.hue,
+        "saturation": fac(u[5], cfg.saturation), "hue": (2.0 * u[6] - 1.0) * cfg.hue, "blur": blur,
     }
 
 

@@ -107,8 +107,7 @@ class Recipe(_Config):
         from ..config import AugmentConfig
 
         base = dict(hue=self.hue, brightness=self.brightness, contrast=self.contrast, saturation=self.saturation,
-                    grey=self.grey, hflip=self.hflip, vflip=self.vflip, rot90=self.rot90,
-                    blur=self.blur)
+                    grey=self.grey, hflip=self.hflip, vflip=self.vflip, rot90=self.rot90, blur=self.blur)
         return AugmentConfig(**{**base, **kw})
 
     def pretrain_config(self):
