@@ -35,6 +35,8 @@ def test_flips_reach_training_and_pretraining():
     assert (default.hflip, default.vflip) == (0.5, 0.5)
     aug = Recipe(vflip=0.0, hflip=0.25, rot90=0.5, blur=1.0).train_config(1920, cpu).augment
     assert (aug.hflip, aug.vflip, aug.rot90, default.rot90, aug.blur, default.blur) == (0.25, 0.0, 0.5, 0.0, 1.0, 0.0)
+    assert (Recipe(loss="supcon").train_config(1920, cpu).loss, Recipe().train_config(1920, cpu).loss) == (
+        "supcon", "info_nce")
     pre = Recipe(hflip=0.25).pretrain_config().augment
     assert (pre.hflip, pre.vflip) == (0.25, 0.0)  # pretraining never flips vertically
     with pytest.raises(OffroadError):
