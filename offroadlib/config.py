@@ -135,11 +135,11 @@ class AugmentConfig(_Config):
         for k in ("hflip", "vflip", "grey", "rot90"):
             if not 0.0 <= getattr(self, k) <= 1.0:
                 raise OffroadError(f"augment {k} is a probability in [0, 1], got {getattr(self, k)}")
-        for k in ("brightness", "contrast", "saturation"):
+        for k in ("brightness", "contrast", "saturation", "blur"):
             if getattr(self, k) < 0:
                 raise OffroadError(f"augment {k} must be >= 0, got {getattr(self, k)}")
-        if not 0.0 <= self.hue <= 0.5 or self.blur < 0:
-            raise OffroadError(f"augment hue must lie in [0, 0.5] and blur be >= 0, got {self.hue}, {self.blur}")
+        if not 0.0 <= self.hue <= 0.5:
+            raise OffroadError(f"augment hue must lie in [0, 0.5], got {self.hue}")
 
 
 @dataclass

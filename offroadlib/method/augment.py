@@ -80,8 +80,9 @@ def _flip_selected(v: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:
         sel = p[key].nonzero(as_tuple=True)[0]
         if sel.numel():
             v[sel] = v[sel].flip(dim)
-    sel = p["rot90"].nonzero(as_tuple=True)[0] if "rot90" in p else sel[:0]
-    if sel.numel():
+    rot = p.get("rot90")  # absent from a parameter dict written before the quarter turn existed
+    if rot is not None and bool(rot.any()):
+        sel = rot.nonzero(as_tuple=True)[0]
         if v.shape[-1] != v.shape[-2]:
             raise OffroadError(f"a quarter turn needs square samples, got {v.shape[-2]}x{v.shape[-1]}")
         v[sel] = v[sel].rot90(1, (-2, -1))
@@ -122,10 +123,10 @@ def apply_params(x: torch.Tensor, params: dict[str, torch.Tensor], impl: str = "
 def _blur_selected(x: torch.Tensor, p: dict[str, torch.Tensor]) -> torch.Tensor:
     """Gaussian blur (kornia) of the samples of ``x`` ``(B, 3k, S, S)`` whose ``p["blur"]`` sigma is at least
     0.05 px, every half and channel alike; the others are returned as they are."""
-    sig = p.get("blur")
-    sel = (sig >= 0.05).nonzero(as_tuple=True)[0] if sig is not None else None
-    if sel is None or not sel.numel():
+    sig = p.get("blur")  # absent from a parameter dict written before the blur existed
+    if sig is None or not bool((sig >= 0.05).any()):
         return x
+    sel = (sig >= 0.05).nonzero(as_tuple=True)[0]
     s = sig[sel].to(x.dtype)
     k = 2 * int(math.ceil(3.0 * float(s.max()))) + 1  # +-3 sigma of the widest
     out = x.clone()

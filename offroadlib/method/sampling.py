@@ -40,6 +40,7 @@ class Draw:
         neg_anchor: ``(B, n)`` int, rows of the negatives' source anchors.
         centers: ``(B, 2 + n, 2)`` float32 ``[x, y]``: query, positive, negatives.
         frame: ``(B, 2 + n)`` int, frame index (into the image stack) of every patch.
+        group: ``(B, 2 + n)`` int, the (frame, label) group of every patch's source anchor.
     """
 
     query_anchor: np.ndarray
@@ -47,6 +48,7 @@ class Draw:
     neg_anchor: np.ndarray
     centers: np.ndarray
     frame: np.ndarray
+    group: np.ndarray
 
 
 class AnchorTable:
@@ -142,4 +144,4 @@ class AnchorTable:
         centers = np.concatenate([self.center[q][:, None], self._clip_centers(pos[:, None], jitter, rng),
                                   self._clip_centers(neg, jitter, rng)], axis=1)
         rows = np.concatenate([q[:, None], pos[:, None], neg], axis=1)
-        return Draw(q, pos, neg, centers.astype(np.float32), self.frame[rows])
+        return Draw(q, pos, neg, centers.astype(np.float32), self.frame[rows], self.group[rows])

@@ -110,6 +110,4 @@ def step_inputs(data: TrainData, cfg: TrainConfig, rng: np.random.Generator, gen
     if timing is not None:
         timing["sample_s"] += t1 - t0
         timing["augment_s"] += t2 - t1
-    rows = np.concatenate([d.query_anchor[:, None], d.pos_anchor[:, None], d.neg_anchor], axis=1).reshape(-1)
-    ids = torch.from_numpy(np.stack([d.frame.reshape(-1), data.table.group[rows]], 1)).to(device)
-    return x, ids
+    return x, torch.from_numpy(np.stack([d.frame.reshape(-1), d.group.reshape(-1)], 1)).to(device)
