@@ -1,0 +1,128 @@
+"""Could any window classifier of this encoder reach the issue's 0.70 on unseen YCOR groups? A fully supervised
+ceiling (fourteenth session; a probe that cheats on purpose, validation frames only, no recipe choice).
+
+    PYTHONPATH=. .venv/bin/python docs/experiments/dense_supervised.py RUNS DATA [--steps 1000]
+
+RUNS / DATA as for feature_limits.py (the recipe's seed models give the window geometry: clip, background,
+input size, views, augmentation). The method learns from same / different clicks on 12 frames. This probe
+gives the same encoder (architecture, input, augmentation, Adam at the recipe's rate) far more: the grouped
+class of every pixel of the training masks (smooth, loose ground, grass, vegetation, obstacle, water). It is
+trained with cross-entropy on class-balanced windows (a cosine classifier: unit embedding against unit class
+weights, temperature 0.07), ``--steps`` steps of 128 windows, and read out two ways on the validation anchors,
+scored with the per-frame anchor ARI as every recipe row is:
+
+- ``pred``: each anchor's predicted class (the supervised classifier itself);
+- ``kmeans``: the method's own read-out of the new features, K-means (K = 6) on the YCOR training anchors.
+
+Rows (declared here before any was run):
+- ``dense72``: the masks of all 72 YCOR training frames (the 12 annotated and the 60 unlabelled);
+- ``dense12``: the masks of the 12 annotated training frames only (the frames the method's clicks are on).
+Three seeds each (0, 1, 2). Reading: if ``dense72 pred`` stays under 0.70 on the YCOR validation groups, no
+window classifier of this encoder at this input reaches the target even with every pixel of every training
+frame labelled, and the gap is not in the weak labels. If it lies well above, the weak labels are the limit.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from offroadlib.data.manifest import load_manifest
+from offroadlib.data.splits import frames_of
+from offroadlib.device import use_bf16
+from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
+from offroadlib.evaluation.metrics import per_frame_anchor_scores
+from offroadlib.method.augment import apply_params, draw_params
+from offroadlib.method.checkpoint import load_model
+from offroadlib.method.cluster import fit_centres
+from offroadlib.method.embed import embed_anchors, encoder_embed_fn
+from offroadlib.method.encoder import build_model
+from offroadlib.method.patches import ScaledFrames, to_image_tensor
+
+sys.path.insert(0, str(Path(__file__).parent))
+from feature_limits import print_rows  # noqa: E402
+
+STRIDE = 8  # candidate window centres: every 8th pixel of the masks, jittered within the cell
+BATCH, TAU, N_CLASSES = 128, 0.07, 6
+
+
+def candidates(masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """``(M, 3)`` [frame, x, y] of the grid cells with a class, and ``(M,)`` their class."""
+    cells, cls = [], []
+    for i, m in enumerate(masks):  # one pass per frame
+        ys, xs = np.mgrid[STRIDE // 2:m.shape[0]:STRIDE, STRIDE // 2:m.shape[1]:STRIDE]
+        c = m[ys, xs].ravel()
+        keep = c < N_CLASSES
+        cells.append(np.stack([np.full(keep.sum(), i), xs.ravel()[keep], ys.ravel()[keep]], 1))
+        cls.append(c[keep])
+    return np.concatenate(cells), np.concatenate(cls).astype(np.int64)
+
+
+def train_classifier(man, frames, cfg, seed: int, steps: int):
+    torch.manual_seed(seed)
+    rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed + 1)
+    ims = [to_image_tensor(man.load_image(f)) for f in frames]
+    cells, cls = candidates([man.load_mask(f) for f in frames])
+    by_class = [np.flatnonzero(cls == c) for c in range(N_CLASSES) if (cls == c).any()]
+    sf = ScaledFrames(torch.stack(ims), [cfg.fg_size, cfg.fg_size * cfg.bg_scale], cfg.input_size)
+    model = build_model(cfg)
+    w = torch.nn.Parameter(0.01 * torch.randn(N_CLASSES, cfg.dim, generator=torch.Generator().manual_seed(seed)))
+    opt = torch.optim.Adam([*model.parameters(), w], lr=cfg.lr)
+    bf16 = use_bf16(cfg.bf16, torch.device("cpu"))
+    model.train()
+    for _ in range(steps):  # one batch of class-balanced windows a step
+        pick = np.concatenate([rng.choice(ix, BATCH // len(by_class) + 1) for ix in by_class])[:BATCH]
+        xy = cells[pick, 1:] + rng.uniform(-STRIDE / 2, STRIDE / 2, (len(pick), 2))
+        x = sf.compose(torch.as_tensor(xy, dtype=torch.float32), torch.as_tensor(cells[pick, 0]),
+                       cfg.fg_size, cfg.bg_scale)
+        x = apply_params(x, draw_params(x.shape[0], cfg.augment, gen), cfg.augment_impl)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            z = model(x).float()
+        loss = F.cross_entropy(z @ F.normalize(w, dim=1).T / TAU, torch.as_tensor(cls[pick]))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    return model, F.normalize(w.detach(), dim=1).numpy(), float(loss)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("runs")
+    p.add_argument("data")
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    a = p.parse_args()
+    torch.set_num_threads(2)
+    yc = load_manifest(f"{a.data}/grouped/ycor/manifest.yaml")
+    ru = load_manifest(f"{a.data}/grouped/rugd/manifest.yaml")
+    tw = yc.calibration.width
+    rows: dict[str, list[float]] = {}
+    for seed in a.seeds:
+        _, cfg = load_model(f"{a.runs}/ycor_default_s{seed}/model")
+        for name, frames in (("dense72", frames_of(yc, "train")), ("dense12", frames_of(yc, "train", annotated=True))):
+            t0 = time.perf_counter()
+            model, w, loss = train_classifier(yc, frames, cfg, seed, a.steps)
+            fn = encoder_embed_fn(model, cfg)
+            tr = embed_anchors(fn, yc, "train")
+            c = fit_centres(tr.features, 6, seed)
+            for dn, m in (("ycor", yc), ("rugd", ru)):
+                s = embed_anchors(embed_at_width(fn, m.calibration.width, tw), m, "val")
+                pred = np.argmax(s.features @ w.T, 1)
+                rows.setdefault(f"{name} {dn} val pred", []).append(
+                    per_frame_anchor_scores(s.labels, pred, s.frame_index)["ari"])
+                rows.setdefault(f"{name} {dn} val kmeans", []).append(anchor_scores(s, c)["ari"])
+            print(f"seed {seed} {name}: {len(frames)} frames, last loss {loss:.3f}, "
+                  f"{time.perf_counter() - t0:.0f} s; " + ", ".join(f"{k} {v[-1]:.3f}" for k, v in rows.items()
+                                                                   if k.startswith(name)), flush=True)
+    print_rows(rows, 26)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
