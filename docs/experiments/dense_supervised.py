@@ -20,10 +20,19 @@ Rows (declared here before any was run):
 Three seeds each (0, 1, 2). Reading: if ``dense72 pred`` stays under 0.70 on the YCOR validation groups, no
 window classifier of this encoder at this input reaches the target even with every pixel of every training
 frame labelled, and the gap is not in the weak labels. If it lies well above, the weak labels are the limit.
+
+Read (``dense_supervised_14.log``): after 1000 steps ``dense72 pred`` 0.448 [0.435, 0.458] on YCOR val, under the
+recipe's 0.487. A smoke run of 50 steps (seed 0) had shown 0.535, so the 1000 steps may overfit. Follow-up rows,
+declared after those were read and before these ran (``dense_supervised_sweep_14.log``):
+- ``--rows dense72 --steps 50 100 200 400``: one 400-step training a seed, read out after each count; the best
+  count is chosen on the validation frames themselves, so the figure is an optimistic ceiling by construction.
+  ``ycor train pred`` (the training anchors) checks that the classifier fits at all;
+- the same at ``--input-size 64`` (conv3-conv5 on 7 x 7 maps instead of 3 x 3), a ceiling for a larger input.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -63,7 +72,9 @@ def candidates(masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(cells), np.concatenate(cls).astype(np.int64)
 
 
-def train_classifier(man, frames, cfg, seed: int, steps: int):
+def train_classifier(man, frames, cfg, seed: int, steps: int, at=(), probe=None):
+    """Train ``steps`` steps; at each step count in ``at`` call ``probe(model, w, loss, step)`` (Adam at a
+    constant rate, so the state after n steps is that of an n-step training)."""
     torch.manual_seed(seed)
     rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed + 1)
     ims = [to_image_tensor(man.load_image(f)) for f in frames]
@@ -75,7 +86,7 @@ def train_classifier(man, frames, cfg, seed: int, steps: int):
     opt = torch.optim.Adam([*model.parameters(), w], lr=cfg.lr)
     bf16 = use_bf16(cfg.bf16, torch.device("cpu"))
     model.train()
-    for _ in range(steps):  # one batch of class-balanced windows a step
+    for step in range(1, steps + 1):  # one batch of class-balanced windows a step
         pick = np.concatenate([rng.choice(ix, BATCH // len(by_class) + 1) for ix in by_class])[:BATCH]
         xy = cells[pick, 1:] + rng.uniform(-STRIDE / 2, STRIDE / 2, (len(pick), 2))
         x = sf.compose(torch.as_tensor(xy, dtype=torch.float32), torch.as_tensor(cells[pick, 0]),
@@ -87,16 +98,22 @@ def train_classifier(man, frames, cfg, seed: int, steps: int):
         opt.zero_grad()
         loss.backward()
         opt.step()
+        if step in at:
+            model.eval()
+            probe(model, F.normalize(w.detach(), dim=1).numpy(), float(loss.detach()), step)
+            model.train()
     model.eval()
-    return model, F.normalize(w.detach(), dim=1).numpy(), float(loss)
+    return model, F.normalize(w.detach(), dim=1).numpy(), float(loss.detach())
 
 
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("runs")
     p.add_argument("data")
-    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--steps", type=int, nargs="+", default=[1000], help="read out after each of these step counts")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--input-size", type=int, default=None, help="the encoder's input (default: the recipe's, 32)")
+    p.add_argument("--rows", nargs="+", default=["dense72", "dense12"], choices=("dense72", "dense12"))
     a = p.parse_args()
     torch.set_num_threads(2)
     yc = load_manifest(f"{a.data}/grouped/ycor/manifest.yaml")
@@ -105,22 +122,30 @@ def main() -> int:
     rows: dict[str, list[float]] = {}
     for seed in a.seeds:
         _, cfg = load_model(f"{a.runs}/ycor_default_s{seed}/model")
-        for name, frames in (("dense72", frames_of(yc, "train")), ("dense12", frames_of(yc, "train", annotated=True))):
+        if a.input_size:
+            cfg = dataclasses.replace(cfg, input_size=a.input_size)
+        for name in a.rows:
+            frames = frames_of(yc, "train", annotated=name == "dense12")
             t0 = time.perf_counter()
-            model, w, loss = train_classifier(yc, frames, cfg, seed, a.steps)
-            fn = encoder_embed_fn(model, cfg)
-            tr = embed_anchors(fn, yc, "train")
-            c = fit_centres(tr.features, 6, seed)
-            for dn, m in (("ycor", yc), ("rugd", ru)):
-                s = embed_anchors(embed_at_width(fn, m.calibration.width, tw), m, "val")
-                pred = np.argmax(s.features @ w.T, 1)
-                rows.setdefault(f"{name} {dn} val pred", []).append(
-                    per_frame_anchor_scores(s.labels, pred, s.frame_index)["ari"])
-                rows.setdefault(f"{name} {dn} val kmeans", []).append(anchor_scores(s, c)["ari"])
-            print(f"seed {seed} {name}: {len(frames)} frames, last loss {loss:.3f}, "
-                  f"{time.perf_counter() - t0:.0f} s; " + ", ".join(f"{k} {v[-1]:.3f}" for k, v in rows.items()
-                                                                   if k.startswith(name)), flush=True)
-    print_rows(rows, 26)
+
+            def probe(model, w, loss, step):
+                tag = name if len(a.steps) == 1 else f"{name} {step:4d} steps"
+                fn = encoder_embed_fn(model, cfg)
+                tr = embed_anchors(fn, yc, "train")
+                c = fit_centres(tr.features, 6, seed)
+                rows.setdefault(f"{tag} ycor train pred", []).append(
+                    per_frame_anchor_scores(tr.labels, np.argmax(tr.features @ w.T, 1), tr.frame_index)["ari"])
+                for dn, m in (("ycor", yc), ("rugd", ru)):
+                    s = embed_anchors(embed_at_width(fn, m.calibration.width, tw), m, "val")
+                    pred = np.argmax(s.features @ w.T, 1)
+                    rows.setdefault(f"{tag} {dn} val pred", []).append(
+                        per_frame_anchor_scores(s.labels, pred, s.frame_index)["ari"])
+                    rows.setdefault(f"{tag} {dn} val kmeans", []).append(anchor_scores(s, c)["ari"])
+                print(f"seed {seed} {tag}: {len(frames)} frames, loss {loss:.3f}, {time.perf_counter() - t0:.0f} s; "
+                      + ", ".join(f"{k} {v[-1]:.3f}" for k, v in rows.items() if k.startswith(tag)), flush=True)
+
+            train_classifier(yc, frames, cfg, seed, max(a.steps), set(a.steps), probe)
+    print_rows(rows, 40)
     return 0
 
 
