@@ -28,6 +28,13 @@ declared after those were read and before these ran (``dense_supervised_sweep_14
   count is chosen on the validation frames themselves, so the figure is an optimistic ceiling by construction.
   ``ycor train pred`` (the training anchors) checks that the classifier fits at all;
 - the same at ``--input-size 64`` (conv3-conv5 on 7 x 7 maps instead of 3 x 3), a ceiling for a larger input.
+
+The first seed of that sweep showed the training anchors' ``pred`` falling as training went on (0.541 after 50
+steps, 0.185 after 400) while the loss fell: the class-balanced draw gives obstacle and water a sixth of the
+windows each from a few pixels, and the classifier then calls a quarter of all anchors obstacle (60 of 240,
+where the masks have 3). The sweep was stopped there. Declared before rerunning it: the same sweep with
+``--natural`` (windows uniform over the labelled pixels, so the classes come at their share of the frames, as
+the simulated annotator's clicks roughly do), first at input 32, then at 64.
 """
 from __future__ import annotations
 
@@ -72,7 +79,7 @@ def candidates(masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(cells), np.concatenate(cls).astype(np.int64)
 
 
-def train_classifier(man, frames, cfg, seed: int, steps: int, at=(), probe=None):
+def train_classifier(man, frames, cfg, seed: int, steps: int, at=(), probe=None, balanced: bool = True):
     """Train ``steps`` steps; at each step count in ``at`` call ``probe(model, w, loss, step)`` (Adam at a
     constant rate, so the state after n steps is that of an n-step training)."""
     torch.manual_seed(seed)
@@ -87,7 +94,10 @@ def train_classifier(man, frames, cfg, seed: int, steps: int, at=(), probe=None)
     bf16 = use_bf16(cfg.bf16, torch.device("cpu"))
     model.train()
     for step in range(1, steps + 1):  # one batch of class-balanced windows a step
-        pick = np.concatenate([rng.choice(ix, BATCH // len(by_class) + 1) for ix in by_class])[:BATCH]
+        if balanced:
+            pick = np.concatenate([rng.choice(ix, BATCH // len(by_class) + 1) for ix in by_class])[:BATCH]
+        else:  # uniform over the labelled pixels: the classes at their share of the frames
+            pick = rng.integers(0, len(cls), BATCH)
         xy = cells[pick, 1:] + rng.uniform(-STRIDE / 2, STRIDE / 2, (len(pick), 2))
         x = sf.compose(torch.as_tensor(xy, dtype=torch.float32), torch.as_tensor(cells[pick, 0]),
                        cfg.fg_size, cfg.bg_scale)
@@ -112,6 +122,7 @@ def main() -> int:
     p.add_argument("data")
     p.add_argument("--steps", type=int, nargs="+", default=[1000], help="read out after each of these step counts")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--natural", action="store_true", help="windows uniform over labelled pixels, not class-balanced")
     p.add_argument("--input-size", type=int, default=None, help="the encoder's input (default: the recipe's, 32)")
     p.add_argument("--rows", nargs="+", default=["dense72", "dense12"], choices=("dense72", "dense12"))
     a = p.parse_args()
@@ -144,7 +155,7 @@ def main() -> int:
                 print(f"seed {seed} {tag}: {len(frames)} frames, loss {loss:.3f}, {time.perf_counter() - t0:.0f} s; "
                       + ", ".join(f"{k} {v[-1]:.3f}" for k, v in rows.items() if k.startswith(tag)), flush=True)
 
-            train_classifier(yc, frames, cfg, seed, max(a.steps), set(a.steps), probe)
+            train_classifier(yc, frames, cfg, seed, max(a.steps), set(a.steps), probe, not a.natural)
     print_rows(rows, 40)
     return 0
 
