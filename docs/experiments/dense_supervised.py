@@ -35,6 +35,12 @@ windows each from a few pixels, and the classifier then calls a quarter of all a
 where the masks have 3). The sweep was stopped there. Declared before rerunning it: the same sweep with
 ``--natural`` (windows uniform over the labelled pixels, so the classes come at their share of the frames, as
 the simulated annotator's clicks roughly do), first at input 32, then at 64.
+
+Read (``dense_supervised_sweep_14.log``; the balanced seed-0 lines: ``dense_supervised_balanced_sweep_14.log``): at
+input 32 the natural draw falls with training as the balanced one did (YCOR val ``pred`` 0.421 after 50 steps, 0.228
+after 400; the training anchors 0.442 and 0.200). At input 64 it rises: 0.231 after 50 steps, 0.517 [0.489, 0.547]
+after 400 (training anchors 0.528), still climbing. Declared after that was read, before it ran
+(``dense_supervised_64_14.log``): input 64, natural draw, read out after 400, 800 and 1600 steps, seeds 0-2.
 """
 from __future__ import annotations
 
