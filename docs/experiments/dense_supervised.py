@@ -41,6 +41,10 @@ input 32 the natural draw falls with training as the balanced one did (YCOR val 
 after 400; the training anchors 0.442 and 0.200). At input 64 it rises: 0.231 after 50 steps, 0.517 [0.489, 0.547]
 after 400 (training anchors 0.528), still climbing. Declared after that was read, before it ran
 (``dense_supervised_64_14.log``): input 64, natural draw, read out after 400, 800 and 1600 steps, seeds 0-2.
+
+Read: YCOR val ``pred`` 0.517 [0.489, 0.547] after 400 steps, 0.464 after 800, 0.480 [0.417, 0.552] after 1600
+(``kmeans`` 0.448, 0.447, 0.489); the training anchors' ``pred`` 0.528, 0.501, 0.547. No supervised row reaches
+the contrastive recipe's 0.487 by a margin, and none comes near 0.70 (README, "Fourteenth session").
 """
 from __future__ import annotations
 
