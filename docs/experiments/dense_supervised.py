@@ -62,7 +62,6 @@ from offroadlib.data.manifest import load_manifest
 from offroadlib.data.splits import frames_of
 from offroadlib.device import use_bf16
 from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
-from offroadlib.evaluation.metrics import per_frame_anchor_scores
 from offroadlib.method.augment import apply_params, draw_params
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres
@@ -89,9 +88,9 @@ def candidates(masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(cells), np.concatenate(cls).astype(np.int64)
 
 
-def train_classifier(man, frames, cfg, seed: int, steps: int, at=(), probe=None, balanced: bool = True):
-    """Train ``steps`` steps; at each step count in ``at`` call ``probe(model, w, loss, step)`` (Adam at a
-    constant rate, so the state after n steps is that of an n-step training)."""
+def train_classifier(man, frames, cfg, seed: int, at, probe, balanced: bool = True) -> None:
+    """Train ``max(at)`` steps; after each step count in ``at`` call ``probe(model (eval mode), w (C, D) unit class
+    weights, loss, step)`` (Adam at a constant rate, so the state after n steps is that of an n-step training)."""
     torch.manual_seed(seed)
     rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed + 1)
     ims = [to_image_tensor(man.load_image(f)) for f in frames]
@@ -103,7 +102,7 @@ def train_classifier(man, frames, cfg, seed: int, steps: int, at=(), probe=None,
     opt = torch.optim.Adam([*model.parameters(), w], lr=cfg.lr)
     bf16 = use_bf16(cfg.bf16, torch.device("cpu"))
     model.train()
-    for step in range(1, steps + 1):  # one batch of class-balanced windows a step
+    for step in range(1, max(at) + 1):  # one batch of windows a step
         if balanced:
             pick = np.concatenate([rng.choice(ix, BATCH // len(by_class) + 1) for ix in by_class])[:BATCH]
         else:  # uniform over the labelled pixels: the classes at their share of the frames
@@ -122,8 +121,6 @@ def train_classifier(man, frames, cfg, seed: int, steps: int, at=(), probe=None,
             model.eval()
             probe(model, F.normalize(w.detach(), dim=1).numpy(), float(loss.detach()), step)
             model.train()
-    model.eval()
-    return model, F.normalize(w.detach(), dim=1).numpy(), float(loss.detach())
 
 
 def main() -> int:
@@ -154,18 +151,16 @@ def main() -> int:
                 fn = encoder_embed_fn(model, cfg)
                 tr = embed_anchors(fn, yc, "train")
                 c = fit_centres(tr.features, 6, seed)
-                rows.setdefault(f"{tag} ycor train pred", []).append(
-                    per_frame_anchor_scores(tr.labels, np.argmax(tr.features @ w.T, 1), tr.frame_index)["ari"])
+                # pred: the unit class weights as the centres of the argmax-cosine assignment
+                rows.setdefault(f"{tag} ycor train pred", []).append(anchor_scores(tr, w)["ari"])
                 for dn, m in (("ycor", yc), ("rugd", ru)):
                     s = embed_anchors(embed_at_width(fn, m.calibration.width, tw), m, "val")
-                    pred = np.argmax(s.features @ w.T, 1)
-                    rows.setdefault(f"{tag} {dn} val pred", []).append(
-                        per_frame_anchor_scores(s.labels, pred, s.frame_index)["ari"])
+                    rows.setdefault(f"{tag} {dn} val pred", []).append(anchor_scores(s, w)["ari"])
                     rows.setdefault(f"{tag} {dn} val kmeans", []).append(anchor_scores(s, c)["ari"])
                 print(f"seed {seed} {tag}: {len(frames)} frames, loss {loss:.3f}, {time.perf_counter() - t0:.0f} s; "
                       + ", ".join(f"{k} {v[-1]:.3f}" for k, v in rows.items() if k.startswith(tag)), flush=True)
 
-            train_classifier(yc, frames, cfg, seed, max(a.steps), set(a.steps), probe, not a.natural)
+            train_classifier(yc, frames, cfg, seed, set(a.steps), probe, not a.natural)
     print_rows(rows, 40)
     return 0
 
