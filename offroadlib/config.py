@@ -158,13 +158,13 @@ class EncoderConfig(_Config):
     input_size: int = 64
     dim: int = 128
     width: float = 0.5
-    arch: str = "alexnet"  # "alexnet" (the paper's) or "alexnet_s2" (conv1 stride 2), offroadlib.method.encoder.ARCHS
+    arch: str = "alexnet"  # the paper's; "alexnet_s2" (conv1 stride 2), "resnet18": method.encoder.ALL_ARCHS
     view_scales: tuple[float, ...] = (1.0,)  # (1.0,): the paper's one view; training always sees scale 1
 
     def __post_init__(self) -> None:
         self.view_scales = check_view_scales(self.view_scales, f"{self._what} config")
-        if self.arch not in ("alexnet", "alexnet_s2"):
-            raise OffroadError(f"{self._what} config arch must be 'alexnet' or 'alexnet_s2', got {self.arch!r}")
+        if self.arch not in ("alexnet", "alexnet_s2", "resnet18"):
+            raise OffroadError(f"{self._what} config arch must be alexnet, alexnet_s2 or resnet18, got {self.arch!r}")
         if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):
             raise OffroadError(f"need fg_size > 0 and bg_scale >= 1 or None, got {self.fg_size}, {self.bg_scale}")
         for k in ("input_size", "dim"):

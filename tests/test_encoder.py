@@ -74,3 +74,54 @@ def test_alexnet_s2_sees_space_at_32px():
     assert conv_maps("alexnet_s2")[2:] == [3, 3, 3]
     with pytest.raises(OffroadError):
         PatchEncoder(6, 8, 0.25, 32, "vgg")
+
+
+@pytest.mark.parametrize("size,ch", [(32, 6), (64, 3)])
+def test_resnet18_shapes_norm_and_build(size, ch):
+    from offroadlib.config import TrainConfig
+    from offroadlib.method.encoder import build_model
+    from offroadlib.method.resnet import ResNetEncoder
+    torch.manual_seed(0)
+    m = ResNetEncoder(ch, 16, 0.125, size)
+    x = torch.rand(3, ch, size, size)
+    z = m(x)
+    assert z.shape == (3, 16) and m.features(x).shape == (3, m.feature_dim)
+    torch.testing.assert_close(z.norm(dim=1), torch.ones(3))
+    b = build_model(TrainConfig(arch="resnet18", width=0.125, input_size=32, dim=16))
+    assert isinstance(b, ResNetEncoder) and b.arch == "resnet18" and b.input_size == 32
+    with pytest.raises(OffroadError, match="expects"):
+        m(torch.rand(2, ch, size + 32, size + 32))
+    with pytest.raises(OffroadError, match="arch"):
+        TrainConfig(arch="vgg")
+
+
+def test_resnet18_cost_and_spatial_maps():
+    """Every 3x3 conv of stage 4 runs on a 4x4 map at 32 px; the cost is the docstring's (36 M MACs at width 0.25)."""
+    import torch.nn as nn
+    from offroadlib.method.resnet import ResNetEncoder
+    m = ResNetEncoder(6, 64, 0.25, 32).eval()
+    sizes = []
+    hooks = [c.register_forward_hook(lambda mod, i, o: sizes.append(o.shape[-1]))
+             for c in m.conv.modules() if isinstance(c, nn.Conv2d) and c.kernel_size == (3, 3)]
+    m(torch.zeros(1, 6, 32, 32))
+    for h in hooks:
+        h.remove()
+    assert sizes[0] == 32 and sizes[-1] == 4 and min(sizes) == 4
+    assert 30e6 < m.macs() < 40e6 and ResNetEncoder(6, 64, 0.125, 32).macs() < m.macs() / 3
+
+
+def test_resnet18_trains_and_round_trips(tmp_path):
+    """Gradients reach every weight; a saved resnet18 model loads back to the same embeddings."""
+    from offroadlib.method.encoder import build_model
+    from offroadlib.config import TrainConfig
+    cfg = TrainConfig(arch="resnet18", width=0.125, input_size=32, dim=8)
+    m = build_model(cfg)
+    (m(torch.rand(4, 6, 32, 32))[:, 0]).sum().backward()
+    assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in m.parameters())
+    from offroadlib.method.checkpoint import load_model, save_model
+    m.eval()
+    x = torch.rand(2, 6, 32, 32)
+    save_model(tmp_path, m, cfg.to_dict())
+    back, cfg2 = load_model(tmp_path)
+    assert cfg2.arch == "resnet18"
+    torch.testing.assert_close(back(x), m(x))

@@ -21,19 +21,66 @@ import torch.nn.functional as F
 from ..config import EncoderConfig
 from ..errors import OffroadError
 
-__all__ = ["PatchEncoder", "build_model", "ARCHS"]
+__all__ = ["UnitEncoder", "PatchEncoder", "build_model", "ARCHS", "ALL_ARCHS"]
 
 # conv1 stride per architecture: "alexnet" is the paper's (11x11 / 4; at 32 px input conv3-conv5 run
 # on 1x1 maps, at 64 px on 3x3); "alexnet_s2" strides conv1 by 2 so that at 32 px input conv3-conv5
 # run on 3x3 maps (the map sizes of the paper's AlexNet at 64 px, a quarter of the pixels to crop)
 ARCHS = {"alexnet": 4, "alexnet_s2": 2}
+ALL_ARCHS = (*ARCHS, "resnet18")  # resnet18: offroadlib.method.resnet
 
 
 def _conv(cin: int, cout: int, k: int, s: int, p: int) -> list[nn.Module]:
     return [nn.Conv2d(cin, cout, k, s, p, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
 
 
-class PatchEncoder(nn.Module):
+class UnitEncoder(nn.Module):
+    """What every encoder shares: ``conv`` (a map stack), ``fc`` (to ``feature_dim``), ``head`` (to ``dim``).
+
+    ``(B, C, S, S)`` -> ``(B, D)`` unit-norm; subclasses build ``conv``, ``fc``, ``head`` and set ``in_channels``,
+    ``input_size``, ``dim``, ``feature_dim``.
+    """
+
+    in_channels: int
+    input_size: int
+    dim: int
+    feature_dim: int
+
+    def _check(self, x: torch.Tensor) -> None:
+        if x.ndim != 4 or x.shape[1] != self.in_channels or x.shape[2:] != (self.input_size, self.input_size):
+            raise OffroadError(f"{type(self).__name__} expects (B, {self.in_channels}, {self.input_size}, "
+                               f"{self.input_size}), got {tuple(x.shape)}")
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """The feature before the projection ``(B, F)`` (F = ``feature_dim``), for analysis."""
+        self._check(x)
+        return self.fc(self.conv(x).flatten(1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, C, S, S)`` -> L2-normalised ``(B, D)``."""
+        return F.normalize(self.head(self.features(x)), dim=1)
+
+    def macs(self) -> int:
+        """Forward multiply-accumulates per patch (conv and linear layers), by tracing one input."""
+        total = 0
+        def hook(mod: nn.Module, inp: tuple, out: torch.Tensor) -> None:
+            nonlocal total
+            if isinstance(mod, nn.Conv2d):
+                total += out[0].numel() * mod.in_channels * mod.kernel_size[0] * mod.kernel_size[1] // mod.groups
+            elif isinstance(mod, nn.Linear):
+                total += mod.in_features * mod.out_features
+        hs = [m.register_forward_hook(hook) for m in self.modules() if isinstance(m, (nn.Conv2d, nn.Linear))]
+        was = self.training
+        self.eval()
+        with torch.no_grad():
+            self(torch.zeros(1, self.in_channels, self.input_size, self.input_size))
+        self.train(was)
+        for h in hs:
+            h.remove()
+        return total
+
+
+class PatchEncoder(UnitEncoder):
     """AlexNet-style encoder: ``(B, C, S, S)`` -> ``(B, D)`` unit-norm.
 
     Args:
@@ -82,40 +129,11 @@ class PatchEncoder(nn.Module):
         self.head = nn.Linear(hidden, dim)
         self.feature_dim = hidden
 
-    def _check(self, x: torch.Tensor) -> None:
-        if x.ndim != 4 or x.shape[1] != self.in_channels or x.shape[2:] != (self.input_size, self.input_size):
-            raise OffroadError(f"PatchEncoder expects (B, {self.in_channels}, {self.input_size}, {self.input_size}), "
-                               f"got {tuple(x.shape)}")
 
-    def features(self, x: torch.Tensor) -> torch.Tensor:
-        """The feature before the projection ``(B, F)`` (F = ``feature_dim``), for analysis."""
-        self._check(x)
-        return self.fc(self.conv(x).flatten(1))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``(B, C, S, S)`` -> L2-normalised ``(B, D)``."""
-        return F.normalize(self.head(self.features(x)), dim=1)
-
-    def macs(self) -> int:
-        """Forward multiply-accumulates per patch (conv and linear layers), by tracing one input."""
-        total = 0
-        def hook(mod: nn.Module, inp: tuple, out: torch.Tensor) -> None:
-            nonlocal total
-            if isinstance(mod, nn.Conv2d):
-                total += out[0].numel() * mod.in_channels * mod.kernel_size[0] * mod.kernel_size[1] // mod.groups
-            elif isinstance(mod, nn.Linear):
-                total += mod.in_features * mod.out_features
-        hs = [m.register_forward_hook(hook) for m in self.modules() if isinstance(m, (nn.Conv2d, nn.Linear))]
-        was = self.training
-        self.eval()
-        with torch.no_grad():
-            self(torch.zeros(1, self.in_channels, self.input_size, self.input_size))
-        self.train(was)
-        for h in hs:
-            h.remove()
-        return total
-
-
-def build_model(cfg: EncoderConfig) -> PatchEncoder:
-    """The untrained encoder of ``cfg`` (any :class:`~offroadlib.config.EncoderConfig`, e.g. a ``TrainConfig``)."""
+def build_model(cfg: EncoderConfig) -> UnitEncoder:
+    """The untrained encoder of ``cfg`` (any :class:`~offroadlib.config.EncoderConfig`, e.g. a ``TrainConfig``):
+    :class:`PatchEncoder` for the AlexNet archs, :class:`~offroadlib.method.resnet.ResNetEncoder` for ``resnet18``."""
+    if getattr(cfg, "arch", "alexnet") == "resnet18":
+        from .resnet import ResNetEncoder  # here: resnet imports this module
+        return ResNetEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)
     return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size, getattr(cfg, "arch", "alexnet"))
