@@ -80,7 +80,7 @@ def test_alexnet_s2_sees_space_at_32px():
 def test_resnet18_shapes_norm_and_build(size, ch):
     from offroadlib.config import TrainConfig
     from offroadlib.method.encoder import build_model
-    from offroadlib.method.resnet import ResNetEncoder
+    from offroadlib.method.encoder import ResNetEncoder
     torch.manual_seed(0)
     m = ResNetEncoder(ch, 16, 0.125, size)
     x = torch.rand(3, ch, size, size)
@@ -98,7 +98,7 @@ def test_resnet18_shapes_norm_and_build(size, ch):
 def test_resnet18_cost_and_spatial_maps():
     """Every 3x3 conv of stage 4 runs on a 4x4 map at 32 px; the cost is the docstring's (36 M MACs at width 0.25)."""
     import torch.nn as nn
-    from offroadlib.method.resnet import ResNetEncoder
+    from offroadlib.method.encoder import ResNetEncoder
     m = ResNetEncoder(6, 64, 0.25, 32).eval()
     sizes = []
     hooks = [c.register_forward_hook(lambda mod, i, o: sizes.append(o.shape[-1]))

@@ -11,6 +11,13 @@ paper's code).
 Cost per patch (multiply-accumulates, forward), from :meth:`PatchEncoder.macs`: at ``input_size=64``,
 6 channels, width 0.5, dim 128: 27 M (5.7 M parameters); width 0.25: 8.8 M (1.5 M parameters);
 at 224, width 0.5: 362 M (14.9 M parameters). Training costs about 3x the forward per patch.
+
+``ResNetEncoder`` (``arch: resnet18``) is the layout small-image work uses instead of AlexNet's 11x11 opening
+filter (at 32 px input that filter spans a third of the window): a 3x3 stem (stride 2 from 64 px input on), four
+stages of two basic blocks (3x3, 3x3, identity or 1x1 shortcut; ``c, 2c, 4c, 8c`` channels, ``c = 64 * width``;
+strides 1, 2, 2, 2), a global average pool (texture statistics of the window, not its layout), one hidden layer
+(``2048 * width``) and the projection. At 32 px, 6 channels, dim 64: width 0.25 36 M MACs (0.8 M parameters),
+width 0.125 9.1 M (0.2 M); ``alexnet_s2`` at width 0.5 23 M (5.6 M).
 """
 from __future__ import annotations
 
@@ -21,13 +28,13 @@ import torch.nn.functional as F
 from ..config import EncoderConfig
 from ..errors import OffroadError
 
-__all__ = ["UnitEncoder", "PatchEncoder", "build_model", "ARCHS", "ALL_ARCHS"]
+__all__ = ["UnitEncoder", "PatchEncoder", "ResNetEncoder", "build_model", "ARCHS", "ALL_ARCHS"]
 
 # conv1 stride per architecture: "alexnet" is the paper's (11x11 / 4; at 32 px input conv3-conv5 run
 # on 1x1 maps, at 64 px on 3x3); "alexnet_s2" strides conv1 by 2 so that at 32 px input conv3-conv5
 # run on 3x3 maps (the map sizes of the paper's AlexNet at 64 px, a quarter of the pixels to crop)
 ARCHS = {"alexnet": 4, "alexnet_s2": 2}
-ALL_ARCHS = (*ARCHS, "resnet18")  # resnet18: offroadlib.method.resnet
+ALL_ARCHS = (*ARCHS, "resnet18")  # resnet18: ResNetEncoder below
 
 
 def _conv(cin: int, cout: int, k: int, s: int, p: int) -> list[nn.Module]:
@@ -130,10 +137,62 @@ class PatchEncoder(UnitEncoder):
         self.feature_dim = hidden
 
 
+class _Block(nn.Module):
+    """Basic block: ``(B, cin, H, W)`` -> ``(B, cout, H / s, W / s)``."""
+
+    def __init__(self, cin: int, cout: int, stride: int) -> None:
+        super().__init__()
+        self.body = nn.Sequential(*_conv(cin, cout, 3, stride, 1), nn.Conv2d(cout, cout, 3, 1, 1, bias=False),
+                                  nn.BatchNorm2d(cout))
+        self.short = (nn.Identity() if stride == 1 and cin == cout else
+                      nn.Sequential(nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.relu(self.body(x) + self.short(x))
+
+
+class ResNetEncoder(UnitEncoder):
+    """ResNet-18-style encoder (``arch: resnet18``): ``(B, C, S, S)`` -> ``(B, D)`` unit-norm.
+
+    Args:
+        in_channels: 6 (foreground + background) or 3.
+        dim: output dimension D.
+        width: channel multiplier (first stage ``64 * width`` channels).
+        input_size: S the model is built for (>= 32).
+    Raises:
+        OffroadError: bad arguments.
+
+    Examples:
+        >>> _ = torch.manual_seed(0)
+        >>> m = ResNetEncoder(6, 8, width=0.125, input_size=32).eval()
+        >>> z = m(torch.rand(2, 6, 32, 32))
+        >>> tuple(z.shape), bool(torch.allclose(z.norm(dim=1), torch.ones(2)))
+        ((2, 8), True)
+    """
+
+    def __init__(self, in_channels: int = 6, dim: int = 64, width: float = 0.25, input_size: int = 32) -> None:
+        super().__init__()
+        if in_channels not in (3, 6) or dim < 1 or not width > 0 or input_size < 32:
+            raise OffroadError(f"ResNetEncoder needs in_channels 3 or 6, dim >= 1, width > 0, input_size >= 32; "
+                               f"got {in_channels}, {dim}, {width}, {input_size}")
+        self.in_channels, self.dim, self.width, self.input_size, self.arch = in_channels, dim, width, input_size, \
+            "resnet18"
+        c = [max(8, int(round(64 * width))) * m for m in (1, 2, 4, 8)]
+        hidden = max(16, int(round(2048 * width)))
+        layers = _conv(in_channels, c[0], 3, 1 if input_size < 64 else 2, 1)
+        cin = c[0]
+        for cout, stride in zip(c, (1, 2, 2, 2)):
+            layers += [_Block(cin, cout, stride), _Block(cout, cout, 1)]
+            cin = cout
+        self.conv = nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1))
+        self.fc = nn.Sequential(nn.Linear(c[3], hidden, bias=False), nn.BatchNorm1d(hidden), nn.ReLU(inplace=True))
+        self.head = nn.Linear(hidden, dim)
+        self.feature_dim = hidden
+
+
 def build_model(cfg: EncoderConfig) -> UnitEncoder:
     """The untrained encoder of ``cfg`` (any :class:`~offroadlib.config.EncoderConfig`, e.g. a ``TrainConfig``):
-    :class:`PatchEncoder` for the AlexNet archs, :class:`~offroadlib.method.resnet.ResNetEncoder` for ``resnet18``."""
+    :class:`PatchEncoder` for the AlexNet archs, :class:`ResNetEncoder` for ``resnet18``."""
     if getattr(cfg, "arch", "alexnet") == "resnet18":
-        from .resnet import ResNetEncoder  # here: resnet imports this module
         return ResNetEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)
     return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size, getattr(cfg, "arch", "alexnet"))
