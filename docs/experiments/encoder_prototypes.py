@@ -12,6 +12,7 @@ Prototypes:
   (kornia), scaled to about [-1, 1] (``L / 50 - 1``, ``a / 100``, ``b / 100``), before the first layer.
 - ``dropout``: dropout (p 0.5) on the last hidden layer, before the projection (after the last BatchNorm, so that
   no BatchNorm sees the train / eval shift of dropout). No parameter is added: the initial weights are the recipe's.
+- ``lab+dropout``: both.
 """
 from __future__ import annotations
 
@@ -51,7 +52,7 @@ def patch_dropout(p: float = 0.5) -> None:
     PatchEncoder.__init__ = __init__
 
 
-PATCHES = {"lab": patch_lab, "dropout": patch_dropout}
+PATCHES = {"lab": patch_lab, "dropout": patch_dropout, "lab+dropout": lambda: (patch_lab(), patch_dropout())}
 
 if __name__ == "__main__":
     if len(sys.argv) < 2 or sys.argv[1] not in PATCHES:
