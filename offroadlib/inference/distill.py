@@ -143,7 +143,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
     """Distil ``teacher`` into a :class:`DenseStudent`.
 
     Args:
-        teacher: a run folder / ``model.safetensors`` path, or a PatchEncoder (then give ``teacher_cfg``).
+        teacher: a run folder / ``model.safetensors`` path, or an encoder (then give ``teacher_cfg``).
         manifests: frames to distil on (images only; see :class:`DistillConfig` for which).
         cfg: :class:`DistillConfig` (default one when None).
         out_dir: where ``student.safetensors`` / ``student.json`` go (None: not saved).

@@ -41,7 +41,7 @@ def default_stride(width: int) -> int:
 
 @dataclass
 class RunModel:
-    """``model`` (PatchEncoder, eval), ``cfg`` (TrainConfig), ``centres (K, D)``, ``train_width`` (px or None)."""
+    """``model`` (UnitEncoder, eval), ``cfg`` (TrainConfig), ``centres (K, D)``, ``train_width`` (px or None)."""
 
     path: Path
     model: Any

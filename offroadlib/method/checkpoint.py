@@ -137,8 +137,9 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"):
     """Load a trained encoder safely: a run folder, its ``model.safetensors`` or its ``checkpoint.pt``.
 
     Returns:
-        ``(PatchEncoder in eval mode, config)``: the config it was saved with, a
-        :class:`~offroadlib.config.TrainConfig` (or an :class:`~offroadlib.config.EncoderConfig`).
+        ``(encoder, config)``: the encoder (a :class:`~offroadlib.method.encoder.UnitEncoder`) in eval mode and
+        the config it was saved with, a :class:`~offroadlib.config.TrainConfig` (or an
+        :class:`~offroadlib.config.EncoderConfig`).
     Raises:
         OffroadError: no model there, or an unsafe / malformed file.
     """

@@ -5,12 +5,12 @@ import copy
 
 import torch
 
-from .encoder import PatchEncoder
+from .encoder import UnitEncoder
 
 __all__ = ["ema_copy", "ema_momentum", "ema_update"]
 
 
-def ema_copy(model: PatchEncoder) -> PatchEncoder:
+def ema_copy(model: UnitEncoder) -> UnitEncoder:
     ema = copy.deepcopy(model)
     for p in ema.parameters():
         p.requires_grad_(False)
@@ -30,7 +30,7 @@ def ema_momentum(ema: float, step: int) -> float:
 
 
 @torch.no_grad()
-def ema_update(ema: PatchEncoder, model: PatchEncoder, momentum: float) -> None:
+def ema_update(ema: UnitEncoder, model: UnitEncoder, momentum: float) -> None:
     """``ema <- momentum * ema + (1 - momentum) * model`` for the weights; BatchNorm statistics copied."""
     e, m = list(ema.parameters()), list(model.parameters())
     torch._foreach_mul_(e, momentum)

@@ -45,7 +45,7 @@ def embed_boxes(model: torch.nn.Module, image: np.ndarray | torch.Tensor, center
     """Encode windows centred at ``centers`` of one image: ``(N, D)`` float32 unit vectors.
 
     Args:
-        model: a :class:`~offroadlib.method.encoder.PatchEncoder` (put in eval mode here; runs on its device).
+        model: an encoder (:class:`~offroadlib.method.encoder.UnitEncoder`; put in eval mode here; runs on its device).
         image: ``(H, W, 3)`` uint8 or a ``(3, H, W)`` tensor (uint8, or float in [0, 1]).
         centers: ``(N, 2)`` ``[x, y]`` pixels.
         cfg: a :class:`~offroadlib.config.TrainConfig` (``fg_size``, ``bg_scale``, ``input_size``, and
@@ -85,7 +85,7 @@ class EncoderEmbed:
 
 
 def encoder_embed_fn(model, cfg, batch: int = 4096) -> EncoderEmbed:
-    """Wrap a :class:`~offroadlib.method.encoder.PatchEncoder` and its ``TrainConfig`` as an :data:`EmbedFn`.
+    """Wrap an encoder (:class:`~offroadlib.method.encoder.UnitEncoder`) and its ``TrainConfig`` as an :data:`EmbedFn`.
 
     Examples:
         >>> from offroadlib.evaluation.baselines import random_encoder

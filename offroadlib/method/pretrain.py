@@ -121,7 +121,7 @@ def pretrain(model: torch.nn.Module, frames: Sequence[tuple[Manifest, Any]], tra
     """Pretrain ``model`` in place on ``frames`` (from :func:`pretrain_frames`).
 
     Args:
-        model: a :class:`~offroadlib.method.encoder.PatchEncoder` (its device is used).
+        model: an encoder (:class:`~offroadlib.method.encoder.UnitEncoder`; its device is used).
         train_cfg: the :class:`~offroadlib.config.TrainConfig` of the fine-tuning (``fg_size``, ``bg_scale``,
             ``input_size``, ``bf16``): the windows are composed exactly as there.
         cfg: :class:`PretrainConfig`.

@@ -28,7 +28,7 @@ import torch
 from .checkpoint import load_checkpoint, rng_state, save_checkpoint, save_model, set_rng_state
 from ..config import TrainConfig
 from ..device import resolve_device
-from .encoder import PatchEncoder, build_model
+from .encoder import UnitEncoder, build_model
 from ..errors import OffroadError
 from ..gitinfo import git_commit
 from ..io import write_json, write_text
@@ -64,14 +64,14 @@ def lr_at(cfg: "TrainConfig", step: int) -> float:
 
 @dataclass
 class TrainResult:
-    model: PatchEncoder
+    model: UnitEncoder
     history: list[dict[str, float]]
     paths: dict[str, Path]
     config: TrainConfig
     log: dict[str, Any]
 
 
-def _loss(model: PatchEncoder, x: torch.Tensor, ids: torch.Tensor, cfg: TrainConfig,
+def _loss(model: UnitEncoder, x: torch.Tensor, ids: torch.Tensor, cfg: TrainConfig,
           device: torch.device) -> torch.Tensor:
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
         z = model(x).float()  # (B (2 + n), D)
@@ -81,7 +81,7 @@ def _loss(model: PatchEncoder, x: torch.Tensor, ids: torch.Tensor, cfg: TrainCon
     return info_nce(z[:, 0], z[:, 1], z[:, 2:], cfg.tau)
 
 
-def _setup(cfg: TrainConfig) -> tuple[torch.device, PatchEncoder, torch.optim.Optimizer, np.random.Generator,
+def _setup(cfg: TrainConfig) -> tuple[torch.device, UnitEncoder, torch.optim.Optimizer, np.random.Generator,
                                       torch.Generator]:
     if cfg.num_threads:
         torch.set_num_threads(int(cfg.num_threads))
