@@ -28,9 +28,9 @@ from .checks import check_config_keys, check_view_scales
 from .errors import OffroadError
 
 __all__ = ["EncoderConfig", "AugmentConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS", "LR_SCHEDULES",
-           "LOSSES", "MIN_TAU", "at_width", "config_from_dict", "REFERENCE_WIDTH"]
+           "LOSSES", "ENCODER_ARCHS", "MIN_TAU", "at_width", "config_from_dict", "REFERENCE_WIDTH"]
 
-AUGMENT_IMPLS = ("fused", "kornia")
+AUGMENT_IMPLS, ENCODER_ARCHS = ("fused", "kornia"), ("alexnet", "alexnet_s2", "resnet18")
 LR_SCHEDULES, LOSSES = ("constant", "cosine"), ("info_nce", "supcon")
 MIN_TAU = 1e-3  # smallest InfoNCE temperature accepted (below it the logits overflow float32)
 REFERENCE_WIDTH = 1920  # ``*_1920`` sizes are pixels at this image width (the paper's frames)
@@ -158,13 +158,13 @@ class EncoderConfig(_Config):
     input_size: int = 64
     dim: int = 128
     width: float = 0.5
-    arch: str = "alexnet"  # the paper's; "alexnet_s2" (conv1 stride 2), "resnet18": method.encoder.ALL_ARCHS
+    arch: str = "alexnet"  # the paper's; one of ENCODER_ARCHS (offroadlib.method.encoder builds each)
     view_scales: tuple[float, ...] = (1.0,)  # (1.0,): the paper's one view; training always sees scale 1
 
     def __post_init__(self) -> None:
         self.view_scales = check_view_scales(self.view_scales, f"{self._what} config")
-        if self.arch not in ("alexnet", "alexnet_s2", "resnet18"):
-            raise OffroadError(f"{self._what} config arch must be alexnet, alexnet_s2 or resnet18, got {self.arch!r}")
+        if self.arch not in ENCODER_ARCHS:
+            raise OffroadError(f"{self._what} config arch must be one of {', '.join(ENCODER_ARCHS)}, got {self.arch!r}")
         if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):
             raise OffroadError(f"need fg_size > 0 and bg_scale >= 1 or None, got {self.fg_size}, {self.bg_scale}")
         for k in ("input_size", "dim"):

@@ -4,7 +4,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from offroadlib.method.encoder import PatchEncoder
+from offroadlib.config import ENCODER_ARCHS, TrainConfig
+from offroadlib.method.encoder import PatchEncoder, ResNetEncoder, build_model
 from offroadlib.errors import OffroadError
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
@@ -78,9 +79,6 @@ def test_alexnet_s2_sees_space_at_32px():
 
 @pytest.mark.parametrize("size,ch", [(32, 6), (64, 3)])
 def test_resnet18_shapes_norm_and_build(size, ch):
-    from offroadlib.config import TrainConfig
-    from offroadlib.method.encoder import build_model
-    from offroadlib.method.encoder import ResNetEncoder
     torch.manual_seed(0)
     m = ResNetEncoder(ch, 16, 0.125, size)
     x = torch.rand(3, ch, size, size)
@@ -98,7 +96,6 @@ def test_resnet18_shapes_norm_and_build(size, ch):
 def test_resnet18_cost_and_spatial_maps():
     """Every 3x3 conv of stage 4 runs on a 4x4 map at 32 px; the cost is the docstring's (36 M MACs at width 0.25)."""
     import torch.nn as nn
-    from offroadlib.method.encoder import ResNetEncoder
     m = ResNetEncoder(6, 64, 0.25, 32).eval()
     sizes = []
     hooks = [c.register_forward_hook(lambda mod, i, o: sizes.append(o.shape[-1]))
@@ -112,8 +109,6 @@ def test_resnet18_cost_and_spatial_maps():
 
 def test_resnet18_trains_and_round_trips(tmp_path):
     """Gradients reach every weight; a saved resnet18 model loads back to the same embeddings."""
-    from offroadlib.method.encoder import build_model
-    from offroadlib.config import TrainConfig
     cfg = TrainConfig(arch="resnet18", width=0.125, input_size=32, dim=8)
     m = build_model(cfg)
     (m(torch.rand(4, 6, 32, 32))[:, 0]).sum().backward()
@@ -125,3 +120,10 @@ def test_resnet18_trains_and_round_trips(tmp_path):
     back, cfg2 = load_model(tmp_path)
     assert cfg2.arch == "resnet18"
     torch.testing.assert_close(back(x), m(x))
+
+
+def test_every_config_arch_builds():
+    """Each name the config accepts builds an encoder of that arch (config.ENCODER_ARCHS is the one list)."""
+    for arch in ENCODER_ARCHS:
+        m = build_model(TrainConfig(arch=arch, width=0.125, input_size=32, dim=8))
+        assert m.arch == arch and m(torch.rand(2, 6, 32, 32)).shape == (2, 8)

@@ -43,7 +43,7 @@ def run_rows(runs: Path, data: Path, seeds: list[int], rows: list[str], n_frames
     torch.set_num_threads(2)
     m = load_manifest(data / "grouped" / "ycor" / "manifest.yaml")
     val = [f for f in m.frames if f.split == "val"][:n_frames]
-    masks = [m.load_mask(f) for f in val]
+    images, masks = [m.load_image(f) for f in val], [m.load_mask(f) for f in val]  # read once, used by every row
     width = m.calibration.width
     stride = default_stride(width)
     for seed in seeds:
@@ -52,14 +52,14 @@ def run_rows(runs: Path, data: Path, seeds: list[int], rows: list[str], n_frames
         window = int(round(cfg.fg_size))
         fn = exact_embed_fn(run.model, cfg)
         t0 = time.perf_counter()
-        exact = [segment_exact(fn, m.load_image(f), run.centres, stride=stride, fg_size=window, batch=4096) for f in val]
+        exact = [segment_exact(fn, im, run.centres, stride=stride, fg_size=window, batch=4096) for im in images]
         exact_s = (time.perf_counter() - t0) / len(val)
         ex = pixel_scores(exact, masks, m.ignore_ids, n_pred=len(run.centres))
         for name in rows:
             res = train_student(run.model, m, DistillConfig(seed=0, **ROWS[name]), None, teacher_cfg=cfg,
                                 centres=run.centres, progress=False)
             t1 = time.perf_counter()
-            fast = [segment_fast(res.student, m.load_image(f), run.centres, stride=stride, fg_size=window) for f in val]
+            fast = [segment_fast(res.student, im, run.centres, stride=stride, fg_size=window) for im in images]
             fast_s = (time.perf_counter() - t1) / len(val)
             fs = pixel_scores(fast, masks, m.ignore_ids, n_pred=len(run.centres))
             print(json.dumps({"seed": seed, "row": name, "sets": ROWS[name], "frames": len(val),

@@ -28,13 +28,12 @@ import torch.nn.functional as F
 from ..config import EncoderConfig
 from ..errors import OffroadError
 
-__all__ = ["UnitEncoder", "PatchEncoder", "ResNetEncoder", "build_model", "ARCHS", "ALL_ARCHS"]
+__all__ = ["UnitEncoder", "PatchEncoder", "ResNetEncoder", "build_model", "ARCHS"]
 
 # conv1 stride per architecture: "alexnet" is the paper's (11x11 / 4; at 32 px input conv3-conv5 run
 # on 1x1 maps, at 64 px on 3x3); "alexnet_s2" strides conv1 by 2 so that at 32 px input conv3-conv5
 # run on 3x3 maps (the map sizes of the paper's AlexNet at 64 px, a quarter of the pixels to crop)
-ARCHS = {"alexnet": 4, "alexnet_s2": 2}
-ALL_ARCHS = (*ARCHS, "resnet18")  # resnet18: ResNetEncoder below
+ARCHS = {"alexnet": 4, "alexnet_s2": 2}  # config.ENCODER_ARCHS adds "resnet18" (ResNetEncoder below)
 
 
 def _conv(cin: int, cout: int, k: int, s: int, p: int) -> list[nn.Module]:
@@ -44,14 +43,18 @@ def _conv(cin: int, cout: int, k: int, s: int, p: int) -> list[nn.Module]:
 class UnitEncoder(nn.Module):
     """What every encoder shares: ``conv`` (a map stack), ``fc`` (to ``feature_dim``), ``head`` (to ``dim``).
 
-    ``(B, C, S, S)`` -> ``(B, D)`` unit-norm; subclasses build ``conv``, ``fc``, ``head`` and set ``in_channels``,
-    ``input_size``, ``dim``, ``feature_dim``.
+    ``(B, C, S, S)`` -> ``(B, D)`` unit-norm. This constructor checks and stores the arguments every encoder takes;
+    subclasses then build ``conv``, ``fc``, ``head`` and set ``feature_dim``.
     """
 
-    in_channels: int
-    input_size: int
-    dim: int
     feature_dim: int
+
+    def __init__(self, in_channels: int, dim: int, width: float, input_size: int, arch: str) -> None:
+        super().__init__()
+        if in_channels not in (3, 6) or dim < 1 or not width > 0 or input_size < 32:
+            raise OffroadError(f"{type(self).__name__} needs in_channels 3 or 6, dim >= 1, width > 0, "
+                               f"input_size >= 32; got {in_channels}, {dim}, {width}, {input_size}")
+        self.in_channels, self.dim, self.width, self.input_size, self.arch = in_channels, dim, width, input_size, arch
 
     def _check(self, x: torch.Tensor) -> None:
         if x.ndim != 4 or x.shape[1] != self.in_channels or x.shape[2:] != (self.input_size, self.input_size):
@@ -109,13 +112,9 @@ class PatchEncoder(UnitEncoder):
 
     def __init__(self, in_channels: int = 6, dim: int = 128, width: float = 0.5, input_size: int = 64,
                  arch: str = "alexnet") -> None:
-        super().__init__()
         if arch not in ARCHS:
             raise OffroadError(f"PatchEncoder arch must be one of {sorted(ARCHS)}, got {arch!r}")
-        if in_channels not in (3, 6) or dim < 1 or not width > 0 or input_size < 32:
-            raise OffroadError(f"PatchEncoder needs in_channels 3 or 6, dim >= 1, width > 0, input_size >= 32; "
-                               f"got {in_channels}, {dim}, {width}, {input_size}")
-        self.in_channels, self.dim, self.width, self.input_size, self.arch = in_channels, dim, width, input_size, arch
+        super().__init__(in_channels, dim, width, input_size, arch)
         c = [max(8, int(round(n * width))) for n in (96, 256, 384, 384, 256)]
         hidden = max(16, int(round(4096 * width)))
         layers = [*_conv(in_channels, c[0], 11, ARCHS[arch], 2), nn.MaxPool2d(3, 2, ceil_mode=True),
@@ -171,12 +170,7 @@ class ResNetEncoder(UnitEncoder):
     """
 
     def __init__(self, in_channels: int = 6, dim: int = 64, width: float = 0.25, input_size: int = 32) -> None:
-        super().__init__()
-        if in_channels not in (3, 6) or dim < 1 or not width > 0 or input_size < 32:
-            raise OffroadError(f"ResNetEncoder needs in_channels 3 or 6, dim >= 1, width > 0, input_size >= 32; "
-                               f"got {in_channels}, {dim}, {width}, {input_size}")
-        self.in_channels, self.dim, self.width, self.input_size, self.arch = in_channels, dim, width, input_size, \
-            "resnet18"
+        super().__init__(in_channels, dim, width, input_size, "resnet18")
         c = [max(8, int(round(64 * width))) * m for m in (1, 2, 4, 8)]
         hidden = max(16, int(round(2048 * width)))
         layers = _conv(in_channels, c[0], 3, 1 if input_size < 64 else 2, 1)
@@ -193,6 +187,7 @@ class ResNetEncoder(UnitEncoder):
 def build_model(cfg: EncoderConfig) -> UnitEncoder:
     """The untrained encoder of ``cfg`` (any :class:`~offroadlib.config.EncoderConfig`, e.g. a ``TrainConfig``):
     :class:`PatchEncoder` for the AlexNet archs, :class:`ResNetEncoder` for ``resnet18``."""
-    if getattr(cfg, "arch", "alexnet") == "resnet18":
+    arch = getattr(cfg, "arch", "alexnet")
+    if arch == "resnet18":
         return ResNetEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)
-    return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size, getattr(cfg, "arch", "alexnet"))
+    return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size, arch)
