@@ -1,4 +1,4 @@
-"""Prototypes of encoder changes that are not in the library, run as recipe rows (validation only).
+"""Prototypes of encoder and optimiser changes that are not in the library, run as recipe rows (validation only).
 
 The named change is patched into the encoder classes of this process only, then ``real_recipe.py`` runs with the
 remaining arguments, so training, saving, loading and scoring all see the changed encoder. Give each prototype its
@@ -13,6 +13,9 @@ Prototypes:
 - ``dropout``: dropout (p 0.5) on the last hidden layer, before the projection (after the last BatchNorm, so that
   no BatchNorm sees the train / eval shift of dropout). No parameter is added: the initial weights are the recipe's.
 - ``lab+dropout``: both.
+- ``sgd``: the authors' optimiser instead of Adam (METHOD.md: SGD, momentum 0.9, weight decay 1e-4; the learning
+  rate is the recipe's ``lr``, so give ``--set lr=0.1`` for theirs), on the recipe's cosine schedule and weight
+  average. Only the anchor training's optimiser changes (``offroadlib.method.train``'s ``adam``).
 """
 from __future__ import annotations
 
@@ -52,7 +55,16 @@ def patch_dropout(p: float = 0.5) -> None:
     PatchEncoder.__init__ = __init__
 
 
-PATCHES = {"lab": patch_lab, "dropout": patch_dropout, "lab+dropout": lambda: (patch_lab(), patch_dropout())}
+def patch_sgd(momentum: float = 0.9, decay: float = 1e-4) -> None:
+    import offroadlib.method.train as train
+
+    def sgd(params, lr: float, weight_decay: float = 0.0) -> torch.optim.Optimizer:  # the recipe's 0 is replaced
+        return torch.optim.SGD(params, lr=lr, momentum=momentum, weight_decay=decay, foreach=True)
+
+    train.adam = sgd
+
+
+PATCHES = {"sgd": patch_sgd, "lab": patch_lab, "dropout": patch_dropout, "lab+dropout": lambda: (patch_lab(), patch_dropout())}
 
 if __name__ == "__main__":
     if len(sys.argv) < 2 or sys.argv[1] not in PATCHES:
