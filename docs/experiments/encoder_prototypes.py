@@ -64,7 +64,8 @@ def patch_sgd(momentum: float = 0.9, decay: float = 1e-4) -> None:
     train.adam = sgd
 
 
-PATCHES = {"sgd": patch_sgd, "lab": patch_lab, "dropout": patch_dropout, "lab+dropout": lambda: (patch_lab(), patch_dropout())}
+PATCHES = {"sgd": patch_sgd, "lab": patch_lab, "dropout": patch_dropout,
+           "lab+dropout": lambda: (patch_lab(), patch_dropout())}
 
 if __name__ == "__main__":
     if len(sys.argv) < 2 or sys.argv[1] not in PATCHES:
