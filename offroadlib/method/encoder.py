@@ -62,13 +62,8 @@ class UnitEncoder(nn.Module):
                                f"{self.input_size}), got {tuple(x.shape)}")
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
-        """The feature before the projection ``(B, F)`` (F = ``feature_dim``), for analysis.
-
-        On CPU the maps run channels-last (oneDNN's preferred layout): the same values up to float rounding, and
-        training steps 15-25 % faster on a 2-core CPU (``docs/experiments/README.md``, sixteenth session)."""
+        """The feature before the projection ``(B, F)`` (F = ``feature_dim``), for analysis."""
         self._check(x)
-        if x.device.type == "cpu":
-            x = x.contiguous(memory_format=torch.channels_last)
         return self.fc(self.conv(x).flatten(1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
