@@ -26,22 +26,18 @@ The rule is the recipe's (``recipe_table.verdict``) against ``none``. Of rows th
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 from sklearn.decomposition import PCA
 
-from offroadlib.data.manifest import load_manifest
 from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
-from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres, normalize_rows
-from offroadlib.method.embed import AnchorSet, embed_anchors, encoder_embed_fn
+from offroadlib.method.embed import AnchorSet, embed_anchors
 
 sys.path.insert(0, str(Path(__file__).parent))
-from region_pooling import table  # noqa: E402
+from region_pooling import run  # noqa: E402
 
 ROWS = ("none", "drop1", "drop2", "whiten")
 
@@ -71,36 +67,20 @@ def projected(s: AnchorSet, f) -> AnchorSet:
     return replace(s, features=f(s.features).astype(np.float32))
 
 
+def score_seed(a, seed: int, fn, yc, ru, tw):
+    tr = embed_anchors(fn, yc, "train")
+    ev = [embed_anchors(embed_at_width(fn, m.calibration.width, tw), m, "val") for m in (yc, ru)]
+    for row in ROWS:
+        f = projection(row, tr.features)
+        t = projected(tr, f)
+        c = fit_centres(t.features, 6, seed)
+        sc = [anchor_scores(projected(e, f), c)["ari"] for e in ev]
+        yield {"row": row, "seed": seed, "ycor_val_ari": sc[0], "rugd_val_ari": sc[1],
+               "ycor_train_ari": anchor_scores(t, c)["ari"]}
+
+
 def main() -> int:
-    p = argparse.ArgumentParser()
-    p.add_argument("runs", nargs="?")
-    p.add_argument("data", nargs="?")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--log", default="pca_rows_16.jsonl")
-    p.add_argument("--table")
-    a = p.parse_args()
-    if a.table:
-        return table(a.table)
-    yc = load_manifest(f"{a.data}/grouped/ycor/manifest.yaml")
-    ru = load_manifest(f"{a.data}/grouped/rugd/manifest.yaml")
-    tw = yc.calibration.width
-    with open(a.log, "a") as log:
-        for seed in a.seeds:
-            model, cfg = load_model(f"{a.runs}/ycor_default_s{seed}/model")
-            fn = encoder_embed_fn(model, cfg)
-            tr = embed_anchors(fn, yc, "train")
-            ev = [embed_anchors(embed_at_width(fn, m.calibration.width, tw), m, "val") for m in (yc, ru)]
-            for row in ROWS:
-                f = projection(row, tr.features)
-                t = projected(tr, f)
-                c = fit_centres(t.features, 6, seed)
-                sc = [anchor_scores(projected(e, f), c)["ari"] for e in ev]
-                rec = {"row": row, "seed": seed, "ycor_val_ari": sc[0], "rugd_val_ari": sc[1],
-                       "ycor_train_ari": anchor_scores(t, c)["ari"]}
-                print(json.dumps(rec), flush=True)
-                log.write(json.dumps(rec) + "\n")
-                log.flush()
-    return table(a.log)
+    return run("pca_rows_16.jsonl", score_seed)
 
 
 if __name__ == "__main__":

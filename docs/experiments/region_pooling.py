@@ -140,36 +140,55 @@ def table(path: str) -> int:
     return 0
 
 
-def main() -> int:
+def parse(default_log: str, rows: tuple[str, ...] = ()) -> argparse.Namespace:
+    """The command line this script and pca_rows.py share: RUNS DATA [--rows] [--seeds] [--log] [--table]."""
     p = argparse.ArgumentParser()
     p.add_argument("runs", nargs="?")
     p.add_argument("data", nargs="?")
-    p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS))
+    if rows:
+        p.add_argument("--rows", nargs="+", default=list(rows), choices=list(rows))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--log", default="region_rows_16.jsonl")
+    p.add_argument("--log", default=default_log)
     p.add_argument("--table")
-    a = p.parse_args()
+    return p.parse_args()
+
+
+def validation_sets(data: str):
+    """``(ycor, rugd, ycor width)``: the grouped manifests of ``real_recipe.py``'s data folder."""
+    yc = load_manifest(f"{data}/grouped/ycor/manifest.yaml")
+    return yc, load_manifest(f"{data}/grouped/rugd/manifest.yaml"), yc.calibration.width
+
+
+def run(default_log: str, score_seed, rows: tuple[str, ...] = ()) -> int:
+    """The driver this script and pca_rows.py share: ``score_seed(args, seed, embed_fn, ycor, rugd, ycor width)``
+    yields one record per row; each is printed and appended to ``--log``, then the table is printed."""
+    a = parse(default_log, rows)
     if a.table:
         return table(a.table)
-    yc = load_manifest(f"{a.data}/grouped/ycor/manifest.yaml")
-    ru = load_manifest(f"{a.data}/grouped/rugd/manifest.yaml")
-    tw = yc.calibration.width
+    yc, ru, tw = validation_sets(a.data)
     with open(a.log, "a") as log:
         for seed in a.seeds:
             model, cfg = load_model(f"{a.runs}/ycor_default_s{seed}/model")
-            fn = encoder_embed_fn(model, cfg)
-            for row in a.rows:
-                t0 = time.perf_counter()
-                tr = embed_anchors(wrap(fn, row), yc, "train")
-                c = fit_centres(tr.features, 6, seed)
-                sc = [anchor_scores(embed_anchors(wrap(embed_at_width(fn, m.calibration.width, tw), row), m, "val"),
-                                    c)["ari"] for m in (yc, ru)]
-                rec = {"row": row, "seed": seed, "ycor_val_ari": sc[0], "rugd_val_ari": sc[1],
-                       "ycor_train_ari": anchor_scores(tr, c)["ari"], "seconds": time.perf_counter() - t0}
+            for rec in score_seed(a, seed, encoder_embed_fn(model, cfg), yc, ru, tw):
                 print(json.dumps(rec), flush=True)
                 log.write(json.dumps(rec) + "\n")
                 log.flush()
     return table(a.log)
+
+
+def score_seed(a, seed: int, fn, yc, ru, tw):
+    for row in a.rows:
+        t0 = time.perf_counter()
+        tr = embed_anchors(wrap(fn, row), yc, "train")
+        c = fit_centres(tr.features, 6, seed)
+        sc = [anchor_scores(embed_anchors(wrap(embed_at_width(fn, m.calibration.width, tw), row), m, "val"),
+                            c)["ari"] for m in (yc, ru)]
+        yield {"row": row, "seed": seed, "ycor_val_ari": sc[0], "rugd_val_ari": sc[1],
+               "ycor_train_ari": anchor_scores(tr, c)["ari"], "seconds": time.perf_counter() - t0}
+
+
+def main() -> int:
+    return run("region_rows_16.jsonl", score_seed, tuple(ROWS))
 
 
 if __name__ == "__main__":
