@@ -6,8 +6,8 @@ Three model sizes: the quick profile's main model (alexnet, 32 px, 32 queries x 
 cross-scene variants (the same model, 16 x (2 + 8) = 160 patches) and the real recipe's (alexnet_s2, 16 x (2 + 8) =
 160 patches). One step = forward, a loss, backward, Adam. The two layouts alternate ``--reps`` times (A B A B ...),
 so a drift of the machine's speed falls on both; the printed ratio is channels-last's total time over NCHW's.
-Both run the encoder's own layers (``conv``, ``fc``, ``head``); channels-last hands ``conv`` its input in that layout.
-The library runs NCHW: the change was tried and reverted (docs/experiments/README.md, sixteenth session).
+Both call the encoder itself; channels-last hands it its input in that layout, which the convolutions keep. The
+library runs NCHW: the change was tried and reverted (docs/experiments/README.md, sixteenth session).
 """
 from __future__ import annotations
 
@@ -16,7 +16,6 @@ import json
 import time
 
 import torch
-import torch.nn.functional as F
 
 from offroadlib.config import TrainConfig
 from offroadlib.method.encoder import build_model
@@ -26,22 +25,18 @@ SIZES = {"quick main (alexnet, 576 patches)": (dict(arch="alexnet", width=0.5), 
          "real recipe (alexnet_s2, 160 patches)": (dict(arch="alexnet_s2", width=0.5), 160)}
 
 
-def forward(model, x: torch.Tensor, channels_last: bool) -> torch.Tensor:
-    if channels_last:
-        x = x.contiguous(memory_format=torch.channels_last)
-    return F.normalize(model.head(model.fc(model.conv(x).flatten(1))), dim=1)
-
-
 def step_time(kw: dict, n_patches: int, channels_last: bool, steps: int) -> float:
     torch.manual_seed(0)
     model = build_model(TrainConfig(input_size=32, dim=64, **kw))
     opt = torch.optim.Adam(model.parameters(), 1e-3, foreach=True)
     x = torch.rand(n_patches, 6, 32, 32, generator=torch.Generator().manual_seed(1))
+    if channels_last:
+        x = x.contiguous(memory_format=torch.channels_last)
     w = torch.linspace(-1, 1, n_patches)
     for i in range(steps + 2):  # 2 warm-up steps
         if i == 2:
             t0 = time.perf_counter()
-        z = forward(model, x, channels_last)
+        z = model(x)
         loss = (z[:, 0] * w).sum()
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -105,14 +105,10 @@ class Flip4:
     def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
         h, w = image.shape[:2]
         c = np.asarray(centers, np.float32)
-        z = np.zeros((len(c), 0))
-        for fx in (False, True):
-            for fy in (False, True):
-                img = image[::-1 if fy else 1, ::-1 if fx else 1]
-                cc = np.stack([w - c[:, 0] if fx else c[:, 0], h - c[:, 1] if fy else c[:, 1]], 1)
-                e = self.fn(np.ascontiguousarray(img), cc).astype(np.float64)
-                z = e if z.shape[1] == 0 else z + e
-        return normalize_rows(z)
+        return normalize_rows(sum(
+            self.fn(np.ascontiguousarray(image[::-1 if fy else 1, ::-1 if fx else 1]),
+                    np.stack([w - c[:, 0] if fx else c[:, 0], h - c[:, 1] if fy else c[:, 1]], 1)).astype(np.float64)
+            for fx in (False, True) for fy in (False, True)))
 
 
 def wrap(fn, row: str):
