@@ -1,0 +1,274 @@
+"""A fully convolutional encoder over the whole frame, trained on the same anchors (seventeenth session; a prototype,
+validation only; not a library feature unless it passes the rule of docs/experiments/README.md).
+
+    PYTHONPATH=. .venv/bin/python docs/experiments/dense_fcn.py DATA [--rows anchors ceiling] [--seeds 0 1 2]
+        [--steps 600] [--log dense_fcn_rows_17.jsonl]
+    PYTHONPATH=. .venv/bin/python docs/experiments/dense_fcn.py --table ROWS.jsonl
+
+DATA is ``real_recipe.py``'s data folder (``OUT/data`` of ``real_recipe.py row --data ycor --split val --seeds 0 1 2
+--out OUT``), read through ``region_pooling.validation_sets``.
+
+Why. Every change to the window encoder's training has stayed within the seeds' spread, and the fourteenth session's
+probe with the same windows and dense class labels of all 72 YCOR training frames (``dense_supervised.py``) reached
+only about 0.52 on the validation groups. So what a window can see may be the limit, not the labels: a 51 px clip and
+its 4x background never see where in the scene they lie, nor the surface around them beyond that. A fully
+convolutional network over the whole frame (the way dense self-supervised segmentation is done today) gives each
+pixel a receptive field of a large part of the frame, and costs one pass a frame instead of one a window.
+
+The encoder (``DenseFCN``): the frame resized to 512 px width; four stride-2 stages of two 3x3 convolutions with
+BatchNorm and ReLU (32, 64, 128, 128 channels; the last two convolutions of the fourth stage dilated 2 and 4), a
+feature pyramid back to stride 4 (64 channels, lateral 1x1 convolutions, nearest upsampling) and a 3x3 + 1x1 head to
+D = 32. An anchor's feature is the map at its centre (bilinear), unit length. 0.79 M parameters.
+
+Rows, declared before any was read (seeds 0, 1, 2; Adam lr 1e-3 on a cosine schedule, batch 4 frames, ``--steps``):
+
+| row | what |
+|---|---|
+| anchors | trained on the 12 annotated YCOR training frames' anchors only, as the recipe is: each step, 4 frames, each a random crop (40-100 % of the frame's area, its aspect, ``kornia`` crop-and-resize to 256 x 480) mirrored left-right with p 0.5; 8 points drawn in the central half of each anchor box carry its label; the loss is the supervised contrastive loss within each frame (positives: the frame's other points of the same label; denominator: the frame's other points; tau 0.1), as ``losses.frame_supcon`` does for windows. No colour change (every colour jitter lowered the recipe) |
+| ceiling | a probe that cheats on purpose (as ``dense_supervised.py`` does): the same network and crops, trained with cross-entropy on the grouped class masks of all 72 YCOR training frames (a 1x1 classifier on the D-dim map; void pixels ignored). Scored both by K-means of its D-dim features and by its predicted class. No choice is made from it |
+
+Scoring is the recipe's: K = 6 K-means centres (``fit_centres``) on the YCOR training anchors' features, and mean
+per-frame anchor ARI (``anchor_scores``) on the YCOR validation groups and the RUGD validation sequences (resized to
+the same 512 px width, so a box covers the same share of the frame as in ``embed_at_width``).
+
+The rule is the recipe's (``recipe_table.verdict``), against the recipe row of the same machine (``runs/fresh``, seeds
+0-2: YCOR 0.487, RUGD 0.686, mean 0.586 [0.553, 0.614]; its per-seed means are written into ``BASE`` below): a row
+passes only if the mean of its two validation ARIs is at least 0.02 higher and every seed's mean lies above every
+seed's mean of the recipe. No test split is read here.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import kornia
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from offroadlib.evaluation.evaluate import anchor_scores
+from offroadlib.method.cluster import fit_centres
+from offroadlib.method.embed import embed_anchors
+
+sys.path.insert(0, str(Path(__file__).parent))
+from recipe_table import verdict  # noqa: E402
+from region_pooling import validation_sets  # noqa: E402
+
+BASE = [(0.4548092815094569 + 0.7728809074931358) / 2, (0.47523242777067015 + 0.6298916537127355) / 2,
+        (0.5307042045785337 + 0.6550674545442917) / 2]  # runs/fresh/rows.jsonl, seeds 0, 1, 2
+WORK_WIDTH, CROP, DIM, POINTS, TAU = 512, (256, 480), 32, 8, 0.1
+
+
+def block(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, dilation, dilation, bias=False), nn.BatchNorm2d(cout),
+                         nn.ReLU(inplace=True))
+
+
+class DenseFCN(nn.Module):
+    """``(B, 3, H, W)`` in [0, 1] -> ``(B, D, H/4, W/4)`` feature map (not normalised)."""
+
+    def __init__(self, dim: int = DIM, classes: int = 0) -> None:
+        super().__init__()
+        self.s1 = nn.Sequential(block(3, 32, 2), block(32, 32))
+        self.s2 = nn.Sequential(block(32, 64, 2), block(64, 64))
+        self.s3 = nn.Sequential(block(64, 128, 2), block(128, 128))
+        self.s4 = nn.Sequential(block(128, 128, 2), block(128, 128, 1, 2), block(128, 128, 1, 4))
+        self.lat = nn.ModuleList([nn.Conv2d(c, 64, 1) for c in (64, 128, 128)])
+        self.head = nn.Sequential(block(64, 64), nn.Conv2d(64, dim, 1))
+        self.classifier = nn.Conv2d(dim, classes, 1) if classes else None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x2 = self.s2(self.s1((x - 0.45) / 0.25))
+        x3 = self.s3(x2)
+        x4 = self.s4(x3)
+        p = self.lat[2](x4)
+        p = self.lat[1](x3) + F.interpolate(p, size=x3.shape[-2:], mode="nearest")
+        p = self.lat[0](x2) + F.interpolate(p, size=x2.shape[-2:], mode="nearest")
+        return self.head(p)
+
+
+def sample(fmap: torch.Tensor, pts: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """``fmap (1, D, h, w)``, ``pts (N, 2)`` [x, y] in pixels of an image of ``size`` (H, W) -> ``(N, D)`` unit."""
+    g = torch.stack([pts[:, 0] / size[1], pts[:, 1] / size[0]], 1) * 2 - 1
+    z = F.grid_sample(fmap, g.view(1, 1, -1, 2).to(fmap.dtype), mode="bilinear", align_corners=False)
+    return F.normalize(z[0, :, 0].T, dim=1)
+
+
+def to_tensor(image: np.ndarray) -> torch.Tensor:
+    """``(H, W, 3)`` uint8 -> ``(1, 3, h, 512)`` float in [0, 1], resized with antialiasing; h keeps the aspect."""
+    t = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float() / 255.0
+    h = max(8, round(image.shape[0] * WORK_WIDTH / image.shape[1]))
+    return F.interpolate(t, size=(h, WORK_WIDTH), mode="bilinear", antialias=True, align_corners=False)
+
+
+class DenseEmbed:
+    """EmbedFn: ``(image (H, W, 3), centers (N, 2)) -> (N, D)`` from one pass of the network over the frame."""
+
+    def __init__(self, model: DenseFCN) -> None:
+        self.model = model.eval()
+
+    @torch.no_grad()
+    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        t = to_tensor(image)
+        s = WORK_WIDTH / image.shape[1]
+        pts = torch.as_tensor(np.asarray(centers, np.float32) * s)
+        return sample(self.model(t), pts, t.shape[-2:]).numpy()
+
+
+def frame_supcon(z: torch.Tensor, labels: torch.Tensor, tau: float = TAU) -> torch.Tensor:
+    """Supervised contrastive loss of one frame's points ``z (N, D)`` unit, ``labels (N,)``."""
+    sim = z @ z.T / tau
+    eye = torch.eye(len(z), dtype=torch.bool)
+    logp = sim.masked_fill(eye, -1e9).log_softmax(1)
+    pos = (labels[:, None] == labels[None]) & ~eye
+    has = pos.any(1)
+    return -((logp * pos).sum(1)[has] / pos.sum(1)[has]).mean()
+
+
+def crops(gen: torch.Generator, h: int, w: int, n: int) -> torch.Tensor:
+    """``n`` random crop boxes ``(n, 4)`` [x0, y0, cw, ch] of 40-100 % of an ``h x w`` image's area, its aspect."""
+    s = (0.4 + 0.6 * torch.rand(n, generator=gen)).sqrt()
+    cw, ch = s * w, s * h
+    return torch.stack([torch.rand(n, generator=gen) * (w - cw), torch.rand(n, generator=gen) * (h - ch), cw, ch], 1)
+
+
+def augment(gen: torch.Generator, images: list[torch.Tensor], pts: list[torch.Tensor]):
+    """Crop-and-resize (kornia) and mirror a batch of frames ``(1, 3, h, w)`` and their points ``(N, 2)``; returns
+    ``(B, 3, 256, 480)`` and per frame the kept points and a mask of which were kept."""
+    h, w = images[0].shape[-2:]
+    box = crops(gen, h, w, len(images))
+    x0, y0, cw, ch = box.unbind(1)
+    corners = torch.stack([torch.stack([x0, y0], 1), torch.stack([x0 + cw, y0], 1),
+                           torch.stack([x0 + cw, y0 + ch], 1), torch.stack([x0, y0 + ch], 1)], 1)  # (B, 4, 2)
+    out = kornia.geometry.transform.crop_and_resize(torch.cat(images), corners, CROP)
+    flip = torch.rand(len(images), generator=gen) < 0.5
+    out = torch.where(flip[:, None, None, None], out.flip(-1), out)
+    kept, masks = [], []
+    for i, p in enumerate(pts):  # one frame at a time (a few hundred points each)
+        q = torch.stack([(p[:, 0] - x0[i]) * CROP[1] / cw[i], (p[:, 1] - y0[i]) * CROP[0] / ch[i]], 1)
+        if flip[i]:
+            q[:, 0] = CROP[1] - q[:, 0]
+        m = (q[:, 0] > 0) & (q[:, 0] < CROP[1]) & (q[:, 1] > 0) & (q[:, 1] < CROP[0])
+        kept.append(q[m])
+        masks.append(m)
+    return out, kept, masks
+
+
+def train(row: str, yc, seed: int, steps: int) -> tuple[DenseFCN, float]:
+    torch.manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed)
+    if row == "anchors":
+        frames = yc.frames_with_anchors("train")
+    else:
+        frames = [f for f in yc.frames if f.split == "train"]
+    images = [to_tensor(yc.load_image(f)) for f in frames]
+    s = WORK_WIDTH / yc.calibration.width
+    if row == "anchors":
+        boxes = [torch.as_tensor(f.anchor_boxes(), dtype=torch.float32) * s for f in frames]
+        labels = [torch.as_tensor(f.anchor_labels()) for f in frames]
+    else:
+        masks = [torch.as_tensor(yc.load_mask(f).astype(np.int64)) for f in frames]
+    model = DenseFCN(classes=0 if row == "anchors" else len(yc.class_table()))
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+    t0 = time.perf_counter()
+    model.train()
+    for step in range(steps):
+        pick = torch.randperm(len(frames), generator=gen)[:4].tolist()
+        if row == "anchors":
+            pts, labs = [], []
+            for i in pick:  # POINTS draws in the central half of each box
+                b = boxes[i]
+                u = torch.rand(len(b), POINTS, 2, generator=gen) * 0.5 + 0.25
+                pts.append((b[:, None, :2] + u * b[:, None, 2:]).reshape(-1, 2))
+                labs.append(labels[i].repeat_interleave(POINTS))
+            x, kept, keep = augment(gen, [images[i] for i in pick], pts)
+            fmap = model(x)
+            loss = torch.stack([frame_supcon(sample(fmap[j:j + 1], kept[j], CROP), labs[j][keep[j]])
+                                for j in range(len(pick))]).mean()
+        else:
+            h, w = images[0].shape[-2:]
+            ys, xs = torch.meshgrid(torch.arange(2, h, 4.0), torch.arange(2, w, 4.0), indexing="ij")
+            grid = torch.stack([xs.ravel(), ys.ravel()], 1)  # one point per 4x4 cell of the work image
+            x, kept, keep = augment(gen, [images[i] for i in pick], [grid] * len(pick))
+            fmap = model(x)
+            losses = []
+            for j, i in enumerate(pick):
+                g = grid[keep[j]] / s  # the kept points in the mask's pixels
+                y = masks[i][g[:, 1].long().clamp(0, masks[i].shape[0] - 1), g[:, 0].long().clamp(0, masks[i].shape[1] - 1)]
+                logits = model.classifier(sample(fmap[j:j + 1], kept[j], CROP).T[None, :, :, None])[0, :, :, 0].T
+                losses.append(F.cross_entropy(logits, y, ignore_index=255))
+            loss = torch.stack(losses).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        if step % 100 == 0 or step == steps - 1:
+            print(f"{row} seed {seed} step {step} loss {loss.item():.4f} {time.perf_counter() - t0:.0f} s", flush=True)
+    return model.eval(), time.perf_counter() - t0
+
+
+def predicted_ari(model: DenseFCN, m) -> float:
+    """Mean per-frame anchor ARI of the ceiling's predicted classes on ``m``'s validation frames: its 1x1 classifier
+    on the unit features at the anchors' centres, as it was trained."""
+    from offroadlib.evaluation.metrics import per_frame_anchor_scores
+
+    a = embed_anchors(DenseEmbed(model), m, "val")
+    w, b = model.classifier.weight[:, :, 0, 0].detach().numpy(), model.classifier.bias.detach().numpy()
+    pred = (a.features @ w.T + b).argmax(1)
+    return float(per_frame_anchor_scores(a.labels, pred, a.frame_index)["ari"])
+
+
+def table(path: str) -> int:
+    rows: dict[str, dict[int, list[float]]] = {}
+    for line in Path(path).read_text().splitlines():
+        r = json.loads(line)
+        rows.setdefault(r["row"], {})[r["seed"]] = [r["ycor_val_ari"], r["rugd_val_ari"]]
+    print(f"recipe (this machine): mean {np.mean(BASE):.3f} [{min(BASE):.3f}, {max(BASE):.3f}]")
+    print("| row | YCOR val ARI | RUGD val ARI | mean [min, max] | rule |\n|---|---|---|---|---|")
+    for name, by_seed in rows.items():
+        v = np.asarray([by_seed[s] for s in sorted(by_seed)])
+        m = v.mean(1)
+        print(f"| {name} | {v[:, 0].mean():.3f} [{v[:, 0].min():.3f}, {v[:, 0].max():.3f}] | {v[:, 1].mean():.3f} "
+              f"[{v[:, 1].min():.3f}, {v[:, 1].max():.3f}] | {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}] | "
+              f"{verdict(list(m), BASE) if name == 'anchors' else 'probe'} |")
+    return 0
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("data", nargs="?")
+    p.add_argument("--rows", nargs="+", default=["anchors", "ceiling"], choices=["anchors", "ceiling"])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--steps", type=int, default=600)
+    p.add_argument("--log", default="dense_fcn_rows_17.jsonl")
+    p.add_argument("--table")
+    a = p.parse_args()
+    if a.table:
+        return table(a.table)
+    torch.set_num_threads(2)
+    yc, ru, _ = validation_sets(a.data)
+    with open(a.log, "a") as log:
+        for row in a.rows:
+            for seed in a.seeds:
+                model, secs = train(row, yc, seed, a.steps)
+                fn = DenseEmbed(model)
+                tr = embed_anchors(fn, yc, "train")
+                c = fit_centres(tr.features, 6, seed)
+                sc = [anchor_scores(embed_anchors(fn, m, "val"), c)["ari"] for m in (yc, ru)]
+                rec = {"row": row, "seed": seed, "steps": a.steps, "ycor_val_ari": sc[0], "rugd_val_ari": sc[1],
+                       "ycor_train_ari": anchor_scores(tr, c)["ari"], "train_s": secs}
+                if row == "ceiling":
+                    rec["predicted_val_ari"] = [predicted_ari(model, m) for m in (yc, ru)]
+                print(json.dumps(rec), flush=True)
+                log.write(json.dumps(rec) + "\n")
+                log.flush()
+    return table(a.log)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
