@@ -1,8 +1,8 @@
 """A fully convolutional encoder over the whole frame, trained on the same anchors (seventeenth session; a prototype,
 validation only; not a library feature unless it passes the rule of docs/experiments/README.md).
 
-    PYTHONPATH=. .venv/bin/python docs/experiments/dense_fcn.py DATA [--rows anchors ceiling] [--seeds 0 1 2]
-        [--steps 600] [--log dense_fcn_rows_17.jsonl]
+    PYTHONPATH=. .venv/bin/python docs/experiments/dense_fcn.py DATA [--rows ROW ...] [--seeds 0 1 2]
+        [--steps 600] [--runs OUT/runs] [--models DIR] [--log dense_fcn_rows_17.jsonl]
     PYTHONPATH=. .venv/bin/python docs/experiments/dense_fcn.py --table ROWS.jsonl
 
 DATA is ``real_recipe.py``'s data folder (``OUT/data`` of ``real_recipe.py row --data ycor --split val --seeds 0 1 2
@@ -27,6 +27,17 @@ Rows, declared before any was read (seeds 0, 1, 2; Adam lr 1e-3 on a cosine sche
 | anchors | trained on the 12 annotated YCOR training frames' anchors only, as the recipe is: each step, 4 frames, each a random crop (40-100 % of the frame's area, its aspect, ``kornia`` crop-and-resize to 256 x 480) mirrored left-right with p 0.5; 8 points drawn in the central half of each anchor box carry its label; the loss is the supervised contrastive loss within each frame (positives: the frame's other points of the same label; denominator: the frame's other points; tau 0.1), as ``losses.frame_supcon`` does for windows. No colour change (every colour jitter lowered the recipe) |
 | ceiling | a probe that cheats on purpose (as ``dense_supervised.py`` does): the same network and crops, trained with cross-entropy on the grouped class masks of all 72 YCOR training frames (a 1x1 classifier on the D-dim map; void pixels ignored). Scored both by K-means of its D-dim features and by its predicted class. No choice is made from it |
 
+Three more rows, declared after the ``anchors`` row and the first ``ceiling`` seed were read (``anchors``: YCOR 0.536,
+RUGD 0.631, mean 0.584, training-frame ARI 0.99-1.0; ``ceiling`` seed 0: YCOR 0.639). The network reaches a higher
+YCOR score than any window row, transfers to RUGD less well, and fits its 12 training frames perfectly. So: two
+ways to make it lean less on where a surface lies in the frame, and the two encoders together.
+
+| row | what |
+|---|---|
+| anchors_crop15 | ``anchors`` with crops of 15-100 % of the frame's area (more zoom, so position and scale say less) |
+| anchors_vflip | ``anchors`` with upside-down mirroring too (p 0.5), as the window recipe trains (there it was worth 0.1) |
+| pair | the recipe's window model of the same seed (``--runs``) and the ``anchors`` network, unit embeddings side by side |
+
 Scoring is the recipe's: K = 6 K-means centres (``fit_centres``) on the YCOR training anchors' features, and mean
 per-frame anchor ARI (``anchor_scores``) on the YCOR validation groups and the RUGD validation sequences (resized to
 the same 512 px width, so a box covers the same share of the frame as in ``embed_at_width``).
@@ -50,9 +61,10 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from offroadlib.evaluation.evaluate import anchor_scores
-from offroadlib.method.cluster import fit_centres
-from offroadlib.method.embed import embed_anchors
+from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
+from offroadlib.method.checkpoint import load_model
+from offroadlib.method.cluster import fit_centres, normalize_rows
+from offroadlib.method.embed import embed_anchors, encoder_embed_fn
 
 sys.path.insert(0, str(Path(__file__).parent))
 from recipe_table import verdict  # noqa: E402
@@ -61,6 +73,7 @@ from region_pooling import validation_sets  # noqa: E402
 BASE = [(0.4548092815094569 + 0.7728809074931358) / 2, (0.47523242777067015 + 0.6298916537127355) / 2,
         (0.5307042045785337 + 0.6550674545442917) / 2]  # runs/fresh/rows.jsonl, seeds 0, 1, 2
 WORK_WIDTH, CROP, DIM, POINTS, TAU = 512, (256, 480), 32, 8, 0.1
+ROWS = ("anchors", "ceiling", "anchors_crop15", "anchors_vflip", "pair")
 
 
 def block(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
@@ -129,29 +142,35 @@ def frame_supcon(z: torch.Tensor, labels: torch.Tensor, tau: float = TAU) -> tor
     return -((logp * pos).sum(1)[has] / pos.sum(1)[has]).mean()
 
 
-def crops(gen: torch.Generator, h: int, w: int, n: int) -> torch.Tensor:
-    """``n`` random crop boxes ``(n, 4)`` [x0, y0, cw, ch] of 40-100 % of an ``h x w`` image's area, its aspect."""
-    s = (0.4 + 0.6 * torch.rand(n, generator=gen)).sqrt()
+def crops(gen: torch.Generator, h: int, w: int, n: int, lo: float = 0.4) -> torch.Tensor:
+    """``n`` random crop boxes ``(n, 4)`` [x0, y0, cw, ch] of ``lo``-100 % of an ``h x w`` image's area, its aspect."""
+    s = (lo + (1 - lo) * torch.rand(n, generator=gen)).sqrt()
     cw, ch = s * w, s * h
     return torch.stack([torch.rand(n, generator=gen) * (w - cw), torch.rand(n, generator=gen) * (h - ch), cw, ch], 1)
 
 
-def augment(gen: torch.Generator, images: list[torch.Tensor], pts: list[torch.Tensor]):
-    """Crop-and-resize (kornia) and mirror a batch of frames ``(1, 3, h, w)`` and their points ``(N, 2)``; returns
-    ``(B, 3, 256, 480)`` and per frame the kept points and a mask of which were kept."""
+def augment(gen: torch.Generator, images: list[torch.Tensor], pts: list[torch.Tensor], lo: float = 0.4,
+            vflip: bool = False):
+    """Crop-and-resize (kornia) and mirror (left-right, and upside down with ``vflip``; p 0.5 each) a batch of frames
+    ``(1, 3, h, w)`` and their points ``(N, 2)``; returns ``(B, 3, 256, 480)`` and per frame the kept points and a
+    mask of which were kept."""
     h, w = images[0].shape[-2:]
-    box = crops(gen, h, w, len(images))
+    box = crops(gen, h, w, len(images), lo)
     x0, y0, cw, ch = box.unbind(1)
     corners = torch.stack([torch.stack([x0, y0], 1), torch.stack([x0 + cw, y0], 1),
                            torch.stack([x0 + cw, y0 + ch], 1), torch.stack([x0, y0 + ch], 1)], 1)  # (B, 4, 2)
     out = kornia.geometry.transform.crop_and_resize(torch.cat(images), corners, CROP)
     flip = torch.rand(len(images), generator=gen) < 0.5
     out = torch.where(flip[:, None, None, None], out.flip(-1), out)
+    vf = torch.rand(len(images), generator=gen) < 0.5 if vflip else torch.zeros(len(images), dtype=torch.bool)
+    out = torch.where(vf[:, None, None, None], out.flip(-2), out)
     kept, masks = [], []
     for i, p in enumerate(pts):  # one frame at a time (a few hundred points each)
         q = torch.stack([(p[:, 0] - x0[i]) * CROP[1] / cw[i], (p[:, 1] - y0[i]) * CROP[0] / ch[i]], 1)
         if flip[i]:
             q[:, 0] = CROP[1] - q[:, 0]
+        if vf[i]:
+            q[:, 1] = CROP[0] - q[:, 1]
         m = (q[:, 0] > 0) & (q[:, 0] < CROP[1]) & (q[:, 1] > 0) & (q[:, 1] < CROP[0])
         kept.append(q[m])
         masks.append(m)
@@ -161,32 +180,33 @@ def augment(gen: torch.Generator, images: list[torch.Tensor], pts: list[torch.Te
 def train(row: str, yc, seed: int, steps: int) -> tuple[DenseFCN, float]:
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
-    if row == "anchors":
+    lo, vflip = (0.15 if row == "anchors_crop15" else 0.4), row == "anchors_vflip"
+    if row.startswith("anchors"):
         frames = yc.frames_with_anchors("train")
     else:
         frames = [f for f in yc.frames if f.split == "train"]
     images = [to_tensor(yc.load_image(f)) for f in frames]
     s = WORK_WIDTH / yc.calibration.width
-    if row == "anchors":
+    if row.startswith("anchors"):
         boxes = [torch.as_tensor(f.anchor_boxes(), dtype=torch.float32) * s for f in frames]
         labels = [torch.as_tensor(f.anchor_labels()) for f in frames]
     else:
         masks = [torch.as_tensor(yc.load_mask(f).astype(np.int64)) for f in frames]
-    model = DenseFCN(classes=0 if row == "anchors" else len(yc.class_table()))
+    model = DenseFCN(classes=0 if row.startswith("anchors") else len(yc.class_table()))
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
     t0 = time.perf_counter()
     model.train()
     for step in range(steps):
         pick = torch.randperm(len(frames), generator=gen)[:4].tolist()
-        if row == "anchors":
+        if row.startswith("anchors"):
             pts, labs = [], []
             for i in pick:  # POINTS draws in the central half of each box
                 b = boxes[i]
                 u = torch.rand(len(b), POINTS, 2, generator=gen) * 0.5 + 0.25
                 pts.append((b[:, None, :2] + u * b[:, None, 2:]).reshape(-1, 2))
                 labs.append(labels[i].repeat_interleave(POINTS))
-            x, kept, keep = augment(gen, [images[i] for i in pick], pts)
+            x, kept, keep = augment(gen, [images[i] for i in pick], pts, lo, vflip)
             fmap = model(x)
             loss = torch.stack([frame_supcon(sample(fmap[j:j + 1], kept[j], CROP), labs[j][keep[j]])
                                 for j in range(len(pick))]).mean()
@@ -235,33 +255,78 @@ def table(path: str) -> int:
         m = v.mean(1)
         print(f"| {name} | {v[:, 0].mean():.3f} [{v[:, 0].min():.3f}, {v[:, 0].max():.3f}] | {v[:, 1].mean():.3f} "
               f"[{v[:, 1].min():.3f}, {v[:, 1].max():.3f}] | {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}] | "
-              f"{verdict(list(m), BASE) if name == 'anchors' else 'probe'} |")
+              f"{'probe' if name == 'ceiling' else verdict(list(m), BASE)} |")
     return 0
+
+
+class Pair:
+    """EmbedFn: a window model's and the FCN's unit embeddings side by side, ``(N, D1 + D2)`` unit length."""
+
+    def __init__(self, window, dense: DenseEmbed) -> None:
+        self.window, self.dense = window, dense
+
+    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        a, b = normalize_rows(self.window(image, centers)), normalize_rows(self.dense(image, centers))
+        return np.concatenate([a, b], 1) / np.sqrt(2.0)
+
+
+def fcn_model(row: str, yc, seed: int, steps: int, models: Path | None) -> tuple[DenseFCN, float]:
+    """Train ``row``'s network, or load it from ``models/<row>_s<seed>_<steps>.safetensors``, where it is saved."""
+    from safetensors.torch import load_file, save_file
+
+    path = None if models is None else models / f"{row}_s{seed}_{steps}.safetensors"
+    if path is not None and path.exists():
+        model = DenseFCN(classes=0 if row.startswith("anchors") else len(yc.class_table()))
+        model.load_state_dict(load_file(str(path)))
+        return model.eval(), 0.0
+    model, secs = train(row, yc, seed, steps)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(tmp))
+        tmp.replace(path)
+    return model, secs
+
+
+def score(row: str, fn, yc, ru, tw: int, seed: int, window=None) -> dict:
+    """K = 6 centres on the YCOR training anchors, mean per-frame anchor ARI on both validation sets."""
+    fns = {m.path: fn if window is None else Pair(embed_at_width(window, m.calibration.width, tw), fn) for m in (yc, ru)}
+    tr = embed_anchors(fns[yc.path], yc, "train")
+    c = fit_centres(tr.features, 6, seed)
+    sc = [anchor_scores(embed_anchors(fns[m.path], m, "val"), c)["ari"] for m in (yc, ru)]
+    return {"row": row, "seed": seed, "ycor_val_ari": sc[0], "rugd_val_ari": sc[1],
+            "ycor_train_ari": anchor_scores(tr, c)["ari"]}
 
 
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("data", nargs="?")
-    p.add_argument("--rows", nargs="+", default=["anchors", "ceiling"], choices=["anchors", "ceiling"])
+    p.add_argument("--rows", nargs="+", default=["anchors", "ceiling"], choices=list(ROWS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=600)
+    p.add_argument("--runs", help="the recipe's run folders (OUT/runs) for the pair row")
+    p.add_argument("--models", help="folder to save the trained networks in, and to load them from")
     p.add_argument("--log", default="dense_fcn_rows_17.jsonl")
     p.add_argument("--table")
     a = p.parse_args()
     if a.table:
         return table(a.table)
     torch.set_num_threads(2)
-    yc, ru, _ = validation_sets(a.data)
+    yc, ru, tw = validation_sets(a.data)
+    models = Path(a.models) if a.models else None
     with open(a.log, "a") as log:
         for row in a.rows:
             for seed in a.seeds:
-                model, secs = train(row, yc, seed, a.steps)
-                fn = DenseEmbed(model)
-                tr = embed_anchors(fn, yc, "train")
-                c = fit_centres(tr.features, 6, seed)
-                sc = [anchor_scores(embed_anchors(fn, m, "val"), c)["ari"] for m in (yc, ru)]
-                rec = {"row": row, "seed": seed, "steps": a.steps, "ycor_val_ari": sc[0], "rugd_val_ari": sc[1],
-                       "ycor_train_ari": anchor_scores(tr, c)["ari"], "train_s": secs}
+                model, secs = fcn_model("anchors" if row == "pair" else row, yc, seed, a.steps, models)
+                window = None
+                if row == "pair":
+                    wm, wcfg = load_model(f"{a.runs}/ycor_default_s{seed}/model")
+                    window = encoder_embed_fn(wm, wcfg)
+                rec = score(row, DenseEmbed(model), yc, ru, tw, seed, window)
+                rec.update(steps=a.steps, train_s=secs)
+                if row == "pair":  # the network alone, which must reproduce its ``anchors`` row
+                    alone = score("anchors", DenseEmbed(model), yc, ru, tw, seed)
+                    rec["fcn_alone_val_ari"] = [alone["ycor_val_ari"], alone["rugd_val_ari"]]
                 if row == "ceiling":
                     rec["predicted_val_ari"] = [predicted_ari(model, m) for m in (yc, ru)]
                 print(json.dumps(rec), flush=True)
