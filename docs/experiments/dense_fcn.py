@@ -38,6 +38,17 @@ ways to make it lean less on where a surface lies in the frame, and the two enco
 | anchors_vflip | ``anchors`` with upside-down mirroring too (p 0.5), as the window recipe trains (there it was worth 0.1) |
 | pair | the recipe's window model of the same seed (``--runs``) and the ``anchors`` network, unit embeddings side by side |
 
+``pair`` was read next: YCOR 0.511 [0.505, 0.517], RUGD 0.721 [0.658, 0.778], mean 0.616 [0.585, 0.647]. Its mean is
+0.030 above the recipe's, but seed 2 (0.585) lies under the recipe's highest seed (0.614), so the recipe rule does
+not pass it; as for ``dim=16`` and ``supcon`` before it, the eleventh session's second rule decides. Declared here,
+before any seed 3-8 was trained for it and before ``anchors_crop15`` and ``anchors_vflip`` were read:
+``confirm_row.py dense_pair_confirm_rows_17.jsonl runs/fresh38/rows.jsonl 3 4 5 6 7 8``, where the base is the
+recipe retrained on this machine for seeds 3-8 (``real_recipe.py row --data ycor --split val --cross --no-pixels
+--no-baselines --seeds 3 4 5 6 7 8 --out runs/fresh38``) and the row is ``pair`` with those window models and new
+networks of seeds 3-8 (``--rows pair --seeds 3 4 5 6 7 8 --runs runs/fresh38/runs --recipe-log
+dense_pair_confirm_rows_17.jsonl``). It passes if the mean paired difference is at least 0.02 and its 95 % bootstrap
+interval lies above 0.
+
 Scoring is the recipe's: K = 6 K-means centres (``fit_centres``) on the YCOR training anchors' features, and mean
 per-frame anchor ARI (``anchor_scores``) on the YCOR validation groups and the RUGD validation sequences (resized to
 the same 512 px width, so a box covers the same share of the frame as in ``embed_at_width``).
@@ -307,6 +318,7 @@ def main() -> int:
     p.add_argument("--runs", help="the recipe's run folders (OUT/runs) for the pair row")
     p.add_argument("--models", help="folder to save the trained networks in, and to load them from")
     p.add_argument("--log", default="dense_fcn_rows_17.jsonl")
+    p.add_argument("--recipe-log", help="also write each row as a `real_recipe.py row` line (for confirm_row.py)")
     p.add_argument("--table")
     a = p.parse_args()
     if a.table:
@@ -332,6 +344,10 @@ def main() -> int:
                 print(json.dumps(rec), flush=True)
                 log.write(json.dumps(rec) + "\n")
                 log.flush()
+                if a.recipe_log:
+                    with open(a.recipe_log, "a") as out:
+                        out.write(json.dumps({"row": row, "seed": seed, "scores": {"ours": {
+                            "ycor": {"ari": rec["ycor_val_ari"]}, "rugd": {"ari": rec["rugd_val_ari"]}}}}) + "\n")
     return table(a.log)
 
 
