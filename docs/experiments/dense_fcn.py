@@ -49,6 +49,14 @@ networks of seeds 3-8 (``--rows pair --seeds 3 4 5 6 7 8 --runs runs/fresh38/run
 dense_pair_confirm_rows_17.jsonl``). It passes if the mean paired difference is at least 0.02 and its 95 % bootstrap
 interval lies above 0.
 
+Two more changes, declared while the confirmation ran (before any of its seeds or these rows was read), each also
+scored side by side with the window model of the same seed (``pair``; ``pair_consist``):
+
+| row | what |
+|---|---|
+| ``--steps 300`` (rows ``anchors``, ``pair``) | half the steps, the window recipe's length: the network fits its 12 frames perfectly by 600 |
+| anchors_consist | ``anchors`` plus view consistency on all 72 YCOR training frames, labelled or not: each step 2 of them, 256 random points each, two independent crops (the same kind) of the frame; the loss adds 1 - cos of one point's features in the two views (each side's target held fixed, stop-gradient), weight 1. It uses the unlabelled frames without negatives (the contrastive pretraining of windows failed, its negatives being often the same surface), and asks a point's feature to stay the same under another crop and zoom, so it depends less on where the point lies in the frame |
+
 Scoring is the recipe's: K = 6 K-means centres (``fit_centres``) on the YCOR training anchors' features, and mean
 per-frame anchor ARI (``anchor_scores``) on the YCOR validation groups and the RUGD validation sequences (resized to
 the same 512 px width, so a box covers the same share of the frame as in ``embed_at_width``).
@@ -84,7 +92,7 @@ from region_pooling import validation_sets  # noqa: E402
 BASE = [(0.4548092815094569 + 0.7728809074931358) / 2, (0.47523242777067015 + 0.6298916537127355) / 2,
         (0.5307042045785337 + 0.6550674545442917) / 2]  # runs/fresh/rows.jsonl, seeds 0, 1, 2
 WORK_WIDTH, CROP, DIM, POINTS, TAU = 512, (256, 480), 32, 8, 0.1
-ROWS = ("anchors", "ceiling", "anchors_crop15", "anchors_vflip", "pair")
+ROWS = ("anchors", "ceiling", "anchors_crop15", "anchors_vflip", "pair", "anchors_consist", "pair_consist")
 
 
 def block(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
@@ -203,6 +211,9 @@ def train(row: str, yc, seed: int, steps: int) -> tuple[DenseFCN, float]:
         labels = [torch.as_tensor(f.anchor_labels()) for f in frames]
     else:
         masks = [torch.as_tensor(yc.load_mask(f).astype(np.int64)) for f in frames]
+    consist = row == "anchors_consist"
+    if consist:  # every training frame, labelled or not, for the view-consistency term
+        unl = [to_tensor(yc.load_image(f)) for f in yc.frames if f.split == "train"]
     model = DenseFCN(classes=0 if row.startswith("anchors") else len(yc.class_table()))
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
@@ -218,9 +229,26 @@ def train(row: str, yc, seed: int, steps: int) -> tuple[DenseFCN, float]:
                 pts.append((b[:, None, :2] + u * b[:, None, 2:]).reshape(-1, 2))
                 labs.append(labels[i].repeat_interleave(POINTS))
             x, kept, keep = augment(gen, [images[i] for i in pick], pts, lo, vflip)
-            fmap = model(x)
+            if consist:
+                upick = torch.randperm(len(unl), generator=gen)[:2].tolist()
+                hw = torch.tensor([float(unl[0].shape[-1]), float(unl[0].shape[-2])])
+                up = [torch.rand(256, 2, generator=gen) * hw for _ in upick]
+                x1, k1, m1 = augment(gen, [unl[i] for i in upick], up, lo, vflip)
+                x2, k2, m2 = augment(gen, [unl[i] for i in upick], up, lo, vflip)
+                fall = model(torch.cat([x, x1, x2]))
+                fmap, f1, f2 = fall[:len(pick)], fall[len(pick):len(pick) + 2], fall[len(pick) + 2:]
+            else:
+                fmap = model(x)
             loss = torch.stack([frame_supcon(sample(fmap[j:j + 1], kept[j], CROP), labs[j][keep[j]])
                                 for j in range(len(pick))]).mean()
+            if consist:  # one point seen in two views: the same feature (each side's target held fixed)
+                cons = []
+                for j in range(2):
+                    both = m1[j] & m2[j]
+                    a = sample(f1[j:j + 1], k1[j][both[m1[j]]], CROP)
+                    b = sample(f2[j:j + 1], k2[j][both[m2[j]]], CROP)
+                    cons.append(1 - 0.5 * ((a * b.detach()).sum(1) + (a.detach() * b).sum(1)).mean())
+                loss = loss + torch.stack(cons).mean()
         else:
             h, w = images[0].shape[-2:]
             ys, xs = torch.meshgrid(torch.arange(2, h, 4.0), torch.arange(2, w, 4.0), indexing="ij")
@@ -258,7 +286,9 @@ def table(path: str) -> int:
     rows: dict[str, dict[int, list[float]]] = {}
     for line in Path(path).read_text().splitlines():
         r = json.loads(line)
-        rows.setdefault(r["row"], {})[r["seed"]] = [r["ycor_val_ari"], r["rugd_val_ari"]]
+        name = r["row"] if r.get("steps", 600) == 600 else f"{r['row']} ({r['steps']} steps)"
+        name += " (fresh seeds 3-8)" if r["seed"] >= 3 else ""
+        rows.setdefault(name, {})[r["seed"]] = [r["ycor_val_ari"], r["rugd_val_ari"]]
     print(f"recipe (this machine): mean {np.mean(BASE):.3f} [{min(BASE):.3f}, {max(BASE):.3f}]")
     print("| row | YCOR val ARI | RUGD val ARI | mean [min, max] | rule |\n|---|---|---|---|---|")
     for name, by_seed in rows.items():
@@ -266,7 +296,7 @@ def table(path: str) -> int:
         m = v.mean(1)
         print(f"| {name} | {v[:, 0].mean():.3f} [{v[:, 0].min():.3f}, {v[:, 0].max():.3f}] | {v[:, 1].mean():.3f} "
               f"[{v[:, 1].min():.3f}, {v[:, 1].max():.3f}] | {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}] | "
-              f"{'probe' if name == 'ceiling' else verdict(list(m), BASE)} |")
+              f"{'probe' if name == 'ceiling' else 'confirm_row.py' if 'fresh' in name else verdict(list(m), BASE)} |")
     return 0
 
 
@@ -329,15 +359,16 @@ def main() -> int:
     with open(a.log, "a") as log:
         for row in a.rows:
             for seed in a.seeds:
-                model, secs = fcn_model("anchors" if row == "pair" else row, yc, seed, a.steps, models)
+                net = {"pair": "anchors", "pair_consist": "anchors_consist"}.get(row, row)
+                model, secs = fcn_model(net, yc, seed, a.steps, models)
                 window = None
-                if row == "pair":
+                if row.startswith("pair"):
                     wm, wcfg = load_model(f"{a.runs}/ycor_default_s{seed}/model")
                     window = encoder_embed_fn(wm, wcfg)
                 rec = score(row, DenseEmbed(model), yc, ru, tw, seed, window)
                 rec.update(steps=a.steps, train_s=secs)
-                if row == "pair":  # the network alone, which must reproduce its ``anchors`` row
-                    alone = score("anchors", DenseEmbed(model), yc, ru, tw, seed)
+                if row.startswith("pair"):  # the network alone, which must reproduce its own row
+                    alone = score(net, DenseEmbed(model), yc, ru, tw, seed)
                     rec["fcn_alone_val_ari"] = [alone["ycor_val_ari"], alone["rugd_val_ari"]]
                 if row == "ceiling":
                     rec["predicted_val_ari"] = [predicted_ari(model, m) for m in (yc, ru)]
