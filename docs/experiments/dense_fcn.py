@@ -57,6 +57,16 @@ scored side by side with the window model of the same seed (``pair``; ``pair_con
 | ``--steps 300`` (rows ``anchors``, ``pair``) | half the steps, the window recipe's length: the network fits its 12 frames perfectly by 600 |
 | anchors_consist | ``anchors`` plus view consistency on all 72 YCOR training frames, labelled or not: each step 2 of them, 256 random points each, two independent crops (the same kind) of the frame; the loss adds 1 - cos of one point's features in the two views (each side's target held fixed, stop-gradient), weight 1. It uses the unlabelled frames without negatives (the contrastive pretraining of windows failed, its negatives being often the same surface), and asks a point's feature to stay the same under another crop and zoom, so it depends less on where the point lies in the frame |
 
+Read (seeds 0-2): ``anchors`` at 300 steps 0.567 [0.520, 0.605], ``pair`` at 300 steps 0.628 [0.613, 0.656] (seed 2,
+0.6131, just under 0.6138), ``anchors_consist`` 0.590 [0.578, 0.612], ``pair_consist`` 0.642 [0.629, 0.662], which
+passes the recipe rule outright. It is the best of several rows read on the same seeds, so it goes to fresh seeds
+too. Declared before any of its seeds 3-8 was trained: ``--rows pair_consist --seeds 3 4 5 6 7 8 --runs
+runs/fresh38/runs --models runs/fcn_models --recipe-log dense_pair_consist_confirm_rows_17.jsonl``, then
+``confirm_row.py dense_pair_consist_confirm_rows_17.jsonl recipe_rows_38_17.jsonl 3 4 5 6 7 8`` (the same rule as
+``pair``'s). Against ``pair`` on the same seeds 3-8 the paired difference is printed too
+(``confirm_row.py dense_pair_consist_confirm_rows_17.jsonl dense_pair_confirm_rows_17.jsonl``), for the question
+whether the consistency term adds to the pair; it is read under the same rule.
+
 Scoring is the recipe's: K = 6 K-means centres (``fit_centres``) on the YCOR training anchors' features, and mean
 per-frame anchor ARI (``anchor_scores``) on the YCOR validation groups and the RUGD validation sequences (resized to
 the same 512 px width, so a box covers the same share of the frame as in ``embed_at_width``).
