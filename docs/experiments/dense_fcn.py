@@ -268,7 +268,8 @@ def train(row: str, yc, seed: int, steps: int) -> tuple[DenseFCN, float]:
             losses = []
             for j, i in enumerate(pick):
                 g = grid[keep[j]] / s  # the kept points in the mask's pixels
-                y = masks[i][g[:, 1].long().clamp(0, masks[i].shape[0] - 1), g[:, 0].long().clamp(0, masks[i].shape[1] - 1)]
+                mh, mw = masks[i].shape
+                y = masks[i][g[:, 1].long().clamp(0, mh - 1), g[:, 0].long().clamp(0, mw - 1)]
                 logits = model.classifier(sample(fmap[j:j + 1], kept[j], CROP).T[None, :, :, None])[0, :, :, 0].T
                 losses.append(F.cross_entropy(logits, y, ignore_index=255))
             loss = torch.stack(losses).mean()
@@ -341,7 +342,8 @@ def fcn_model(row: str, yc, seed: int, steps: int, models: Path | None) -> tuple
 
 def score(row: str, fn, yc, ru, tw: int, seed: int, window=None) -> dict:
     """K = 6 centres on the YCOR training anchors, mean per-frame anchor ARI on both validation sets."""
-    fns = {m.path: fn if window is None else Pair(embed_at_width(window, m.calibration.width, tw), fn) for m in (yc, ru)}
+    fns = {m.path: fn if window is None else Pair(embed_at_width(window, m.calibration.width, tw), fn)
+           for m in (yc, ru)}
     tr = embed_anchors(fns[yc.path], yc, "train")
     c = fit_centres(tr.features, 6, seed)
     sc = [anchor_scores(embed_anchors(fns[m.path], m, "val"), c)["ari"] for m in (yc, ru)]
