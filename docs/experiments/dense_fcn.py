@@ -97,7 +97,7 @@ from offroadlib.method.embed import embed_anchors, encoder_embed_fn
 
 sys.path.insert(0, str(Path(__file__).parent))
 from recipe_table import verdict  # noqa: E402
-from region_pooling import validation_sets  # noqa: E402
+from region_pooling import TABLE_HEAD, table_line, validation_sets  # noqa: E402
 
 BASE = [(0.4548092815094569 + 0.7728809074931358) / 2, (0.47523242777067015 + 0.6298916537127355) / 2,
         (0.5307042045785337 + 0.6550674545442917) / 2]  # runs/fresh/rows.jsonl, seeds 0, 1, 2
@@ -301,13 +301,10 @@ def table(path: str) -> int:
         name += " (fresh seeds 3-8)" if r["seed"] >= 3 else ""
         rows.setdefault(name, {})[r["seed"]] = [r["ycor_val_ari"], r["rugd_val_ari"]]
     print(f"recipe (this machine): mean {np.mean(BASE):.3f} [{min(BASE):.3f}, {max(BASE):.3f}]")
-    print("| row | YCOR val ARI | RUGD val ARI | mean [min, max] | rule |\n|---|---|---|---|---|")
+    print(TABLE_HEAD)
     for name, by_seed in rows.items():
-        v = np.asarray([by_seed[s] for s in sorted(by_seed)])
-        m = v.mean(1)
-        print(f"| {name} | {v[:, 0].mean():.3f} [{v[:, 0].min():.3f}, {v[:, 0].max():.3f}] | {v[:, 1].mean():.3f} "
-              f"[{v[:, 1].min():.3f}, {v[:, 1].max():.3f}] | {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}] | "
-              f"{'probe' if name == 'ceiling' else 'confirm_row.py' if 'fresh' in name else verdict(list(m), BASE)} |")
+        print(table_line(name, by_seed, lambda m: "probe" if name == "ceiling" else "confirm_row.py" if "fresh" in name
+                         else verdict(m, BASE)))
     return 0
 
 

@@ -120,19 +120,27 @@ def wrap(fn, row: str):
     return RegionPooled(fn, *spec)
 
 
+TABLE_HEAD = "| row | YCOR val ARI | RUGD val ARI | mean [min, max] | rule |\n|---|---|---|---|---|"
+
+
+def table_line(name: str, by_seed: dict[int, list[float]], rule) -> str:
+    """One markdown row: a row's per-seed ``[ycor, rugd]`` ARIs as means [min, max], and ``rule(seed means)``."""
+    v = np.asarray([by_seed[s] for s in sorted(by_seed)])
+    m = v.mean(1)
+    return (f"| {name} | {v[:, 0].mean():.3f} [{v[:, 0].min():.3f}, {v[:, 0].max():.3f}] | {v[:, 1].mean():.3f} "
+            f"[{v[:, 1].min():.3f}, {v[:, 1].max():.3f}] | {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}] | "
+            f"{rule(list(m))} |")
+
+
 def table(path: str) -> int:
     rows: dict[str, dict[int, list[float]]] = {}
     for line in Path(path).read_text().splitlines():
         r = json.loads(line)
         rows.setdefault(r["row"], {})[r["seed"]] = [r["ycor_val_ari"], r["rugd_val_ari"]]
     base = [float(np.mean(v)) for _, v in sorted(rows.get("none", {}).items())]
-    print("| row | YCOR val ARI | RUGD val ARI | mean [min, max] | rule |\n|---|---|---|---|---|")
+    print(TABLE_HEAD)
     for name, by_seed in rows.items():
-        v = np.asarray([by_seed[s] for s in sorted(by_seed)])
-        m = v.mean(1)
-        print(f"| {name} | {v[:, 0].mean():.3f} [{v[:, 0].min():.3f}, {v[:, 0].max():.3f}] | {v[:, 1].mean():.3f} "
-              f"[{v[:, 1].min():.3f}, {v[:, 1].max():.3f}] | {m.mean():.3f} [{m.min():.3f}, {m.max():.3f}] | "
-              f"{verdict(list(m), base) if name != 'none' else '-'} |")
+        print(table_line(name, by_seed, lambda m: verdict(m, base) if name != "none" else "-"))
     return 0
 
 
