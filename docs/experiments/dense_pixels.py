@@ -25,14 +25,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from offroadlib.evaluation.evaluate import embed_at_width
+from offroadlib.evaluation.evaluate import embed_at_width, scaled_stride
 from offroadlib.evaluation.metrics import hungarian_scores
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import assign, fit_centres
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
 
 sys.path.insert(0, str(Path(__file__).parent))
-from dense_fcn import DenseEmbed, DenseFCN, Pair  # noqa: E402
+from dense_fcn import DenseEmbed, Pair, fcn_model  # noqa: E402
 from region_pooling import validation_sets  # noqa: E402
 
 STRIDE_1024 = 16
@@ -41,7 +41,7 @@ STRIDE_1024 = 16
 def label_frame(fn, image: np.ndarray, centres: np.ndarray) -> np.ndarray:
     """``(H, W)`` cluster map: ``fn``'s features on a grid of centres, each pixel its nearest grid point's cluster."""
     h, w = image.shape[:2]
-    s = max(4, round(STRIDE_1024 * w / 1024))
+    s = scaled_stride(STRIDE_1024, w, 1024)
     us, vs = np.arange(s / 2, w, s), np.arange(s / 2, h, s)
     gx, gy = np.meshgrid(us, vs)
     z = fn(image, np.stack([gx.ravel(), gy.ravel()], 1).astype(np.float32))
@@ -57,17 +57,13 @@ def main() -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--log", default="dense_pixels_17.jsonl")
     a = p.parse_args()
-    from safetensors.torch import load_file
-
     torch.set_num_threads(2)
     yc, ru, tw = validation_sets(a.data)
     rows = []
     with open(a.log, "a") as log:
         for seed in a.seeds:
             wm, wcfg = load_model(f"{a.runs}/ycor_default_s{seed}/model")
-            net = DenseFCN()
-            net.load_state_dict(load_file(f"{a.models}/anchors_s{seed}_600.safetensors"))
-            dense = DenseEmbed(net)
+            dense = DenseEmbed(fcn_model("anchors", yc, seed, 600, Path(a.models))[0])  # saved by dense_fcn.py
             for method in ("window", "pair"):
                 def fn_for(m):
                     win = embed_at_width(encoder_embed_fn(wm, wcfg), m.calibration.width, tw)
