@@ -3,6 +3,8 @@
 - :class:`EncoderConfig`: what inference needs (the encoder's architecture and the window it
   reads); saved with every model.
 - :class:`AugmentConfig`: the augmentation draw (:mod:`offroadlib.method.augment`).
+- :class:`FrameConfig`: the whole-frame network beside the window encoder (:mod:`offroadlib.method.frame_net`),
+  nested in an :class:`EncoderConfig` as ``frame`` (``None``: windows only).
 - :class:`TrainConfig`: an :class:`EncoderConfig` plus how to train it; nests an
   :class:`AugmentConfig` as ``augment`` (``None``: no augmentation) and takes ``steps``.
 - :class:`StudyParameters`: the study's notebook parameters. A profile's ``parameters`` keys and
@@ -20,14 +22,14 @@ fields, ``augment: bool``, ``epochs``) are read through :func:`offroadlib.method
 from __future__ import annotations
 
 import math
-import typing
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Optional
 
-from .checks import check_config_keys, check_view_scales
+from .checks import check_view_scales
+from .config_base import _Config, _coerce  # noqa: F401  (_coerce: re-exported)
 from .errors import OffroadError
 
-__all__ = ["EncoderConfig", "AugmentConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS", "LR_SCHEDULES",
+__all__ = ["EncoderConfig", "AugmentConfig", "FrameConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS", "LR_SCHEDULES",
            "LOSSES", "ENCODER_ARCHS", "MIN_TAU", "at_width", "config_from_dict", "REFERENCE_WIDTH"]
 
 AUGMENT_IMPLS, ENCODER_ARCHS = ("fused", "kornia"), ("alexnet", "alexnet_s2", "resnet18")
@@ -44,76 +46,6 @@ def at_width(size_1920: float, width: int) -> float:
         (16.0, 64.0)
     """
     return float(size_1920) * int(width) / REFERENCE_WIDTH
-
-
-def _coerce(cls: type, d: Any, what: str) -> dict[str, Any]:
-    """Check ``d``'s keys against dataclass ``cls`` and coerce CLI / YAML scalars by the fields'
-    annotations (3 -> 3.0 for floats, "3" -> 3 for ints, a mapping -> a nested config)."""
-    if not isinstance(d, dict):
-        raise OffroadError(f"{what} config must be a mapping, got {type(d).__name__}")
-    check_config_keys(cls, d, what)
-    hints = typing.get_type_hints(cls)
-    out = {}
-    for k, v in d.items():
-        t = hints[k]
-        args = typing.get_args(t)
-        optional = typing.get_origin(t) is typing.Union and type(None) in args
-        if optional:
-            t = next(a for a in args if a is not type(None))
-        if v is None and optional:
-            out[k] = None
-            continue
-        if isinstance(t, type) and issubclass(t, _Config):  # a nested config: a mapping of its fields
-            if not isinstance(v, (dict, t)):
-                raise OffroadError(f"{what} config {k}: expected a mapping of {t.__name__} fields"
-                                   f"{' or null' if optional else ''}, got {v!r}")
-            out[k] = v if isinstance(v, t) else t.from_dict(v)
-            continue
-        if typing.get_origin(t) is tuple:  # a list of numbers (YAML / JSON) -> a tuple of floats
-            if not isinstance(v, (list, tuple)) or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
-                raise OffroadError(f"{what} config {k}: expected a list of numbers, got {v!r}")
-            out[k] = tuple(float(x) for x in v)
-            continue
-        try:
-            if t is bool:
-                if not isinstance(v, bool):
-                    raise ValueError
-            elif t in (int, float):
-                if isinstance(v, bool) or v is None:
-                    raise ValueError
-                if t is int and isinstance(v, float) and not v.is_integer():
-                    raise ValueError
-                v = t(v)
-            elif t is str and not isinstance(v, str):
-                raise ValueError
-        except (TypeError, ValueError, OverflowError):
-            name = t.__name__ if isinstance(t, type) else str(t)
-            raise OffroadError(f"{what} config {k}: expected {name}, got {v!r}") from None
-        out[k] = v
-    return out
-
-
-class _Config:
-    """``to_dict`` / ``from_dict`` shared by the config dataclasses (``_what`` names them in errors)."""
-
-    _what = "config"
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]):
-        """Build from a (possibly partial) mapping; unknown keys and wrong types raise
-        :class:`OffroadError` naming them; missing keys take their defaults."""
-        return cls(**_coerce(cls, d, cls._what))
-
-    @classmethod
-    def defaults(cls) -> dict[str, Any]:
-        """Field name -> default value."""
-        out = {}
-        for f in fields(cls):
-            out[f.name] = f.default_factory() if f.default is MISSING else f.default
-        return out
 
 
 @dataclass
@@ -143,13 +75,43 @@ class AugmentConfig(_Config):
 
 
 @dataclass
+class FrameConfig(_Config):
+    """The whole-frame network (:mod:`offroadlib.method.frame_net`): its output ``dim``, the frame's width in its
+    input (``work_width`` px), and its training on the anchors (crops of ``crop_min``-1 of the frame's area resized
+    to ``crop_width`` px wide, flip probabilities, ``points`` per anchor box, temperature, steps of
+    ``batch_frames`` frames, Adam ``lr`` on a cosine schedule). Defaults: the rows of ``docs/experiments``."""
+
+    _what = "frame"
+    dim: int = 32
+    work_width: int = 512
+    crop_width: int = 480
+    crop_min: float = 0.4
+    hflip: float = 0.5
+    vflip: float = 0.0
+    points: int = 8
+    tau: float = 0.1
+    steps: int = 600
+    batch_frames: int = 4
+    lr: float = 1e-3
+
+    def __post_init__(self) -> None:
+        small = [k for k in ("dim", "points", "steps", "batch_frames") if int(getattr(self, k)) < 1]
+        if small or int(self.work_width) < 32 or int(self.crop_width) < 32 or not 0 < self.crop_min <= 1 \
+                or not (0 <= self.hflip <= 1 and 0 <= self.vflip <= 1) or not self.tau > MIN_TAU or not self.lr > 0:
+            raise OffroadError(f"frame config needs dim, points, steps, batch_frames >= 1 (got {small or 'ok'}), "
+                               f"work_width, crop_width >= 32, 0 < crop_min <= 1, flip probabilities, tau > {MIN_TAU}, "
+                               f"lr > 0; got {self}")
+
+
+@dataclass
 class EncoderConfig(_Config):
     """What a trained encoder needs at inference (saved with the model; :func:`offroadlib.method.encoder.build_model`).
 
     Sizes are pixels of the source frames (defaults for 640 px wide frames): the clip side ``fg_size``,
     the background window ``bg_scale`` times the clip (``None``: no background, 3-channel input), both
     resized to ``input_size``; the encoder's output dimension ``dim`` and channel multiplier ``width``.
-    ``view_scales``: clip scales a window is embedded at (:func:`~offroadlib.method.embed.embed_views`).
+    ``view_scales``: clip scales a window is embedded at (:func:`~offroadlib.method.embed.embed_views`);
+    ``frame``: the whole-frame network whose features join the window's (:mod:`offroadlib.method.frame_net`).
     """
 
     _what = "encoder"
@@ -160,9 +122,15 @@ class EncoderConfig(_Config):
     width: float = 0.5
     arch: str = "alexnet"  # the paper's; one of ENCODER_ARCHS (offroadlib.method.encoder builds each)
     view_scales: tuple[float, ...] = (1.0,)  # (1.0,): the paper's one view; training always sees scale 1
+    frame: Optional[FrameConfig] = None  # a whole-frame network beside the windows (None: windows only)
 
     def __post_init__(self) -> None:
         self.view_scales = check_view_scales(self.view_scales, f"{self._what} config")
+        if isinstance(self.frame, dict):
+            self.frame = FrameConfig.from_dict(self.frame)
+        if self.frame is not None and not isinstance(self.frame, FrameConfig):
+            raise OffroadError(f"{self._what} config frame: expected a mapping of FrameConfig fields or null, "
+                               f"got {self.frame!r}")
         if self.arch not in ENCODER_ARCHS:
             raise OffroadError(f"{self._what} config arch must be one of {', '.join(ENCODER_ARCHS)}, got {self.arch!r}")
         if not self.fg_size > 0 or (self.bg_scale is not None and not self.bg_scale >= 1):

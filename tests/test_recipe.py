@@ -12,7 +12,8 @@ from offroadlib.method.recipe import Recipe, recipe_from_profile, train_recipe
 from tests.test_train import make_texture_manifest
 
 TINY = dict(clip_1920=240.0, bg_scale=2.0, jitter_1920=30.0, input_size=32, width=0.125, dim=8, steps=3,
-            batch_size=4, n_neg=2, pretrain_steps=3, pretrain_batch=8, K=3, num_threads=1, bf16="off", hue=0.0)
+            batch_size=4, n_neg=2, pretrain_steps=3, pretrain_batch=8, K=3, num_threads=1, bf16="off", hue=0.0,
+            frame_steps=2, frame_dim=4, frame_width=64)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +60,7 @@ def test_train_recipe_writes_run_folder(manifest, tmp_path):
     run = train_recipe(manifest, Recipe(**TINY), tmp_path / "run")
     model, cfg = load_model(tmp_path / "run" / "model")
     centres, meta = load_centres(tmp_path / "run" / "clusters" / "centres.npz")
-    assert centres.shape == (3, 8) and meta["fitted_on"] == "training anchors"
+    assert centres.shape == (3, 8 + 4) and meta["fitted_on"] == "training anchors"  # window 8 + frame 4
     assert cfg.arch == "alexnet_s2" and cfg.fg_size == pytest.approx(12.0)
     p = json.loads((tmp_path / "run" / "pretrain.json").read_text())
     assert p["n_frames"] == 3  # train-split frames only: the test frame is never seen

@@ -124,17 +124,20 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
     evalf = eval_frames(m) or m.frames  # timing only: any frame will do when none is held out
     evalf = evalf[:max(1, int(frames))]
     exact_fn = exact_embed_fn(teacher, tcfg, batch=exact_batch, bf16=bf16)
+    from ..method.frame_net import frame_of
+
+    frame = frame_of(teacher)  # a pair teacher's frame network joins the student's windows
     rows, segs_e, segs_f, masks = [], [], [], []
     img0 = m.load_image(evalf[0])
     for _ in range(3):  # warm-up: trace, freeze and let oneDNN fuse (the first calls profile the graph)
-        segment_fast(student, img0, centres, roi=roi, stride=stride, bf16=bf16)
+        segment_fast(student, img0, centres, roi=roi, stride=stride, bf16=bf16, frame=frame)
         exact_fn(img0, np.repeat(np.array([[img0.shape[1] / 2, img0.shape[0] * 0.75]], np.float32), exact_batch, 0))
     for f in evalf:  # one exact and one fast segmentation per frame, same process, back to back
         img = m.load_image(f)
         c0 = time.process_time()
         se = segment_exact(exact_fn, img, centres, roi=roi, stride=stride, batch=max(exact_batch, 4096))
         c1 = time.process_time()
-        sf = segment_fast(student, img, centres, roi=roi, stride=stride, bf16=bf16)
+        sf = segment_fast(student, img, centres, roi=roi, stride=stride, bf16=bf16, frame=frame)
         c2 = time.process_time()
         both = se.valid & sf.valid
         rows.append({"frame": f.id, "exact_s": se.seconds, "fast_s": sf.seconds, "ratio": se.seconds / sf.seconds,
@@ -156,7 +159,7 @@ def bench_dense(m, teacher, tcfg, student, centres: np.ndarray, frames: int = 2,
         "cpu_ratio": float(np.median([r["cpu_ratio"] for r in rows])),
         "agreement": label_agreement(segs_e, segs_f),
     }
-    for name, fn, segs in (("exact", exact_fn, segs_e), ("fast", dense_embed_fn(student, roi, bf16), segs_f)):
+    for name, fn, segs in (("exact", exact_fn, segs_e), ("fast", dense_embed_fn(student, roi, bf16, frame=frame), segs_f)):
         sc: dict[str, Any] = {"anchor_accuracy": None, "miou": None, "pixel_accuracy": None}
         if m.frames_with_anchors("test"):
             sc["anchor_accuracy"] = float(evaluate_anchors(fn, centres, manifest=m, split="test")["accuracy"])

@@ -42,13 +42,16 @@ def segment_frames(embed_fn: EmbedFn, m: Manifest, frames: Sequence[Frame], cent
         from ..inference.exact import exact_embed_fn
 
         fn = exact_embed_fn(embed_fn.model, embed_fn.cfg)
+    from ..method.frame_net import frame_of
+
+    frame = frame_of(getattr(embed_fn, "model", None))  # a pair model's frame network joins the student's windows
     out = []
     for f in frames:  # one segmentation per frame
         img = m.load_image(f)
         if path == "fast" and student is not None:
             from ..inference.dense import segment_fast
 
-            out.append(segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=fg_size))
+            out.append(segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=fg_size, frame=frame))
         else:
             out.append(segment_exact(fn, img, centres, roi=roi, stride=stride, fg_size=fg_size, batch=batch))
     return out

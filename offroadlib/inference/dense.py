@@ -34,10 +34,11 @@ from .dense_encoder import MULTIPLE, DenseStudent, sample_map
 from ..errors import fail
 from ..method.patches import to_image_tensor
 from .exact import autocast_ctx, image_key, exact_embed_fn, frozen
-from .grid_scores import assign_grid
+from .grid_scores import assign_grid, grid_cosines, top2
 from .segment import Roi, Segmentation, resolve_roi, window_centers
 
-__all__ = ["reflect_index", "region_input", "dense_map", "DenseEmbed", "dense_embed_fn", "segment_fast",
+__all__ = ["reflect_index", "region_input", "dense_map", "DenseEmbed", "dense_embed_fn", "frame_grid_cosines",
+           "segment_fast",
            "attach_student", "segment_dense"]
 
 
@@ -128,8 +129,12 @@ class DenseEmbed:
     ``segment_exact(dense_embed_fn(s), ...)`` runs the student once per frame, whatever its batch).
     """
 
-    def __init__(self, student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True) -> None:
+    def __init__(self, student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True,
+                 frame=None) -> None:
+        from ..method.frame_net import FrameEmbed
+
         self.student, self.roi, self.bf16, self.jit = student, roi, bool(bf16), bool(jit)
+        self.frame = None if frame is None else frame if isinstance(frame, FrameEmbed) else FrameEmbed(frame)
         self.fg_size = int(round(student.cfg.fg_size))
         self._key = None
         self._cache = None
@@ -157,12 +162,18 @@ class DenseEmbed:
         fmap, (ox, oy), in_hw, _ = self._region(image, centers)
         uv = torch.from_numpy(centers - np.array([ox, oy], np.float32)).to(fmap.device)[None]
         with torch.inference_mode():
-            return sample_map(fmap, uv, in_hw)[0].cpu().numpy().astype(np.float32, copy=False)
+            z = sample_map(fmap, uv, in_hw)[0].cpu().numpy().astype(np.float32, copy=False)
+        if self.frame is None:
+            return z
+        from ..method.frame_net import pair
+
+        return pair(z, self.frame(image, centers))
 
 
-def dense_embed_fn(student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True
-                   ) -> DenseEmbed:
-    """Wrap a student as an :data:`~offroadlib.inference.segment.EmbedFn` (anchors, centres, ``evaluate_*``).
+def dense_embed_fn(student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True,
+                   frame=None) -> DenseEmbed:
+    """Wrap a student as an :data:`~offroadlib.inference.segment.EmbedFn` (anchors, centres, ``evaluate_*``);
+    with the teacher's ``frame`` network, the pair of the student's window embedding and the frame's.
 
     Examples:
         >>> from offroadlib.inference.dense_encoder import DenseConfig
@@ -172,7 +183,7 @@ def dense_embed_fn(student: DenseStudent, roi: Roi = "bottom_half", bf16: bool =
         >>> z.shape, fn.fg_size, bool(np.allclose(np.linalg.norm(z, axis=1), 1, atol=1e-5))
         ((2, 8), 8, True)
     """
-    return DenseEmbed(student, roi, bf16, jit)
+    return DenseEmbed(student, roi, bf16, jit, frame)
 
 
 @functools.lru_cache(maxsize=16)
@@ -182,9 +193,23 @@ def _grid(h: int, w: int, roi: Roi, stride: int, fg_size: int, border: str):
     return window_centers(h, w, roi, stride, fg_size, border)[1]
 
 
+def frame_grid_cosines(frame, image: np.ndarray, xs: np.ndarray, ys: np.ndarray, centres: torch.Tensor
+                       ) -> torch.Tensor:
+    """Cosines ``(K, M)`` of the frame network's unit features at the grid ``ys x xs`` (image pixels, row-major)
+    with ``centres (K, D2)`` (the frame part of unit pair centres). ``frame``: a ``FrameNet`` or ``FrameEmbed``."""
+    from ..method.frame_net import FrameEmbed, sample_points
+
+    fe = frame if isinstance(frame, FrameEmbed) else FrameEmbed(frame)
+    fmap, size, s = fe.image_map(image)
+    gy, gx = np.meshgrid(np.asarray(ys, np.float32), np.asarray(xs, np.float32), indexing="ij")
+    pts = torch.from_numpy(np.stack([gx.ravel(), gy.ravel()], 1) * np.float32(s)).to(fmap.device)
+    with torch.inference_mode():
+        return centres.to(fmap.device) @ sample_points(fmap, pts, size).T
+
+
 def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
                  stride: int = 3, fg_size: Optional[int] = None, border: str = "clamp",
-                 bf16: bool = False, jit: bool = True) -> Segmentation:
+                 bf16: bool = False, jit: bool = True, frame=None) -> Segmentation:
     """Segment one image with one student pass over the ROI (same windows and blocks as ``segment_exact``).
 
     Args:
@@ -195,6 +220,9 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
         fg_size: window side for border clamping (default the student's ``fg_size``).
         bf16: bf16 autocast of the student pass.
         jit: use the frozen TorchScript copy (:func:`frozen`).
+        frame: the teacher's frame network (``FrameNet`` or ``FrameEmbed``, :mod:`offroadlib.method.frame_net`), for
+            a teacher with one: each window's label is then the pair's (window cosine from the student's map and
+            frame cosine, averaged), and ``centres`` are the pair's ``(K, D + frame dim)``.
     Returns:
         :class:`~offroadlib.inference.segment.Segmentation` (``n_windows`` = windows read from the map).
     """
@@ -202,7 +230,8 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
     image = np.asarray(image)
     check_shape(image, ("H", "W", 3), "image")
     centres = np.asarray(centres, np.float32)
-    check_shape(centres, ("K", student.dim), "centres")
+    d2 = 0 if frame is None else int(getattr(frame, "net", frame).dim)
+    check_shape(centres, ("K", student.dim + d2), "centres")
     h, w = image.shape[:2]
     fg_size = int(round(student.cfg.fg_size)) if fg_size is None else int(fg_size)
     grid = _grid(h, w, roi if isinstance(roi, str) else tuple(int(v) for v in roi), int(stride), fg_size, border)
@@ -214,8 +243,14 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
     else:
         fmap, (ox, oy), in_hw = dense_map(student, image, grid.roi, bf16, jit)
         with torch.inference_mode():
-            lab_t, sim_t, mar_t = assign_grid(fmap[0], grid.xs - ox, grid.ys - oy, in_hw,
-                                              torch.as_tensor(centres, device=fmap.device))
+            c = torch.as_tensor(centres, device=fmap.device)
+            if frame is None:
+                lab_t, sim_t, mar_t = assign_grid(fmap[0], grid.xs - ox, grid.ys - oy, in_hw, c)
+            else:  # the pair: the mean of the window's and the frame's cosine to each unit centre's two parts
+                c = torch.nn.functional.normalize(c.float(), dim=1)
+                dots, norm = grid_cosines(fmap[0], grid.xs - ox, grid.ys - oy, in_hw, c[:, :student.dim])
+                cos = (dots / norm + frame_grid_cosines(frame, image, grid.xs, grid.ys, c[:, student.dim:])) / 2 ** 0.5
+                lab_t, sim_t, mar_t = top2(cos, torch.ones(cos.shape[1], device=cos.device))
         lab, sim, mar = lab_t.cpu().numpy(), sim_t.cpu().numpy(), mar_t.cpu().numpy()
     return Segmentation(labels=grid.fill(lab, -1), similarity=grid.fill(sim, 0.0), margin=grid.fill(mar, 0.0),
                         valid=grid.fill(np.ones(m, bool), False), roi=grid.roi, stride=grid.stride, n_windows=m,
@@ -240,7 +275,9 @@ def segment_dense(model: torch.nn.Module, cfg, image: np.ndarray, centres: np.nd
         raise fail(f"path must be 'fast' or 'exact', got '{path}'")
     student = student if student is not None else model.__dict__.get("_offroad_student")
     if path == "fast" and student is not None:
-        return segment_fast(student, image, centres, roi=roi, stride=stride, **kw)
+        from ..method.frame_net import frame_of
+
+        return segment_fast(student, image, centres, roi=roi, stride=stride, frame=frame_of(model), **kw)
     if path == "fast":
         warnings.warn("segment_dense: this model has no distilled student; using the exact batched path",
                       RuntimeWarning, stacklevel=2)

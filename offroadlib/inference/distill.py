@@ -38,6 +38,7 @@ from ..checks import check_config_keys
 from ..errors import OffroadError, fail
 from ..io import atomic_path, read_json, write_json
 from ..data.manifest import Manifest
+from ..method.frame_net import FrameEmbed, frame_of
 from ..method.patches import to_image_tensor
 from .segment import resolve_roi
 from ..schedule import adam, cosine_decay
@@ -147,7 +148,10 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
         manifests: frames to distil on (images only; see :class:`DistillConfig` for which).
         cfg: :class:`DistillConfig` (default one when None).
         out_dir: where ``student.safetensors`` / ``student.json`` go (None: not saved).
-        centres: ``(K, D)`` teacher K-means centres for the cross-entropy term (None: cosine only).
+        centres: ``(K, D)`` teacher K-means centres for the cross-entropy term (None: cosine only). For a teacher with
+            a frame network (:mod:`offroadlib.method.frame_net`) the student learns its window embeddings (``D`` =
+            ``teacher.dim``) and the centres are the pair's: the labels of the cross-entropy term pair the
+            student's (or the teacher's) window embedding with the teacher's fixed frame features.
         init: continue from this student's weights (its architecture replaces ``cfg``'s widths/stride).
     Returns:
         :class:`DistillResult` (student in eval mode, per-step history, paths, log).
@@ -167,8 +171,10 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     t0 = time.perf_counter()
-    teach = exact_embed_fn(t_model, tcfg, batch=cfg.teacher_batch)
-    xs, uvs, zts, sizes = [], [], [], set()
+    teach = exact_embed_fn(t_model, tcfg, batch=cfg.teacher_batch, pair=False)  # the student learns the windows
+    net = frame_of(t_model)
+    frame = FrameEmbed(net) if net is not None and centres is not None else None
+    xs, uvs, zts, zfs, sizes = [], [], [], [], set()
     frames = _frames(ms, cfg)
     for m, f in tqdm(frames, desc="teacher targets", disable=not progress, file=sys.stderr, leave=False):
         img = m.load_image(f)  # one teacher pass per frame over its target windows
@@ -179,12 +185,19 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
         sizes.add(tuple(x.shape[2:]))
         uvs.append(torch.from_numpy(c - np.array([ox, oy], np.float32)))
         zts.append(torch.from_numpy(teach(img, c)))
+        if frame is not None:  # the teacher's frame features there: the labels are the pair's
+            zfs.append(torch.from_numpy(frame(img, c)))
     if len(sizes) != 1:
         raise fail(f"distillation needs frames of one size, got ROI inputs {sorted(sizes)}")
     teacher_s = time.perf_counter() - t0
     X, UV, ZT = torch.stack(xs), torch.stack(uvs).to(device), torch.stack(zts).to(device)  # (F,3,Hp,Wp) (F,N,2) (F,N,D)
     C = None if centres is None else F.normalize(torch.as_tensor(np.asarray(centres, np.float32), device=device), dim=1)
-    tgt_lab = None if C is None else (ZT @ C.T).argmax(-1)  # (F, N) teacher labels
+    ZF = torch.stack(zfs).to(device) if zfs else None  # (F, N, D2): fixed; the student's windows pair with it
+
+    def paired(z: torch.Tensor, idx=None) -> torch.Tensor:
+        return z if ZF is None else torch.cat([z, ZF if idx is None else ZF[idx]], -1) / math.sqrt(2.0)
+
+    tgt_lab = None if C is None else (paired(ZT) @ C.T).argmax(-1)  # (F, N) teacher labels
     if init is not None:
         if init.dim != dcfg.dim or init.cfg.margin != margin:
             raise OffroadError(f"init student has dim {init.dim}, margin {init.cfg.margin}; the teacher needs "
@@ -209,7 +222,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
         loss = loss_cos
         agree = float("nan")
         if C is not None:
-            logits = zs @ C.T / cfg.ce_tau                            # (b, N, K)
+            logits = paired(zs, idx) @ C.T / cfg.ce_tau               # (b, N, K)
             loss_ce = F.cross_entropy(logits.reshape(-1, C.shape[0]), tgt_lab[idx].reshape(-1))
             loss = loss + cfg.ce_weight * loss_ce
             agree = float((logits.argmax(-1) == tgt_lab[idx]).float().mean())

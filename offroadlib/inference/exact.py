@@ -65,10 +65,13 @@ def frozen(module: torch.nn.Module, x: torch.Tensor, bf16: bool = False):
 class ExactEmbed:
     """The teacher as a fast :data:`~offroadlib.inference.segment.EmbedFn`: composed windows in batches of ``batch``,
     ``torch.inference_mode``, channels-last, optional bf16 autocast. Same embeddings as
-    :class:`offroadlib.evaluation.evaluate.EncoderEmbed` (to float32 rounding; bf16 to ~1e-2)."""
+    :class:`offroadlib.evaluation.evaluate.EncoderEmbed` (to float32 rounding; bf16 to ~1e-2): for a model with a
+    frame network the pair (:func:`~offroadlib.method.frame_net.pair`), unless ``pair=False`` (windows only)."""
 
     def __init__(self, model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False,
-                 channels_last: bool = True, jit: bool = True) -> None:
+                 channels_last: bool = True, jit: bool = True, pair: bool = True) -> None:
+        from ..method.frame_net import FrameEmbed, frame_of
+
         if int(batch) < 1:
             raise fail(f"batch must be >= 1, got {batch}")
         self.model, self.cfg, self.batch, self.bf16 = model.eval(), cfg, int(batch), bool(bf16)
@@ -77,6 +80,8 @@ class ExactEmbed:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.fg_size = int(round(cfg.fg_size))
         self._key, self._img = None, None
+        net = frame_of(model) if pair else None
+        self.frame = FrameEmbed(net) if net is not None else None
 
     @torch.inference_mode()
     def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
@@ -102,10 +107,16 @@ class ExactEmbed:
                     out[s:s + n] = net(x)[:n].float().cpu().numpy()
             return out
 
-        return embed_views(one, self.cfg.view_scales)
+        z = embed_views(one, self.cfg.view_scales)
+        if self.frame is None:
+            return z
+        from ..method.frame_net import pair
+
+        return pair(z, self.frame(np.asarray(image), c.cpu().numpy()))
 
 
-def exact_embed_fn(model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False, jit: bool = True
-                   ) -> ExactEmbed:
-    """The teacher's fastest exact :data:`~offroadlib.inference.segment.EmbedFn` (see :class:`ExactEmbed`)."""
-    return ExactEmbed(model, cfg, batch, bf16, jit=jit)
+def exact_embed_fn(model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False, jit: bool = True,
+                   pair: bool = True) -> ExactEmbed:
+    """The teacher's fastest exact :data:`~offroadlib.inference.segment.EmbedFn` (see :class:`ExactEmbed`;
+    ``pair=False``: the window embeddings alone, for a model with a frame network)."""
+    return ExactEmbed(model, cfg, batch, bf16, jit=jit, pair=pair)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-__all__ = ["assign_grid"]
+__all__ = ["assign_grid", "grid_cosines", "top2"]
 
 
 def _taps(u: np.ndarray, n_in: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -22,8 +22,24 @@ def _taps(u: np.ndarray, n_in: int, n: int) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def assign_grid(fmap: torch.Tensor, us: np.ndarray, vs: np.ndarray, in_hw: tuple[int, int], centres: torch.Tensor):
-    """Label every point of the grid ``vs x us`` (input pixels) of a map ``(D, h, w)``: the argmax cosine of the
-    bilinearly read (unnormalised) embedding to the centres ``(K, D)``, with its cosine and margin.
+    """See :func:`grid_cosines`: ``labels (M,)``, ``best cosine (M,)``, ``margin (M,)`` of the map's grid points."""
+    dots, norm = grid_cosines(fmap, us, vs, in_hw, torch.nn.functional.normalize(centres.float(), dim=1))
+    return top2(dots, norm)
+
+
+def top2(dots: torch.Tensor, norm: torch.Tensor):
+    """``dots (K, M)`` / ``norm (M,)`` -> ``labels (M,)``, ``best cosine (M,)``, ``margin (M,)`` (one centre: margin
+    = cosine + 1)."""
+    if dots.shape[0] >= 2:
+        top = torch.topk(dots, 2, dim=0)
+        return top.indices[0], top.values[0] / norm, (top.values[0] - top.values[1]) / norm
+    return torch.zeros(dots.shape[1], dtype=torch.int64, device=dots.device), dots[0] / norm, dots[0] / norm + 1.0
+
+
+def grid_cosines(fmap: torch.Tensor, us: np.ndarray, vs: np.ndarray, in_hw: tuple[int, int], centres: torch.Tensor):
+    """Score every point of the grid ``vs x us`` (input pixels) of a map ``(D, h, w)`` against ``centres (K, D)``:
+    the bilinearly read (unnormalised) embedding's dot products and its norm (:func:`assign_grid` takes the argmax
+    cosine, with its cosine and margin).
 
     The same numbers as reading the map with :func:`~offroadlib.inference.dense_encoder.sample_map` and
     scoring every column (to float rounding; ``tests/test_dense.py`` compares them), computed in the map's own
@@ -31,13 +47,14 @@ def assign_grid(fmap: torch.Tensor, us: np.ndarray, vs: np.ndarray, in_hw: tuple
     taken on the map (``K`` channels) and interpolated; the squared norm of a bilinear mix of four cells is a
     quadratic form in their dot products, so five ``(h, w)`` Gram maps (each cell with itself, its right, lower,
     lower-right neighbour, and the right neighbour with the lower one) give it at every grid point. Cost:
-    ``(K + 5) D h w`` multiply-adds plus a few per grid point. Returns ``labels (M,)``, ``best cosine (M,)``,
-    ``margin (M,)``, row-major over ``(len(vs), len(us))``.
+    ``(K + 5) D h w`` multiply-adds plus a few per grid point. Returns the dot products ``(K, M)`` with the
+    ``centres`` as given (:func:`assign_grid` normalises them first) and the norms ``(M,)`` of the read embeddings,
+    row-major over ``(len(vs), len(us))``.
     """
     d, h, w = fmap.shape
     dev = fmap.device
     z = fmap.float()
-    c = torch.nn.functional.normalize(centres.float(), dim=1)
+    c = centres.float()
     k = c.shape[0]
     x0, x1, ax = (torch.from_numpy(v).to(dev) for v in _taps(us, in_hw[1], w))
     y0, y1, ay = (torch.from_numpy(v).to(dev) for v in _taps(vs, in_hw[0], h))
@@ -56,8 +73,4 @@ def assign_grid(fmap: torch.Tensor, us: np.ndarray, vs: np.ndarray, in_hw: tuple
     row = wx0 ** 2 * g0[0] + wx1 ** 2 * g1[0] + 2 * wx0 * wx1 * g0[1]      # (h, gw): |z|^2 within a map row
     cross = wx0 ** 2 * g0[2] + wx1 ** 2 * g1[2] + wx0 * wx1 * (g0[3] + g0[4])  # (h, gw): row r with row r + 1
     sq = wy0 ** 2 * row[y0] + wy1 ** 2 * row[y1] + 2 * wy0 * wy1 * cross[y0]  # (gh, gw)
-    norm = sq.clamp_min(1e-24).sqrt().float().reshape(-1)
-    if k >= 2:
-        top = torch.topk(dots, 2, dim=0)
-        return top.indices[0], top.values[0] / norm, (top.values[0] - top.values[1]) / norm
-    return torch.zeros(dots.shape[1], dtype=torch.int64, device=dev), dots[0] / norm, dots[0] / norm + 1.0
+    return dots, sq.clamp_min(1e-24).sqrt().float().reshape(-1)

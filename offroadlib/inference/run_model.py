@@ -126,8 +126,9 @@ def load_run(run: str | Path, device: str = "cpu") -> RunModel:
         raise fail("no cluster centres: the run folder needs clusters/centres.npz (train --k K writes it)",
                    cpath, None, "--model")
     centres, cmeta = load_centres(cpath)
-    if centres.shape[1] != model.dim:
-        raise fail(f"centres have dimension {centres.shape[1]}, the model embeds in {model.dim}", cpath, None, "centres")
+    if centres.shape[1] != model.embed_dim:
+        raise fail(f"centres have dimension {centres.shape[1]}, the model embeds in {model.embed_dim}", cpath, None,
+                   "centres")
     mmeta = read_json(mdir / "model.json") if (mdir / "model.json").is_file() else {}
     width = _width_from(cmeta) or _width_from(mmeta) or _width_from_clip(run, cfg.fg_size)
     return RunModel(run, model, cfg, centres, {"centres": cmeta, "model": {k: v for k, v in (mmeta or {}).items()
@@ -203,4 +204,8 @@ def build_segmenter(run, m, frames, exact: bool, stride, roi: str, distill_steps
               "(no label is used)", file=sys.stderr)
     student, folder, _ = student_for(run, src, width, steps=distill_steps, seed=seed, progress=progress)
     settings["student"] = sha256_file(folder / "student.safetensors")
-    return (lambda img: segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=window)), settings
+    from ..method.frame_net import frame_of
+
+    frame = frame_of(run.model)
+    return (lambda img: segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=window, frame=frame)), \
+        settings

@@ -74,14 +74,33 @@ def embed_boxes(model: torch.nn.Module, image: np.ndarray | torch.Tensor, center
 
 
 class EncoderEmbed:
-    """:data:`EmbedFn` of a trained (or random) encoder: ``(image (H, W, 3), centers (N, 2)) -> (N, D)``."""
+    """:data:`EmbedFn` of a trained (or random) encoder: ``(image (H, W, 3), centers (N, 2)) -> (N, D)``; for an
+    encoder with a frame network (:mod:`offroadlib.method.frame_net`) the pair of both, ``D = model.embed_dim``."""
 
     def __init__(self, model, cfg, batch: int = 4096) -> None:
+        from .frame_net import FrameEmbed, frame_of
+
         self.model, self.cfg, self.batch = model, cfg, int(batch)
         self.fg_size = int(round(cfg.fg_size))
+        net = frame_of(model)
+        self.frame = FrameEmbed(net) if net is not None else None
 
     def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
-        return embed_boxes(self.model, image, centers, self.cfg, self.batch)
+        z = embed_boxes(self.model, image, centers, self.cfg, self.batch)
+        if self.frame is None:
+            return z
+        from .frame_net import pair
+
+        return pair(z, self.frame(np.asarray(image) if not isinstance(image, torch.Tensor) else _as_uint8(image),
+                                  np.asarray(centers, np.float32)))
+
+
+def _as_uint8(image: torch.Tensor) -> np.ndarray:
+    """A ``(3, H, W)`` tensor (uint8, or float in [0, 1]) as an ``(H, W, 3)`` uint8 array."""
+    t = image.detach().cpu()
+    if t.dtype != torch.uint8:
+        t = (t.float().clamp(0, 1) * 255).round().to(torch.uint8)
+    return t.permute(1, 2, 0).contiguous().numpy()
 
 
 def encoder_embed_fn(model, cfg, batch: int = 4096) -> EncoderEmbed:

@@ -56,6 +56,12 @@ class UnitEncoder(nn.Module):
                                f"input_size >= 32; got {in_channels}, {dim}, {width}, {input_size}")
         self.in_channels, self.dim, self.width, self.input_size, self.arch = in_channels, dim, width, input_size, arch
 
+    @property
+    def embed_dim(self) -> int:
+        """Dimension of the embedding a window gets: ``dim``, plus the frame network's (:mod:`.frame_net`)."""
+        net = getattr(self, "frame_net", None)
+        return self.dim + (int(net.dim) if net is not None else 0)
+
     def _check(self, x: torch.Tensor) -> None:
         if x.ndim != 4 or x.shape[1] != self.in_channels or x.shape[2:] != (self.input_size, self.input_size):
             raise OffroadError(f"{type(self).__name__} expects (B, {self.in_channels}, {self.input_size}, "
@@ -186,8 +192,16 @@ class ResNetEncoder(UnitEncoder):
 
 def build_model(cfg: EncoderConfig) -> UnitEncoder:
     """The untrained encoder of ``cfg`` (any :class:`~offroadlib.config.EncoderConfig`, e.g. a ``TrainConfig``):
-    :class:`PatchEncoder` for the AlexNet archs, :class:`ResNetEncoder` for ``resnet18``."""
+    :class:`PatchEncoder` for the AlexNet archs, :class:`ResNetEncoder` for ``resnet18``; with ``cfg.frame``, a
+    :class:`~offroadlib.method.frame_net.FrameNet` as its ``frame_net`` (built after the window layers, so
+    their initialisation is the same with it or without)."""
     arch = getattr(cfg, "arch", "alexnet")
     if arch == "resnet18":
-        return ResNetEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)
-    return PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size, arch)
+        model: UnitEncoder = ResNetEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size)
+    else:
+        model = PatchEncoder(cfg.in_channels, cfg.dim, cfg.width, cfg.input_size, arch)
+    if getattr(cfg, "frame", None) is not None:
+        from .frame_net import FrameNet
+
+        model.frame_net = FrameNet(cfg.frame)
+    return model

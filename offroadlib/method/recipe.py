@@ -71,6 +71,11 @@ class Recipe(_Config):
     rot90: float = 0.0            # a quarter turn's probability (AugmentConfig.rot90)
     blur: float = 0.0             # Gaussian blur's largest sigma, input pixels (AugmentConfig.blur)
     view_scales: tuple = (1.0, 1.5)  # windows embedded at 1x and 1.5x the clip, averaged (validation, README)
+    frame_steps: int = 600        # the whole-frame network beside the windows (0: windows only; validation, README)
+    frame_dim: int = 32
+    frame_width: int = 512        # the frame's width in the network's input (its crops: 15/16 of it)
+    frame_crop_min: float = 0.4   # its training crops: 40-100 % of the frame's area
+    frame_vflip: float = 0.0      # upside-down mirroring of its crops (0.5: lower on validation)
     K: int = 6
     seed: int = 0
     bf16: str = "auto"            # auto: on where the CPU has native bf16 (AMX / AVX512-BF16), else off
@@ -81,9 +86,11 @@ class Recipe(_Config):
         self.view_scales = check_view_scales(self.view_scales, "recipe")
         if self.bf16 not in BF16_SETTINGS:
             raise OffroadError(f"recipe bf16 must be auto, on or off, got {self.bf16!r}")
-        if int(self.K) < 2 or int(self.steps) < 1 or int(self.pretrain_steps) < 0 or not self.clip_1920 > 0:
-            raise OffroadError(f"recipe needs K >= 2, steps >= 1, pretrain_steps >= 0, clip_1920 > 0; got "
-                               f"{self.K}, {self.steps}, {self.pretrain_steps}, {self.clip_1920}")
+        if int(self.K) < 2 or int(self.steps) < 1 or int(self.pretrain_steps) < 0 or not self.clip_1920 > 0 \
+                or int(self.frame_steps) < 0:
+            raise OffroadError(f"recipe needs K >= 2, steps >= 1, pretrain_steps >= 0, clip_1920 > 0, frame_steps >= 0; "
+                               f"got {self.K}, {self.steps}, {self.pretrain_steps}, {self.clip_1920}, {self.frame_steps}")
+        self.frame_config()  # checks the frame network's values
 
     def use_bf16(self, device: torch.device) -> bool:
         return use_bf16(self.bf16, device)
@@ -109,6 +116,16 @@ class Recipe(_Config):
         base = dict(hue=self.hue, brightness=self.brightness, contrast=self.contrast, saturation=self.saturation,
                     grey=self.grey, hflip=self.hflip, vflip=self.vflip, rot90=self.rot90, blur=self.blur)
         return AugmentConfig(**{**base, **kw})
+
+    def frame_config(self):
+        """The :class:`~offroadlib.config.FrameConfig` of the whole-frame network, or None (``frame_steps`` 0)."""
+        from ..config import FrameConfig
+
+        if int(self.frame_steps) == 0:
+            return None
+        w = int(self.frame_width)
+        return FrameConfig(dim=int(self.frame_dim), work_width=w, crop_width=max(32, w * 15 // 16),
+                           steps=int(self.frame_steps), crop_min=float(self.frame_crop_min), vflip=float(self.frame_vflip))
 
     def pretrain_config(self):
         from .pretrain import PretrainConfig
@@ -152,7 +169,9 @@ def recipe_from_profile(profile: str = "real", overrides: Optional[dict[str, Any
 def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_dir: str | Path,
                  progress: bool = False, model_dir: Optional[str | Path] = None) -> dict[str, Any]:
     """Pretrain (all frames of the ``train`` split, labelled or not; every frame of a manifest without
-    splits), fine-tune on the training anchors, fit K-means centres on them; write the run folder.
+    splits), fine-tune on the training anchors, train the whole-frame network on them (``frame_steps``;
+    :mod:`offroadlib.method.frame_net`) and save it in the model as its ``frame_net``, fit K-means centres on the
+    training anchors' (pair) embeddings; write the run folder.
 
     Returns:
         ``{"model", "config" (TrainConfig), "centres" (K, D), "paths", "pretrain" (log), "train" (log),
@@ -189,6 +208,9 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
     mdir = Path(model_dir) if model_dir is not None else out / "model"
     res = train(ms, cfg, mdir, split=split or "train", progress=progress, init_state=state)
     res.log["pretrain"] = {k: v for k, v in plog.items() if k != "history"}
+    flog = None
+    if recipe.frame_config() is not None:  # the whole-frame network, saved in the model beside the windows
+        cfg, flog = _attach_frame(res, ms, split, recipe, dev, mdir, progress)
     anchors = embed_anchors(encoder_embed_fn(res.model, cfg), ms, split)
     centres = fit_centres(anchors.features, k=recipe.K, seed=recipe.seed)
     paths = {"model": mdir, "centres": out / "clusters" / "centres.npz",
@@ -201,10 +223,28 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
                 "loss_last": float(np.mean(plog["history"][-20:])) if plog["history"] else None})
     secs = time.perf_counter() - t0
     write_json(paths["recipe"], {"recipe": recipe.to_dict(), "train_config": cfg.to_dict(), "seconds": secs,
-                                 "pretrain_frames": len(frames),
+                                 "pretrain_frames": len(frames), "frame_net": flog,
                                  "train_frames": int(len(np.unique(anchors.frame_index)))})
     return {"model": res.model, "config": cfg, "centres": centres, "paths": paths, "pretrain": plog,
-            "train": res.log, "result": res, "seconds": secs}
+            "train": res.log, "result": res, "seconds": secs, "frame_net": flog}
+
+
+def _attach_frame(res, ms: Sequence[Manifest], split: Optional[str], recipe: Recipe, dev, mdir: Path, progress: bool):
+    """Train the frame network on the ``split`` frames' anchors, make it the fine-tuned model's ``frame_net`` and
+    save the model again with it; returns ``(config with frame, log)``."""
+    from .checkpoint import save_model
+    from .frame_net import train_frame_net
+    from ..io import read_json
+
+    fcfg = recipe.frame_config()
+    items = [(m.load_image(f), f.anchor_boxes(), f.anchor_labels()) for m in ms for f in m.frames_with_anchors(split)]
+    frame_net, flog = train_frame_net(items, fcfg, seed=recipe.seed, device=dev, progress=progress)
+    cfg = dataclasses.replace(res.config, frame=fcfg)
+    res.model.frame_net = frame_net.to(dev).eval()
+    res.config = cfg
+    meta = read_json(mdir / "model.json")
+    save_model(mdir, res.model, cfg.to_dict(), {k: v for k, v in meta.items() if k not in ("format", "config")})
+    return cfg, flog
 
 
 def replace(recipe: Recipe, **kw) -> Recipe:

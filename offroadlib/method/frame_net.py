@@ -1,0 +1,277 @@
+"""A whole-frame network beside the window encoder: one pass a frame, a feature at every anchor or pixel.
+
+Why: a window (the clip and its background) never sees where in the scene it lies, nor the surface around it
+beyond its background. On YCOR's validation groups, even the window encoder trained on dense class masks stayed
+near 0.52 anchor ARI, where this network, trained on the same masks, reached 0.66 (``docs/experiments``,
+seventeenth session). Trained on the clicks alone and joined to the window's embedding, it passed the recipe rule
+on fresh seeds (+0.041 [+0.012, +0.069] validation ARI).
+
+:class:`FrameNet`: the frame resized to ``work_width`` px; four stride-2 stages of two 3x3 convolutions with
+BatchNorm and ReLU (32, 64, 128, 128 channels; the fourth stage's last two dilated 2 and 4), a feature pyramid back
+to stride 4 (64 channels: lateral 1x1 convolutions, nearest upsampling) and a 3x3 + 1x1 head to ``dim``.
+0.79 M parameters at ``dim`` 32; :meth:`FrameNet.macs` counts a frame's multiply-accumulates.
+
+A point's feature is the map read bilinearly there, unit length (:func:`sample_points`). The pair embedding
+(:func:`pair`) of a window model with a frame network is the two unit embeddings side by side, divided by sqrt(2),
+so it is unit length and its cosine is the mean of the two cosines. :class:`FrameEmbed` embeds points of one image
+(its map cached per image); :func:`train_frame_net` trains the network on the anchors with the supervised
+contrastive loss within each frame (:func:`offroadlib.method.losses.frame_supcon`) on kornia crop-and-resize crops.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Optional, Sequence
+
+import kornia
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from ..config import FrameConfig
+from ..errors import OffroadError
+from .losses import frame_supcon
+
+__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "pair", "crop_height",
+           "augment_frames", "train_frame_net"]
+
+MEAN, STD = 0.45, 0.25  # input standardisation (the frames' grey level, roughly)
+
+
+def _block(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, dilation, dilation, bias=False), nn.BatchNorm2d(cout),
+                         nn.ReLU(inplace=True))
+
+
+class FrameNet(nn.Module):
+    """``(B, 3, H, W)`` in [0, 1] -> ``(B, dim, ceil(H / 4), ceil(W / 4))`` feature map (not normalised).
+
+    Examples:
+        >>> _ = torch.manual_seed(0)
+        >>> net = FrameNet(FrameConfig(dim=8)).eval()
+        >>> tuple(net(torch.rand(1, 3, 64, 96)).shape)
+        (1, 8, 16, 24)
+    """
+
+    def __init__(self, cfg: Optional[FrameConfig] = None) -> None:
+        super().__init__()
+        self.cfg = cfg or FrameConfig()
+        self.dim = int(self.cfg.dim)
+        self.s1 = nn.Sequential(_block(3, 32, 2), _block(32, 32))
+        self.s2 = nn.Sequential(_block(32, 64, 2), _block(64, 64))
+        self.s3 = nn.Sequential(_block(64, 128, 2), _block(128, 128))
+        self.s4 = nn.Sequential(_block(128, 128, 2), _block(128, 128, 1, 2), _block(128, 128, 1, 4))
+        self.lat = nn.ModuleList([nn.Conv2d(c, 64, 1) for c in (64, 128, 128)])
+        self.head = nn.Sequential(_block(64, 64), nn.Conv2d(64, self.dim, 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.ndim != 4 or x.shape[1] != 3:
+            raise OffroadError(f"FrameNet expects (B, 3, H, W), got {tuple(x.shape)}")
+        x2 = self.s2(self.s1((x - MEAN) / STD))
+        x3 = self.s3(x2)
+        x4 = self.s4(x3)
+        p = self.lat[2](x4)
+        p = self.lat[1](x3) + F.interpolate(p, size=x3.shape[-2:], mode="nearest")
+        p = self.lat[0](x2) + F.interpolate(p, size=x2.shape[-2:], mode="nearest")
+        return self.head(p)
+
+    def macs(self, height: int, width: int) -> int:
+        """Forward multiply-accumulates of one ``height x width`` input (convolutions), by tracing it."""
+        total = 0
+
+        def hook(mod: nn.Module, inp: tuple, out: torch.Tensor) -> None:
+            nonlocal total
+            total += out[0].numel() * mod.in_channels * mod.kernel_size[0] * mod.kernel_size[1] // mod.groups
+
+        hs = [m.register_forward_hook(hook) for m in self.modules() if isinstance(m, nn.Conv2d)]
+        was = self.training
+        with torch.no_grad():
+            self.eval()(torch.zeros(1, 3, int(height), int(width), device=next(self.parameters()).device))
+        self.train(was)
+        for h in hs:
+            h.remove()
+        return total
+
+
+def frame_input(image: np.ndarray, work_width: int, device: torch.device | str = "cpu") -> torch.Tensor:
+    """``(H, W, 3)`` uint8 -> ``(1, 3, h, work_width)`` float in [0, 1], resized with antialiasing (h keeps the
+    aspect: ``round(H * work_width / W)``)."""
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise OffroadError(f"frame_input expects an (H, W, 3) image, got shape {img.shape}")
+    t = torch.from_numpy(np.ascontiguousarray(img)).to(device).permute(2, 0, 1)[None].float() / 255.0
+    h = max(8, round(img.shape[0] * work_width / img.shape[1]))
+    return F.interpolate(t, size=(h, int(work_width)), mode="bilinear", antialias=True, align_corners=False)
+
+
+def sample_points(fmap: torch.Tensor, pts: torch.Tensor, size: Sequence[int]) -> torch.Tensor:
+    """Read ``fmap (1, D, h, w)`` bilinearly at ``pts (N, 2)`` ``[x, y]`` (pixels of the ``size = (H, W)`` input
+    it was computed from): ``(N, D)`` unit vectors."""
+    g = torch.stack([pts[:, 0] / size[1], pts[:, 1] / size[0]], 1) * 2 - 1
+    z = F.grid_sample(fmap, g.view(1, 1, -1, 2).to(fmap.dtype), mode="bilinear", align_corners=False)
+    return F.normalize(z[0, :, 0].T.float(), dim=1)
+
+
+class FrameEmbed:
+    """:data:`~offroadlib.method.embed.EmbedFn` of a :class:`FrameNet`: ``(image (H, W, 3), centers (N, 2)) ->
+    (N, D)`` unit vectors, one pass of the network per image (its map is kept for the next call on the same
+    image, as :func:`~offroadlib.inference.segment.segment_exact` calls in batches)."""
+
+    def __init__(self, net: FrameNet) -> None:
+        self.net = net.eval()
+        self._key: Any = None
+        self._map: Any = None
+
+    @torch.no_grad()
+    def image_map(self, image: np.ndarray) -> tuple[torch.Tensor, tuple[int, int], float]:
+        """``(map (1, D, h/4, w/4), input size (h, w), scale input px / image px)`` of one image."""
+        from ..inference.exact import image_key
+
+        key = image_key(np.asarray(image))
+        if self._key != key:
+            x = frame_input(image, self.net.cfg.work_width, next(self.net.parameters()).device)
+            self._key, self._map = key, (self.net.eval()(x).float(), tuple(x.shape[-2:]),
+                                         self.net.cfg.work_width / image.shape[1])
+        return self._map
+
+    @torch.no_grad()
+    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        fmap, size, s = self.image_map(image)
+        pts = torch.as_tensor(np.asarray(centers, np.float32).reshape(-1, 2) * s, device=fmap.device)
+        return sample_points(fmap, pts, size).cpu().numpy()
+
+
+def frame_of(model: Any) -> Optional[FrameNet]:
+    """The frame network a window model carries (``model.frame_net``), or None."""
+    net = getattr(model, "frame_net", None) if isinstance(model, nn.Module) else None
+    return net if isinstance(net, FrameNet) else None
+
+
+def pair(window: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """Two embeddings of the same points side by side: ``(N, D1)``, ``(N, D2)`` -> ``(N, D1 + D2)`` unit length
+    (each part normalised, then both divided by sqrt(2)).
+
+    Examples:
+        >>> z = pair(np.array([[3.0, 4.0]]), np.array([[0.0, 2.0]]))
+        >>> [round(float(v), 4) for v in z[0]], round(float(np.linalg.norm(z)), 4)
+        ([0.4243, 0.5657, 0.0, 0.7071], 1.0)
+    """
+    a = window / np.maximum(np.linalg.norm(window, axis=1, keepdims=True), 1e-12)
+    b = frame / np.maximum(np.linalg.norm(frame, axis=1, keepdims=True), 1e-12)
+    return (np.concatenate([a, b], 1) / math.sqrt(2.0)).astype(np.float32)
+
+
+def crop_height(cfg: FrameConfig, height: int, width: int) -> int:
+    """Training crops' height for frames of ``height x width``: ``crop_width`` times the aspect, to a multiple
+    of 16 (at least 32).
+
+    Examples:
+        >>> crop_height(FrameConfig(), 544, 1024)
+        256
+    """
+    return max(32, int(round(cfg.crop_width * height / width / 16)) * 16)
+
+
+def augment_frames(gen: torch.Generator, images: torch.Tensor, pts: Sequence[torch.Tensor], cfg: FrameConfig,
+                   out_hw: tuple[int, int]) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
+    """Random crops of ``crop_min``-1 of each frame's area (its aspect), resized to ``out_hw`` by kornia's
+    crop-and-resize, mirrored with the config's probabilities; the points follow.
+
+    Args:
+        images: ``(B, 3, h, w)`` frames; pts: per frame ``(N_i, 2)`` ``[x, y]`` pixels of them.
+    Returns:
+        ``(B, 3, *out_hw)`` crops; per frame the points inside the crop ``(M_i, 2)`` in crop pixels and the mask
+        ``(N_i,)`` of those kept.
+    """
+    b, (h, w), (oh, ow) = images.shape[0], images.shape[-2:], out_hw
+    s = (cfg.crop_min + (1 - cfg.crop_min) * torch.rand(b, generator=gen)).sqrt()
+    cw, ch = s * w, s * h
+    x0, y0 = torch.rand(b, generator=gen) * (w - cw), torch.rand(b, generator=gen) * (h - ch)
+    corners = torch.stack([torch.stack([x0, y0], 1), torch.stack([x0 + cw, y0], 1),
+                           torch.stack([x0 + cw, y0 + ch], 1), torch.stack([x0, y0 + ch], 1)], 1)  # (B, 4, 2)
+    out = kornia.geometry.transform.crop_and_resize(images, corners.to(images.device), (oh, ow))
+    hf = torch.rand(b, generator=gen) < cfg.hflip
+    vf = torch.rand(b, generator=gen) < cfg.vflip if cfg.vflip > 0 else torch.zeros(b, dtype=torch.bool)  # no draw
+    out = torch.where(hf.to(out.device)[:, None, None, None], out.flip(-1), out)
+    out = torch.where(vf.to(out.device)[:, None, None, None], out.flip(-2), out)
+    kept, masks = [], []
+    for i, p in enumerate(pts):  # one frame at a time: its points in one tensor operation
+        q = torch.stack([(p[:, 0] - x0[i]) * ow / cw[i], (p[:, 1] - y0[i]) * oh / ch[i]], 1)
+        q[:, 0] = torch.where(hf[i], ow - q[:, 0], q[:, 0])
+        q[:, 1] = torch.where(vf[i], oh - q[:, 1], q[:, 1])
+        m = (q[:, 0] > 0) & (q[:, 0] < ow) & (q[:, 1] > 0) & (q[:, 1] < oh)
+        kept.append(q[m])
+        masks.append(m)
+    return out, kept, masks
+
+
+def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], cfg: Optional[FrameConfig] = None,
+                    seed: int = 0, device: torch.device | str = "cpu", progress: bool = False
+                    ) -> tuple[FrameNet, dict[str, Any]]:
+    """Train a :class:`FrameNet` on annotated frames.
+
+    Args:
+        items: per frame ``(image (H, W, 3) uint8, anchor boxes (N, 4) [x, y, w, h] px, labels (N,) int)``; frames
+            may differ in size (each is resized to ``work_width``; crops take the first frame's aspect).
+        cfg: the :class:`~offroadlib.config.FrameConfig`.
+    Returns:
+        ``(network in eval mode, log)``: each step ``batch_frames`` random frames, each cropped and mirrored
+        (:func:`augment_frames`); ``points`` random points in the central half of every anchor box carry its
+        label; the loss is the mean over frames of the supervised contrastive loss within the frame.
+    Raises:
+        OffroadError: no frame, or no frame with two labels.
+    """
+    cfg = cfg or FrameConfig()
+    items = [it for it in items if len(np.unique(it[2])) >= 2]
+    if not items:
+        raise OffroadError("train_frame_net needs annotated frames with at least two anchor labels")
+    dev = torch.device(device)
+    torch.manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed)
+    images = [frame_input(img, cfg.work_width) for img, _, _ in items]
+    size = images[0].shape[-2:]
+    images = [x if x.shape[-2:] == size else F.interpolate(x, size=size, mode="bilinear", antialias=True)
+              for x in images]  # one size for the batch (only frames of another aspect are resized again)
+    sx = [(cfg.work_width / img.shape[1], size[0] / img.shape[0]) for img, _, _ in items]
+    boxes = [torch.as_tensor(np.asarray(b, np.float32)) * torch.tensor([a, c, a, c]) for (_, b, _), (a, c) in
+             zip(items, sx)]
+    labels = [torch.as_tensor(np.asarray(lab, np.int64)) for _, _, lab in items]
+    out_hw = (crop_height(cfg, *size), int(cfg.crop_width))
+    net = FrameNet(cfg).to(dev)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
+    history: list[float] = []
+    t0 = time.perf_counter()
+    net.train()
+    from tqdm import tqdm
+
+    for _ in tqdm(range(cfg.steps), desc="frame network", disable=not progress, leave=False):
+        pick = torch.randperm(len(items), generator=gen)[:cfg.batch_frames].tolist()
+        pts, labs = [], []
+        for i in pick:  # cfg.points draws in the central half of each box
+            u = torch.rand(len(boxes[i]), cfg.points, 2, generator=gen) * 0.5 + 0.25
+            pts.append((boxes[i][:, None, :2] + u * boxes[i][:, None, 2:]).reshape(-1, 2))
+            labs.append(labels[i].repeat_interleave(cfg.points))
+        x, kept, keep = augment_frames(gen, torch.cat([images[i] for i in pick]).to(dev), pts, cfg, out_hw)
+        fmap = net(x)
+        losses = []
+        for j in range(len(pick)):  # the loss within each frame, then the mean over frames
+            lab = labs[j][keep[j]].to(dev)
+            if len(lab) > 1 and len(torch.unique(lab)) > 1:
+                z = sample_points(fmap[j:j + 1], kept[j].to(dev), out_hw)
+                losses.append(frame_supcon(z, lab, torch.zeros_like(lab), cfg.tau))
+        if not losses:  # every crop missed its frame's anchors of two labels: nothing to learn from this step
+            sched.step()
+            continue
+        loss = torch.stack(losses).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        history.append(float(loss.detach()))
+    net.eval()
+    return net, {"seconds": time.perf_counter() - t0, "steps": int(cfg.steps), "frames": len(items),
+                 "loss_first": history[0] if history else None,
+                 "loss_last": float(np.mean(history[-20:])) if history else None,
+                 "macs_per_frame": net.macs(*size), "work_size": list(size), "crop_size": list(out_hw)}
