@@ -9,8 +9,11 @@
 #
 # With `recipe` set (the real profile: `recipe = "real"`) each seed instead runs the recipe of that
 # profile, exactly what `python -m offroadlib train --profile real` runs: self-supervised pretraining
-# on every training frame, labelled or not, then the anchor InfoNCE (`recipe_overrides` changes its
-# values, as `train --set` does); `variant` and the sizes below are then not used.
+# on every training frame, labelled or not (when `pretrain_steps` > 0), the anchor InfoNCE, then a
+# whole-frame network on the same anchors (`frame_steps`; `offroadlib.method.frame_net`), saved inside
+# the model: an anchor's or a pixel's embedding is then the window's and the frame's side by side
+# (`recipe_overrides` changes the recipe's values, as `train --set` does); `variant` and the sizes
+# below are then not used.
 
 # %% tags=["parameters"]
 run_dir = "runs/dev"
@@ -47,6 +50,8 @@ if recipe:
     cfg, n_neg = rec.train_config(main.calibration.width), rec.n_neg
     present.settings(rec.pretrain_config(), f"Pretraining of the '{recipe}' recipe ({rec.pretrain_steps} steps "
                      "on every training frame, labelled or not)")
+    if rec.frame_config() is not None:
+        present.settings(rec.frame_config(), f"The '{recipe}' recipe's whole-frame network (trained on the anchors)")
 else:
     cfg = pipeline.train_config(variant, main.calibration.width, seed=seeds[0], **hyper)
 present.settings(cfg, "Training configuration (sizes in pixels of the source frames)")
@@ -60,13 +65,17 @@ results = seed_runs.train_seeds(main, seeds, run_dir, variant, recipe=recipe, re
 result = results[seeds[0]]
 present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)}) of {len(result.history)} steps each "
              f"in {sum(r.log['total_s'] for r in results.values()):.1f} s on {result.log['device']}, from "
-             f"{result.log['n_anchors']} anchors on {result.log['n_frames']} training frames.")
+             f"{result.log['n_anchors']} anchors on {result.log['n_frames']} training frames."
+             + (f" Their whole-frame networks: {result.log['frame_net']['steps']} steps each, "
+                f"{sum(r.log['frame_net']['seconds'] for r in results.values()):.1f} s in all."
+                if result.log.get("frame_net") else ""))
 
 # %% [markdown]
 # ## The same seeds with one part of the recipe changed
-# With `recipe_ablation` (the real profile: the self-supervised pretraining switched), every seed is
-# trained a second time with those recipe values changed, into `run_dir/ablation/`; notebook 03
-# scores both on the validation and then the test frames, so the part's worth is measured on the
+# With `recipe_ablation` (the real profile: the whole-frame network switched off, `frame_steps: 0`, so
+# the windows alone; `{pretrain_steps: 300}` measures the self-supervised pretraining instead), every
+# seed is trained a second time with those recipe values changed, into `run_dir/ablation/`; notebook
+# 03 scores both on the validation and then the test frames, so the part's worth is measured on the
 # same seeds.
 
 # %%

@@ -29,8 +29,8 @@ from .checks import check_view_scales
 from .config_base import _Config, _coerce  # noqa: F401  (_coerce: re-exported)
 from .errors import OffroadError
 
-__all__ = ["EncoderConfig", "AugmentConfig", "FrameConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS", "LR_SCHEDULES",
-           "LOSSES", "ENCODER_ARCHS", "MIN_TAU", "at_width", "config_from_dict", "REFERENCE_WIDTH"]
+__all__ = ["EncoderConfig", "AugmentConfig", "FrameConfig", "TrainConfig", "StudyParameters", "AUGMENT_IMPLS",
+           "LR_SCHEDULES", "LOSSES", "ENCODER_ARCHS", "MIN_TAU", "at_width", "config_from_dict", "REFERENCE_WIDTH"]
 
 AUGMENT_IMPLS, ENCODER_ARCHS = ("fused", "kornia"), ("alexnet", "alexnet_s2", "resnet18")
 LR_SCHEDULES, LOSSES = ("constant", "cosine"), ("info_nce", "supcon")

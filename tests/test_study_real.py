@@ -57,7 +57,8 @@ def write_ycor_folder(root, frames: int = 12, per_group: int = 2):
 TINY_REAL = ["seeds=[0]", "n_seg_frames=1", "distill_steps=2", "K=3", "k_sweep=[2, 3]", "stride=8",
              "cross_steps=2", "cross_seeds=[0]", "cross_n_neg=2", "cross_batch_size=4", "dim=8",
              "recipe_overrides={steps: 4, batch_size: 4, n_neg: 2, width: 0.125, dim: 8, "
-             "pretrain_batch: 8, K: 3, num_threads: 1, bf16: 'off'}", "recipe_ablation={pretrain_steps: 2}"]
+             "pretrain_batch: 8, K: 3, num_threads: 1, bf16: 'off', frame_steps: 2, frame_dim: 4, frame_width: 64}",
+             "recipe_ablation={frame_steps: 0}"]
 
 
 @pytest.fixture(scope="module")
@@ -87,10 +88,12 @@ def test_real_profile_runs_every_notebook_it_can(real_run):
     assert m["02_training"]["variant"] == "recipe real" and m["02_training"]["steps"] == 4
     pre = json.loads((base / "run" / "recipe" / "seed0" / "pretrain.json").read_text())
     assert pre["config"]["steps"] == 0 and pre["loss_first"] is None  # the real recipe: no pretraining
-    ab = m["03_clustering"]["ablation"]  # the same seed with pretraining, scored beside
-    assert ab["overrides"] == {"pretrain_steps": 2} and ab["subsets"]["ycor"]["val"]["ari"]["n"] == 1
-    pre_ab = json.loads((base / "run" / "ablation" / "recipe" / "seed0" / "pretrain.json").read_text())
-    assert pre_ab["config"]["steps"] == 2 and pre_ab["loss_first"] is not None
+    ab = m["03_clustering"]["ablation"]  # the same seed without the whole-frame network, scored beside
+    assert ab["overrides"] == {"frame_steps": 0} and ab["subsets"]["ycor"]["val"]["ari"]["n"] == 1
+    main_cfg = json.loads((base / "run" / "model" / "model.json").read_text())["config"]
+    ab_cfg = json.loads((base / "run" / "ablation" / "model" / "model.json").read_text())["config"]
+    assert main_cfg["frame"]["dim"] == 4 and main_cfg["frame"]["steps"] == 2 and ab_cfg["frame"] is None
+    assert main_cfg["dim"] == ab_cfg["dim"] == 8
     ycor = m["03_clustering"]["subsets"]["ycor"]
     assert ycor["val"]["ari"]["n"] == 1 and ycor["new_drive"]["accuracy"]["n"] == 1  # held-out groups scored
     seg = m["04_segmentation"]
@@ -112,5 +115,5 @@ def test_readme_results_of_a_real_run(real_run):
 
     rc, base, log = real_run
     md = results_markdown(base / "run")
-    assert "| ycor, validation |" in md and "| ycor, test |" in md and "with pretrain_steps=2: ARI" in md
+    assert "| ycor, validation |" in md and "| ycor, test |" in md and "with frame_steps=0: ARI" in md
     assert "mIoU + slic" in md and "| ours |" in md

@@ -88,8 +88,9 @@ class Recipe(_Config):
             raise OffroadError(f"recipe bf16 must be auto, on or off, got {self.bf16!r}")
         if int(self.K) < 2 or int(self.steps) < 1 or int(self.pretrain_steps) < 0 or not self.clip_1920 > 0 \
                 or int(self.frame_steps) < 0:
-            raise OffroadError(f"recipe needs K >= 2, steps >= 1, pretrain_steps >= 0, clip_1920 > 0, frame_steps >= 0; "
-                               f"got {self.K}, {self.steps}, {self.pretrain_steps}, {self.clip_1920}, {self.frame_steps}")
+            raise OffroadError(f"recipe needs K >= 2, steps >= 1, pretrain_steps >= 0, clip_1920 > 0, "
+                               f"frame_steps >= 0; got {self.K}, {self.steps}, {self.pretrain_steps}, "
+                               f"{self.clip_1920}, {self.frame_steps}")
         self.frame_config()  # checks the frame network's values
 
     def use_bf16(self, device: torch.device) -> bool:
@@ -125,7 +126,8 @@ class Recipe(_Config):
             return None
         w = int(self.frame_width)
         return FrameConfig(dim=int(self.frame_dim), work_width=w, crop_width=max(32, w * 15 // 16),
-                           steps=int(self.frame_steps), crop_min=float(self.frame_crop_min), vflip=float(self.frame_vflip))
+                           steps=int(self.frame_steps), crop_min=float(self.frame_crop_min),
+                           vflip=float(self.frame_vflip))
 
     def pretrain_config(self):
         from .pretrain import PretrainConfig
@@ -242,6 +244,7 @@ def _attach_frame(res, ms: Sequence[Manifest], split: Optional[str], recipe: Rec
     cfg = dataclasses.replace(res.config, frame=fcfg)
     res.model.frame_net = frame_net.to(dev).eval()
     res.config = cfg
+    res.log["frame_net"] = flog
     meta = read_json(mdir / "model.json")
     save_model(mdir, res.model, cfg.to_dict(), {k: v for k, v in meta.items() if k not in ("format", "config")})
     return cfg, flog
