@@ -18,7 +18,8 @@ from bag_fixtures import write_bag
 REPO = Path(__file__).resolve().parents[1]
 # appended to the README's train line only: the same command in seconds
 TINY_TRAIN = ["--set", "steps=4", "--set", "pretrain_steps=2", "--set", "pretrain_batch=4", "--set", "batch_size=4",
-              "--set", "n_neg=2", "--set", "width=0.25", "--set", "dim=16", "--no-progress"]
+              "--set", "n_neg=2", "--set", "width=0.25", "--set", "dim=16", "--set", "frame_steps=2",
+              "--set", "frame_width=64", "--set", "frame_dim=4", "--no-progress"]
 
 
 def readme_commands(tag: str) -> list[list[str]]:
