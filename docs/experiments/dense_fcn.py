@@ -90,7 +90,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from offroadlib.config import FrameConfig
 from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
+from offroadlib.method.frame_net import FrameNet
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import fit_centres, normalize_rows
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
@@ -105,32 +107,14 @@ WORK_WIDTH, CROP, DIM, POINTS, TAU = 512, (256, 480), 32, 8, 0.1
 ROWS = ("anchors", "ceiling", "anchors_crop15", "anchors_vflip", "pair", "anchors_consist", "pair_consist")
 
 
-def block(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, dilation, dilation, bias=False), nn.BatchNorm2d(cout),
-                         nn.ReLU(inplace=True))
-
-
-class DenseFCN(nn.Module):
-    """``(B, 3, H, W)`` in [0, 1] -> ``(B, D, H/4, W/4)`` feature map (not normalised)."""
+class DenseFCN(FrameNet):
+    """``(B, 3, H, W)`` in [0, 1] -> ``(B, D, H/4, W/4)`` feature map (not normalised): the library's ``FrameNet``
+    (which this prototype became, eighteenth session), plus the ``ceiling`` probe's 1x1 classifier. Built in the
+    same order as before, so it initialises as the prototype did and loads its saved networks."""
 
     def __init__(self, dim: int = DIM, classes: int = 0) -> None:
-        super().__init__()
-        self.s1 = nn.Sequential(block(3, 32, 2), block(32, 32))
-        self.s2 = nn.Sequential(block(32, 64, 2), block(64, 64))
-        self.s3 = nn.Sequential(block(64, 128, 2), block(128, 128))
-        self.s4 = nn.Sequential(block(128, 128, 2), block(128, 128, 1, 2), block(128, 128, 1, 4))
-        self.lat = nn.ModuleList([nn.Conv2d(c, 64, 1) for c in (64, 128, 128)])
-        self.head = nn.Sequential(block(64, 64), nn.Conv2d(64, dim, 1))
+        super().__init__(FrameConfig(dim=dim))
         self.classifier = nn.Conv2d(dim, classes, 1) if classes else None
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x2 = self.s2(self.s1((x - 0.45) / 0.25))
-        x3 = self.s3(x2)
-        x4 = self.s4(x3)
-        p = self.lat[2](x4)
-        p = self.lat[1](x3) + F.interpolate(p, size=x3.shape[-2:], mode="nearest")
-        p = self.lat[0](x2) + F.interpolate(p, size=x2.shape[-2:], mode="nearest")
-        return self.head(p)
 
 
 def sample(fmap: torch.Tensor, pts: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
