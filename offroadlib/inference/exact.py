@@ -12,15 +12,9 @@ import torch
 
 from ..errors import fail
 from ..method.embed import embed_views
-from ..method.patches import compose, to_image_tensor
+from ..method.patches import compose, image_key, to_image_tensor
 
 __all__ = ["ExactEmbed", "exact_embed_fn", "frozen", "image_key", "autocast_ctx"]
-
-
-def image_key(image: np.ndarray) -> tuple:
-    """A cheap identity of an image array (object, buffer, shape, a strided sample of its pixels)."""
-    return (id(image), image.__array_interface__["data"][0], image.shape,
-            hash(np.ascontiguousarray(image[::23, ::19]).tobytes()))
 
 
 def autocast_ctx(device: torch.device, bf16: bool):

@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from ..config import FrameConfig
 from ..errors import OffroadError
 from .losses import frame_supcon
+from .patches import image_key
 
 __all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "pair", "crop_height",
            "augment_frames", "train_frame_net"]
@@ -126,8 +127,6 @@ class FrameEmbed:
     @torch.no_grad()
     def image_map(self, image: np.ndarray) -> tuple[torch.Tensor, tuple[int, int], float]:
         """``(map (1, D, h/4, w/4), input size (h, w), scale input px / image px)`` of one image."""
-        from ..inference.exact import image_key
-
         key = image_key(np.asarray(image))
         if self._key != key:
             x = frame_input(image, self.net.cfg.work_width, next(self.net.parameters()).device)

@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from ..checks import check_shape
 from ..errors import OffroadError
 
-__all__ = ["box_centers", "patch_grid", "crop_and_resize", "compose", "to_image_tensor", "ScaledFrames"]
+__all__ = ["box_centers", "patch_grid", "crop_and_resize", "compose", "to_image_tensor", "image_key", "ScaledFrames"]
 
 Images = Union[torch.Tensor, Sequence[torch.Tensor]]
 
@@ -45,6 +45,13 @@ def box_centers(boxes: np.ndarray) -> np.ndarray:
     """
     boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
     return np.stack([boxes[:, 0] + (boxes[:, 2] - 1) / 2, boxes[:, 1] + (boxes[:, 3] - 1) / 2], axis=1)
+
+
+def image_key(image: np.ndarray) -> tuple:
+    """A cheap identity of an image array (object, buffer, shape, a strided sample of its pixels): embed functions
+    keep one image's tensor or feature map while the same image comes back."""
+    return (id(image), image.__array_interface__["data"][0], image.shape,
+            hash(np.ascontiguousarray(image[::23, ::19]).tobytes()))
 
 
 def to_image_tensor(image: np.ndarray | torch.Tensor, device: torch.device | str | None = None) -> torch.Tensor:
