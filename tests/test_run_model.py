@@ -19,6 +19,10 @@ def test_training_width_sources(tiny_drive, tmp_path):
 
     c, _ = load_centres(r / "clusters" / "centres.npz")
     save_centres(r / "clusters" / "centres.npz", c, {"K": 4})
+    assert load_run(r).train_width == 160                        # model.json (train records the frames' width)
+    meta = json.loads((r / "model" / "model.json").read_text())
+    assert meta.pop("image_width") == 160
+    (r / "model" / "model.json").write_text(json.dumps(meta))   # a model from before train recorded it
     assert load_run(r).train_width is None                       # nothing recorded: used as is
     (r / "config.yaml").write_text("parameters:\n  fg_size_1920: 96\n")
     assert load_run(r).train_width == 160                        # study config: 8 px clip = 96 px at 1920

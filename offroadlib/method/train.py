@@ -196,8 +196,10 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     model.eval()
     paths = {**({"checkpoint": ck_path} if checkpoints else {}), "loss_csv": out / "loss.csv",
              "log": out / "train_log.json"}
-    paths["model"], paths["model_json"] = save_model(out, model, cfg.to_dict(), {
-        "manifest_hashes": data.manifest_hashes, "git_commit": git_commit(), "frames": data.frames})
+    first = manifests if isinstance(manifests, Manifest) else list(manifests)[0]
+    paths["model"], paths["model_json"] = save_model(out, model, cfg.to_dict(), {  # image_width: what fg_size is of
+        "manifest_hashes": data.manifest_hashes, "git_commit": git_commit(), "frames": data.frames,
+        "image_width": int(first.calibration.width)})
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=["step", "epoch", "loss", "lr"], lineterminator="\n")
     w.writeheader()
