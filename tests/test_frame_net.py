@@ -43,6 +43,12 @@ def test_frame_input_keeps_aspect_and_range():
     img = np.full((544, 1024, 3), 255, np.uint8)
     x = frame_input(img, 512)
     assert tuple(x.shape) == (1, 3, 272, 512) and float(x.max()) == pytest.approx(1.0)
+    img.flags.writeable = False  # decoded frames can be read-only: no torch warning, the same tensor
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert torch.equal(frame_input(img, 512), x) and torch.equal(frame_input(img[:, ::-1], 512), x)
 
 
 def test_crops_move_points_with_the_pixels():

@@ -101,7 +101,8 @@ def frame_input(image: np.ndarray, work_width: int, device: torch.device | str =
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3:
         raise OffroadError(f"frame_input expects an (H, W, 3) image, got shape {img.shape}")
-    t = torch.from_numpy(np.ascontiguousarray(img)).to(device).permute(2, 0, 1)[None].float() / 255.0
+    arr = img if img.flags.writeable and img.flags.c_contiguous else np.array(img, order="C")  # torch needs writable
+    t = torch.from_numpy(arr).to(device).permute(2, 0, 1)[None].float() / 255.0
     h = max(8, round(img.shape[0] * work_width / img.shape[1]))
     return F.interpolate(t, size=(h, int(work_width)), mode="bilinear", antialias=True, align_corners=False)
 
