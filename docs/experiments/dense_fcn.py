@@ -92,9 +92,9 @@ import torch.nn.functional as F
 
 from offroadlib.config import FrameConfig
 from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
-from offroadlib.method.frame_net import FrameNet
+from offroadlib.method.frame_net import FrameEmbed, FrameNet, frame_input, pair, sample_points
 from offroadlib.method.checkpoint import load_model
-from offroadlib.method.cluster import fit_centres, normalize_rows
+from offroadlib.method.cluster import fit_centres
 from offroadlib.method.embed import embed_anchors, encoder_embed_fn
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -117,32 +117,12 @@ class DenseFCN(FrameNet):
         self.classifier = nn.Conv2d(dim, classes, 1) if classes else None
 
 
-def sample(fmap: torch.Tensor, pts: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """``fmap (1, D, h, w)``, ``pts (N, 2)`` [x, y] in pixels of an image of ``size`` (H, W) -> ``(N, D)`` unit."""
-    g = torch.stack([pts[:, 0] / size[1], pts[:, 1] / size[0]], 1) * 2 - 1
-    z = F.grid_sample(fmap, g.view(1, 1, -1, 2).to(fmap.dtype), mode="bilinear", align_corners=False)
-    return F.normalize(z[0, :, 0].T, dim=1)
+sample, DenseEmbed = sample_points, FrameEmbed  # the library's, which this prototype became (the same operations)
 
 
 def to_tensor(image: np.ndarray) -> torch.Tensor:
-    """``(H, W, 3)`` uint8 -> ``(1, 3, h, 512)`` float in [0, 1], resized with antialiasing; h keeps the aspect."""
-    t = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float() / 255.0
-    h = max(8, round(image.shape[0] * WORK_WIDTH / image.shape[1]))
-    return F.interpolate(t, size=(h, WORK_WIDTH), mode="bilinear", antialias=True, align_corners=False)
-
-
-class DenseEmbed:
-    """EmbedFn: ``(image (H, W, 3), centers (N, 2)) -> (N, D)`` from one pass of the network over the frame."""
-
-    def __init__(self, model: DenseFCN) -> None:
-        self.model = model.eval()
-
-    @torch.no_grad()
-    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
-        t = to_tensor(image)
-        s = WORK_WIDTH / image.shape[1]
-        pts = torch.as_tensor(np.asarray(centers, np.float32) * s)
-        return sample(self.model(t), pts, t.shape[-2:]).numpy()
+    """``(H, W, 3)`` uint8 -> ``(1, 3, h, 512)`` float in [0, 1] (the library's ``frame_input``)."""
+    return frame_input(image, WORK_WIDTH)
 
 
 def frame_supcon(z: torch.Tensor, labels: torch.Tensor, tau: float = TAU) -> torch.Tensor:
@@ -292,15 +272,9 @@ def table(path: str) -> int:
     return 0
 
 
-class Pair:
-    """EmbedFn: a window model's and the FCN's unit embeddings side by side, ``(N, D1 + D2)`` unit length."""
-
-    def __init__(self, window, dense: DenseEmbed) -> None:
-        self.window, self.dense = window, dense
-
-    def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
-        a, b = normalize_rows(self.window(image, centers)), normalize_rows(self.dense(image, centers))
-        return np.concatenate([a, b], 1) / np.sqrt(2.0)
+def Pair(window, dense):  # noqa: N802  (the rows' name for it)
+    """EmbedFn: a window model's and the FCN's unit embeddings side by side (the library's ``frame_net.pair``)."""
+    return lambda image, centers: pair(window(image, centers), dense(image, centers))
 
 
 def fcn_model(row: str, yc, seed: int, steps: int, models: Path | None) -> tuple[DenseFCN, float]:

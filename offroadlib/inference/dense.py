@@ -131,10 +131,10 @@ class DenseEmbed:
 
     def __init__(self, student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True,
                  frame=None) -> None:
-        from ..method.frame_net import FrameEmbed
+        from ..method.frame_net import frame_embed
 
         self.student, self.roi, self.bf16, self.jit = student, roi, bool(bf16), bool(jit)
-        self.frame = None if frame is None else frame if isinstance(frame, FrameEmbed) else FrameEmbed(frame)
+        self.frame = frame_embed(frame)
         self.fg_size = int(round(student.cfg.fg_size))
         self._key = None
         self._cache = None
@@ -163,11 +163,9 @@ class DenseEmbed:
         uv = torch.from_numpy(centers - np.array([ox, oy], np.float32)).to(fmap.device)[None]
         with torch.inference_mode():
             z = sample_map(fmap, uv, in_hw)[0].cpu().numpy().astype(np.float32, copy=False)
-        if self.frame is None:
-            return z
-        from ..method.frame_net import pair
+        from ..method.frame_net import with_frame
 
-        return pair(z, self.frame(image, centers))
+        return with_frame(self.frame, z, image, centers)
 
 
 def dense_embed_fn(student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True,
@@ -197,10 +195,9 @@ def frame_grid_cosines(frame, image: np.ndarray, xs: np.ndarray, ys: np.ndarray,
                        ) -> torch.Tensor:
     """Cosines ``(K, M)`` of the frame network's unit features at the grid ``ys x xs`` (image pixels, row-major)
     with ``centres (K, D2)`` (the frame part of unit pair centres). ``frame``: a ``FrameNet`` or ``FrameEmbed``."""
-    from ..method.frame_net import FrameEmbed, sample_points
+    from ..method.frame_net import frame_embed, sample_points
 
-    fe = frame if isinstance(frame, FrameEmbed) else FrameEmbed(frame)
-    fmap, size, s = fe.image_map(image)
+    fmap, size, s = frame_embed(frame).image_map(image)
     gy, gx = np.meshgrid(np.asarray(ys, np.float32), np.asarray(xs, np.float32), indexing="ij")
     pts = torch.from_numpy(np.stack([gx.ravel(), gy.ravel()], 1) * np.float32(s)).to(fmap.device)
     with torch.inference_mode():
@@ -230,8 +227,10 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
     image = np.asarray(image)
     check_shape(image, ("H", "W", 3), "image")
     centres = np.asarray(centres, np.float32)
-    d2 = 0 if frame is None else int(getattr(frame, "net", frame).dim)
-    check_shape(centres, ("K", student.dim + d2), "centres")
+    from ..method.frame_net import frame_embed
+
+    frame = frame_embed(frame)
+    check_shape(centres, ("K", student.dim + (0 if frame is None else frame.net.dim)), "centres")
     h, w = image.shape[:2]
     fg_size = int(round(student.cfg.fg_size)) if fg_size is None else int(fg_size)
     grid = _grid(h, w, roi if isinstance(roi, str) else tuple(int(v) for v in roi), int(stride), fg_size, border)

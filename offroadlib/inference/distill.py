@@ -38,7 +38,7 @@ from ..checks import check_config_keys
 from ..errors import OffroadError, fail
 from ..io import atomic_path, read_json, write_json
 from ..data.manifest import Manifest
-from ..method.frame_net import FrameEmbed, frame_of
+from ..method.frame_net import frame_embed
 from ..method.patches import to_image_tensor
 from .segment import resolve_roi
 from ..schedule import adam, cosine_decay
@@ -172,8 +172,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
     torch.manual_seed(cfg.seed)
     t0 = time.perf_counter()
     teach = exact_embed_fn(t_model, tcfg, batch=cfg.teacher_batch, pair=False)  # the student learns the windows
-    net = frame_of(t_model)
-    frame = FrameEmbed(net) if net is not None and centres is not None else None
+    frame = frame_embed(t_model) if centres is not None else None
     xs, uvs, zts, zfs, sizes = [], [], [], [], set()
     frames = _frames(ms, cfg)
     for m, f in tqdm(frames, desc="teacher targets", disable=not progress, file=sys.stderr, leave=False):

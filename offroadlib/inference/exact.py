@@ -64,7 +64,7 @@ class ExactEmbed:
 
     def __init__(self, model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False,
                  channels_last: bool = True, jit: bool = True, pair: bool = True) -> None:
-        from ..method.frame_net import FrameEmbed, frame_of
+        from ..method.frame_net import frame_embed
 
         if int(batch) < 1:
             raise fail(f"batch must be >= 1, got {batch}")
@@ -74,8 +74,7 @@ class ExactEmbed:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.fg_size = int(round(cfg.fg_size))
         self._key, self._img = None, None
-        net = frame_of(model) if pair else None
-        self.frame = FrameEmbed(net) if net is not None else None
+        self.frame = frame_embed(model) if pair else None
 
     @torch.inference_mode()
     def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
@@ -101,12 +100,9 @@ class ExactEmbed:
                     out[s:s + n] = net(x)[:n].float().cpu().numpy()
             return out
 
-        z = embed_views(one, self.cfg.view_scales)
-        if self.frame is None:
-            return z
-        from ..method.frame_net import pair
+        from ..method.frame_net import with_frame
 
-        return pair(z, self.frame(np.asarray(image), c.cpu().numpy()))
+        return with_frame(self.frame, embed_views(one, self.cfg.view_scales), image, centers)
 
 
 def exact_embed_fn(model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False, jit: bool = True,

@@ -78,29 +78,16 @@ class EncoderEmbed:
     encoder with a frame network (:mod:`offroadlib.method.frame_net`) the pair of both, ``D = model.embed_dim``."""
 
     def __init__(self, model, cfg, batch: int = 4096) -> None:
-        from .frame_net import FrameEmbed, frame_of
+        from .frame_net import frame_embed
 
         self.model, self.cfg, self.batch = model, cfg, int(batch)
         self.fg_size = int(round(cfg.fg_size))
-        net = frame_of(model)
-        self.frame = FrameEmbed(net) if net is not None else None
+        self.frame = frame_embed(model)
 
     def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
-        z = embed_boxes(self.model, image, centers, self.cfg, self.batch)
-        if self.frame is None:
-            return z
-        from .frame_net import pair
+        from .frame_net import with_frame
 
-        return pair(z, self.frame(np.asarray(image) if not isinstance(image, torch.Tensor) else _as_uint8(image),
-                                  np.asarray(centers, np.float32)))
-
-
-def _as_uint8(image: torch.Tensor) -> np.ndarray:
-    """A ``(3, H, W)`` tensor (uint8, or float in [0, 1]) as an ``(H, W, 3)`` uint8 array."""
-    t = image.detach().cpu()
-    if t.dtype != torch.uint8:
-        t = (t.float().clamp(0, 1) * 255).round().to(torch.uint8)
-    return t.permute(1, 2, 0).contiguous().numpy()
+        return with_frame(self.frame, embed_boxes(self.model, image, centers, self.cfg, self.batch), image, centers)
 
 
 def encoder_embed_fn(model, cfg, batch: int = 4096) -> EncoderEmbed:

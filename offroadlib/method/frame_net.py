@@ -32,9 +32,10 @@ import torch.nn.functional as F
 from ..config import FrameConfig
 from ..errors import OffroadError
 from .losses import frame_supcon
-from .patches import image_key
+from .patches import image_key, to_image_tensor
 
-__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "pair", "crop_height",
+__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair",
+           "crop_height",
            "augment_frames", "train_frame_net"]
 
 MEAN, STD = 0.45, 0.25  # input standardisation (the frames' grey level, roughly)
@@ -96,14 +97,10 @@ class FrameNet(nn.Module):
 
 
 def frame_input(image: np.ndarray, work_width: int, device: torch.device | str = "cpu") -> torch.Tensor:
-    """``(H, W, 3)`` uint8 -> ``(1, 3, h, work_width)`` float in [0, 1], resized with antialiasing (h keeps the
-    aspect: ``round(H * work_width / W)``)."""
-    img = np.asarray(image)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise OffroadError(f"frame_input expects an (H, W, 3) image, got shape {img.shape}")
-    arr = img if img.flags.writeable and img.flags.c_contiguous else np.array(img, order="C")  # torch needs writable
-    t = torch.from_numpy(arr).to(device).permute(2, 0, 1)[None].float() / 255.0
-    h = max(8, round(img.shape[0] * work_width / img.shape[1]))
+    """``(H, W, 3)`` uint8 -> ``(1, 3, h, work_width)`` float in [0, 1] (:func:`~.patches.to_image_tensor`), resized
+    with antialiasing (h keeps the aspect: ``round(H * work_width / W)``)."""
+    t = to_image_tensor(image, device)[None]
+    h = max(8, round(t.shape[2] * work_width / t.shape[3]))
     return F.interpolate(t, size=(h, int(work_width)), mode="bilinear", antialias=True, align_corners=False)
 
 
@@ -126,9 +123,11 @@ class FrameEmbed:
         self._map: Any = None
 
     @torch.no_grad()
-    def image_map(self, image: np.ndarray) -> tuple[torch.Tensor, tuple[int, int], float]:
-        """``(map (1, D, h/4, w/4), input size (h, w), scale input px / image px)`` of one image."""
-        key = image_key(np.asarray(image))
+    def image_map(self, image: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, tuple[int, int], float]:
+        """``(map (1, D, h/4, w/4), input size (h, w), scale input px / image px)`` of one image (``(H, W, 3)``
+        uint8, or a ``(3, H, W)`` tensor, uint8 or float in [0, 1], read as uint8)."""
+        image = _as_uint8(image) if isinstance(image, torch.Tensor) else np.asarray(image)
+        key = image_key(image)
         if self._key != key:
             x = frame_input(image, self.net.cfg.work_width, next(self.net.parameters()).device)
             self._key, self._map = key, (self.net.eval()(x).float(), tuple(x.shape[-2:]),
@@ -142,10 +141,33 @@ class FrameEmbed:
         return sample_points(fmap, pts, size).cpu().numpy()
 
 
+def _as_uint8(image: torch.Tensor) -> np.ndarray:
+    """A ``(3, H, W)`` tensor (uint8, or float in [0, 1]) as an ``(H, W, 3)`` uint8 array."""
+    t = image.detach().cpu()
+    if t.dtype != torch.uint8:
+        t = (t.float().clamp(0, 1) * 255).round().to(torch.uint8)
+    return t.permute(1, 2, 0).contiguous().numpy()
+
+
 def frame_of(model: Any) -> Optional[FrameNet]:
     """The frame network a window model carries (``model.frame_net``), or None."""
     net = getattr(model, "frame_net", None) if isinstance(model, nn.Module) else None
     return net if isinstance(net, FrameNet) else None
+
+
+def frame_embed(frame: Any) -> Optional[FrameEmbed]:
+    """The :class:`FrameEmbed` of ``frame``: a window model (its ``frame_net``), a :class:`FrameNet`, or a
+    ``FrameEmbed`` (returned as it is, with its cache); None for None or a model without one."""
+    if frame is None or isinstance(frame, FrameEmbed):
+        return frame
+    net = frame if isinstance(frame, FrameNet) else frame_of(frame)
+    return FrameEmbed(net) if net is not None else None
+
+
+def with_frame(frame: Optional[FrameEmbed], window: np.ndarray, image, centers: np.ndarray) -> np.ndarray:
+    """The embedding of an embed function whose model may carry a frame network: ``window (N, D1)`` as it is when
+    ``frame`` is None, else its :func:`pair` with ``frame(image, centers)``."""
+    return window if frame is None else pair(window, frame(image, centers))
 
 
 def pair(window: np.ndarray, frame: np.ndarray) -> np.ndarray:
