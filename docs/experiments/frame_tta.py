@@ -1,0 +1,175 @@
+"""Validation-only: test-time views of the whole-frame network, and the pair's weight, on already trained pairs.
+
+No training. Each seed's pair model (the window recipe with its ``frame_net``, ``real_recipe.py row`` runs) is
+loaded; its window embedding is computed once per anchor and kept; its frame network's features are taken in other
+ways (below); the pair is formed, K-means (K = 6) fitted on the YCOR training anchors, and the mean per-frame anchor
+ARI scored on YCOR's validation groups and RUGD's validation sequences, as every recipe row is. Test frames are never
+read. One JSON line per (seed, variant) in ``OUT/<variant>.jsonl``, in `real_recipe.py row`'s shape, so that
+``confirm_row.py`` and ``recipe_table.py`` read them.
+
+    PYTHONPATH=. .venv/bin/python docs/experiments/frame_tta.py RUNS DATA OUT [SEED ...]
+    PYTHONPATH=. .venv/bin/python docs/experiments/frame_tta.py --table OUT
+
+RUNS: a folder of ``ycor_default_s<N>/model`` pair models (``runs/libpair/runs``); DATA: their prepared data
+(``runs/libpair/data``: ``grouped/ycor``, ``rugd``).
+
+Why (nineteenth session). Test-time clip views lifted the window encoder by +0.05 (``view_scales.py``), and
+multi-scale and mirrored inference is the usual test-time help of fully convolutional segmentation networks; the
+whole-frame network is read at one width (512 px) only. And the pair weighs its two halves equally by
+construction, never by a measurement.
+
+Variants (declared in this file's commit, before any of them was read):
+- ``pair``: the pair as the library forms it (frame map at 512 px); must reproduce the ``pair_library_rows_18``
+  ARIs of the same seeds to the last digits (a check of this script).
+- ``flip``: the frame map's features averaged with those of the mirrored frame (read at the mirrored points).
+- ``w512_768``, ``w384_512``, ``w384_512_768``: features averaged over the frame resized to these widths.
+- ``flip_w512_768``: both.
+- ``fw0.35``, ``fw0.65``: the pair's cosine as ``(1 - w) cos_window + w cos_frame`` (halves scaled by
+  sqrt(1 - w), sqrt(w)), w = 0.35 and 0.65 (the library: 0.5).
+
+Rule (declared with the variants). Screening on seeds 0-2 (already read for ``pair``): a variant is a candidate
+when its mean paired gain over ``pair`` (mean of the two validation ARIs, per seed) is at least +0.02 and each of the
+three seeds gains. The candidate with the largest mean gain (none: the library stays) is then run on the fresh
+seeds 3-8 (``runs/libpair38/runs``), and passes if ``confirm_row.py`` says so against ``pair`` on those seeds (mean
+paired difference >= 0.02, 95 % bootstrap interval above 0). Only a variant that passes goes into the library.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+VARIANTS = {  # name: (frame widths, mirrored too, frame weight)
+    "pair": ((512,), False, 0.5),
+    "flip": ((512,), True, 0.5),
+    "w512_768": ((512, 768), False, 0.5),
+    "w384_512": ((384, 512), False, 0.5),
+    "w384_512_768": ((384, 512, 768), False, 0.5),
+    "flip_w512_768": ((512, 768), True, 0.5),
+    "fw0.35": ((512,), False, 0.35),
+    "fw0.65": ((512,), False, 0.65),
+}
+
+
+class Cached:
+    """An embed function whose outputs are kept per (image, centres): the window part is computed once."""
+
+    def __init__(self, fn):
+        self.fn, self.fg_size, self.memo = fn, fn.fg_size, {}
+
+    def __call__(self, image, centers):
+        from offroadlib.method.patches import image_key
+
+        key = (image_key(image), np.asarray(centers, np.float32).tobytes())
+        if key not in self.memo:
+            self.memo[key] = self.fn(image, centers)
+        return self.memo[key]
+
+
+class FrameViews:
+    """The frame network's unit features at points, averaged over widths (and the mirrored frame), renormalised."""
+
+    def __init__(self, net, widths, flip):
+        self.net, self.widths, self.flip = net.eval(), widths, flip
+
+    @torch.no_grad()
+    def __call__(self, image, centers):
+        from offroadlib.method.frame_net import frame_input, sample_points
+
+        c = np.asarray(centers, np.float32).reshape(-1, 2)
+        z = 0
+        for w in self.widths:
+            for mirror in ((False, True) if self.flip else (False,)):
+                img = np.ascontiguousarray(image[:, ::-1]) if mirror else image
+                x = frame_input(img, w)
+                s = x.shape[-1] / image.shape[1]
+                p = torch.as_tensor(c * s)
+                if mirror:
+                    p[:, 0] = x.shape[-1] - p[:, 0]
+                z = z + sample_points(self.net(x).float(), p, x.shape[-2:]).numpy()
+        return z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12)
+
+
+class Pair:
+    def __init__(self, window, frame, weight):
+        self.window, self.frame, self.weight, self.fg_size = window, frame, weight, window.fg_size
+
+    def __call__(self, image, centers):
+        from offroadlib.method.frame_net import pair
+
+        z = pair(self.window(image, centers), self.frame(image, centers))
+        if self.weight == 0.5:
+            return z  # the library's pair, to the last digit
+        z = z * math.sqrt(2.0)
+        d = z.shape[1] - self.frame.net.dim
+        z[:, :d] *= math.sqrt(1 - self.weight)
+        z[:, d:] *= math.sqrt(self.weight)
+        return z.astype(np.float32)
+
+
+def rows(runs: Path, data: Path, out: Path, seeds) -> None:
+    from offroadlib.data.manifest import load_manifest
+    from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
+    from offroadlib.method.checkpoint import load_model
+    from offroadlib.method.embed import EncoderEmbed, embed_anchors, train_centres
+    from offroadlib.method.frame_net import frame_of
+
+    ycor, rugd = load_manifest(data / "grouped" / "ycor" / "manifest.yaml"), load_manifest(data / "rugd" / "manifest.yaml")
+    out.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        model, cfg = load_model(runs / f"ycor_default_s{seed}" / "model")
+        net = frame_of(model)
+        windows = {}
+        for name, m in (("ycor", ycor), ("rugd", rugd)):
+            fn = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
+            fn.frame = None  # the window half alone; the frame half is formed below
+            windows[name] = Cached(fn)
+        for variant, (widths, flip, weight) in VARIANTS.items():
+            fns = {k: Pair(w, FrameViews(net, widths, flip), weight) for k, w in windows.items()}
+            centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
+            sc = {}
+            for name, m in (("ycor", ycor), ("rugd", rugd)):
+                s = anchor_scores(embed_anchors(fns[name], m, "val"), centres)
+                sc[name] = {"accuracy": s["accuracy"], "ari": s["ari"], "n_frames": s["n_frames"]}
+            line = {"data": "ycor", "split": "val", "seed": seed, "variant": variant, "scores": {"ours": sc}}
+            print(json.dumps(line), flush=True)
+            with open(out / f"{variant}.jsonl", "a") as f:
+                f.write(json.dumps(line) + "\n")
+
+
+def table(out: Path) -> None:
+    per = {}
+    for p in sorted(out.glob("*.jsonl")):
+        d = {}
+        for line in open(p):
+            r = json.loads(line)
+            s = r["scores"]["ours"]
+            d[r["seed"]] = (s["ycor"]["ari"], s["rugd"]["ari"])
+        per[p.stem] = d
+    base = per.get("pair", {})
+    print("| variant | seeds | YCOR val ARI | RUGD val ARI | mean | paired gain over pair, per seed | candidate |")
+    print("|---|---|---|---|---|---|---|")
+    for name in VARIANTS:
+        d = per.get(name)
+        if not d:
+            continue
+        seeds = sorted(d)
+        y, r = [d[s][0] for s in seeds], [d[s][1] for s in seeds]
+        gains = [np.mean(d[s]) - np.mean(base[s]) for s in seeds if s in base]
+        ok = len(gains) == len(seeds) and np.mean(gains) >= 0.02 and min(gains) > 0
+        rng = lambda v: f"{np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]"  # noqa: E731
+        print(f"| {name} | {', '.join(map(str, seeds))} | {rng(y)} | {rng(r)} | {np.mean([y, r]):.3f} | "
+              f"{', '.join(f'{g:+.3f}' for g in gains)} (mean {np.mean(gains):+.3f}) | "
+              f"{'yes' if ok and name != 'pair' else 'no'} |")
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "--table":
+        table(Path(sys.argv[2]))
+    else:
+        rows(Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3]), [int(s) for s in sys.argv[4:]] or [0, 1, 2])
