@@ -11,7 +11,7 @@ read. One JSON line per (seed, variant) in ``OUT/<variant>.jsonl``, in `real_rec
     PYTHONPATH=. .venv/bin/python docs/experiments/frame_tta.py --table OUT
 
 RUNS: a folder of ``ycor_default_s<N>/model`` pair models (``runs/libpair/runs``); DATA: their prepared data
-(``runs/libpair/data``: ``grouped/ycor``, ``rugd``).
+(``runs/libpair/data``: ``grouped/ycor``, ``grouped/rugd``). ``--variants A B`` runs only those.
 
 Why (nineteenth session). Test-time clip views lifted the window encoder by +0.05 (``view_scales.py``), and
 multi-scale and mirrored inference is the usual test-time help of fully convolutional segmentation networks; the
@@ -26,6 +26,11 @@ Variants (declared in this file's commit, before any of them was read):
 - ``flip_w512_768``: both.
 - ``fw0.35``, ``fw0.65``: the pair's cosine as ``(1 - w) cos_window + w cos_frame`` (halves scaled by
   sqrt(1 - w), sqrt(w)), w = 0.35 and 0.65 (the library: 0.5).
+
+Read: no variant was a candidate. ``fw0.35`` gained +0.018, +0.018, +0.016 (mean +0.017, under +0.02); mirroring
+and widths did not gain (means -0.022 to -0.002). Declared then, before they ran: ``fw0.25`` and ``fw0.2``, the same
+rule, the same seeds 0-2 (so the weight has now been read at five values on them: what passes must still pass on
+seeds 3-8).
 
 Rule (declared with the variants). Screening on seeds 0-2 (already read for ``pair``): a variant is a candidate
 when its mean paired gain over ``pair`` (mean of the two validation ARIs, per seed) is at least +0.02 and each of the
@@ -53,6 +58,8 @@ VARIANTS = {  # name: (frame widths, mirrored too, frame weight)
     "flip_w512_768": ((512, 768), True, 0.5),
     "fw0.35": ((512,), False, 0.35),
     "fw0.65": ((512,), False, 0.65),
+    "fw0.25": ((512,), False, 0.25),  # declared after the rows above were read (below)
+    "fw0.2": ((512,), False, 0.2),
 }
 
 
@@ -112,14 +119,14 @@ class Pair:
         return z.astype(np.float32)
 
 
-def rows(runs: Path, data: Path, out: Path, seeds) -> None:
+def rows(runs: Path, data: Path, out: Path, seeds, variants=None) -> None:
     from offroadlib.data.manifest import load_manifest
     from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
     from offroadlib.method.checkpoint import load_model
     from offroadlib.method.embed import EncoderEmbed, embed_anchors, train_centres
     from offroadlib.method.frame_net import frame_of
 
-    ycor, rugd = load_manifest(data / "grouped" / "ycor" / "manifest.yaml"), load_manifest(data / "rugd" / "manifest.yaml")
+    ycor, rugd = (load_manifest(data / "grouped" / n / "manifest.yaml") for n in ("ycor", "rugd"))
     out.mkdir(parents=True, exist_ok=True)
     for seed in seeds:
         model, cfg = load_model(runs / f"ycor_default_s{seed}" / "model")
@@ -130,6 +137,8 @@ def rows(runs: Path, data: Path, out: Path, seeds) -> None:
             fn.frame = None  # the window half alone; the frame half is formed below
             windows[name] = Cached(fn)
         for variant, (widths, flip, weight) in VARIANTS.items():
+            if variants and variant not in variants:
+                continue
             fns = {k: Pair(w, FrameViews(net, widths, flip), weight) for k, w in windows.items()}
             centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
             sc = {}
@@ -172,4 +181,7 @@ if __name__ == "__main__":
     if sys.argv[1] == "--table":
         table(Path(sys.argv[2]))
     else:
-        rows(Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3]), [int(s) for s in sys.argv[4:]] or [0, 1, 2])
+        args = sys.argv[1:]
+        only = args[args.index("--variants") + 1:] if "--variants" in args else None
+        args = args[:args.index("--variants")] if only else args
+        rows(Path(args[0]), Path(args[1]), Path(args[2]), [int(s) for s in args[3:]] or [0, 1, 2], only)
