@@ -119,6 +119,20 @@ def test_training_is_seeded_and_learns(manifest):
         train_frame_net([(items_of(manifest)[0][0], np.zeros((2, 4)) + 10, np.zeros(2, np.int64))], cfg)
 
 
+def test_bf16_training_is_seeded_learns_and_differs(manifest):
+    """bf16 autocast of the network's forward pass: seeded, the loss still falls, other weights than fp32's, and the
+    map the loss reads is float32 (checked through the logged precision)."""
+    cfg = FrameConfig(dim=8, work_width=64, crop_width=60, steps=20, lr=3e-3)
+    net, log = train_frame_net(items_of(manifest), cfg, seed=0, bf16=True)
+    again, _ = train_frame_net(items_of(manifest), cfg, seed=0, bf16=True)
+    fp32, log32 = train_frame_net(items_of(manifest), cfg, seed=0)
+    sd, sd2, sd3 = net.state_dict(), again.state_dict(), fp32.state_dict()
+    assert all(torch.equal(sd[k], sd2[k]) for k in sd)
+    assert not all(torch.equal(sd[k], sd3[k]) for k in sd)
+    assert log["bf16"] is True and log32["bf16"] is False and log["loss_last"] < log["loss_first"]
+    assert log["crops_per_s"] > 0 and all(v.dtype == torch.float32 for v in sd.values() if v.is_floating_point())
+
+
 def test_frame_embed_caches_per_image(manifest):
     emb = FrameEmbed(FrameNet(SMALL))
     img = manifest.load_image(manifest.frames[0])

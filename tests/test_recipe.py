@@ -101,6 +101,8 @@ def test_bench_train_precision_prints_both_rates_and_scores(manifest, tmp_path, 
     for name in ("fp32", "bf16"):
         assert r[name]["train_samples_per_s"] > 0 and r[name]["pretrain_samples_per_s"] > 0
         assert 0.0 <= r[name]["accuracy"] <= 1.0 and -1.0 <= r[name]["ari"] <= 1.0
+        assert r[name]["frame_crops_per_s"] > 0 and r[name]["frame_seconds"] > 0  # the whole-frame network too
+    assert r["speedup_frame"] == pytest.approx(r["bf16"]["frame_crops_per_s"] / r["fp32"]["frame_crops_per_s"])
     assert r["speedup_train"] == pytest.approx(r["bf16"]["train_samples_per_s"] / r["fp32"]["train_samples_per_s"])
     assert list(tmp_path.glob("tmp*")) == []  # the two trainings' folders are removed
     capsys.readouterr()

@@ -1,6 +1,6 @@
 """``bench train --precision``: the real recipe trained in fp32 and in bf16 autocast, same data and seed, in
-one process: training rates (samples/s of pretraining and of the anchor fine-tuning) and the validation
-anchor scores of both models, so that bf16 is used only where it is as accurate as fp32.
+one process: training rates (samples/s of pretraining and of the anchor fine-tuning, crops/s of the whole-frame
+network) and the validation anchor scores of both models, so that bf16 is used only where it is as accurate as fp32.
 
 Each model is trained by :func:`offroadlib.method.recipe.train_recipe` (what ``train --profile real`` runs)
 and scored by :func:`offroadlib.evaluation.evaluate.evaluate_anchors` against the centres fitted on its
@@ -31,8 +31,9 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
 
     Returns:
         ``{"split", "n_frames", "fp32": {...}, "bf16": {...}, "speedup_train", "speedup_pretrain",
-        "ari_difference"}``; each precision: ``train_samples_per_s``, ``pretrain_samples_per_s`` (None
-        without pretraining), ``seconds``, ``accuracy`` (anchor R), ``ari``, ``nmi``, ``final_loss``.
+        "speedup_frame", "ari_difference"}``; each precision: ``train_samples_per_s``, ``pretrain_samples_per_s``
+        (None without pretraining), ``frame_crops_per_s`` and ``frame_seconds`` (None without the whole-frame
+        network), ``seconds``, ``accuracy`` (anchor R), ``ari``, ``nmi``, ``final_loss``.
     Raises:
         OffroadError: no validation or test anchors to score on.
     """
@@ -46,16 +47,20 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
     out: dict[str, Any] = {"split": split, "recipe": recipe.to_dict()}
     with tempfile.TemporaryDirectory(dir=work) as tmp:
         for name, flag in (("fp32", "off"), ("bf16", "on")):
-            run = train_recipe(m, replace(recipe, bf16=flag), Path(tmp) / name)
+            run = train_recipe(m, replace(recipe, bf16=flag, frame_bf16=flag), Path(tmp) / name)
             sc = evaluate_anchors(encoder_embed_fn(run["model"], run["config"]), run["centres"], m, split)
             hist = [h["loss"] for h in run["result"].history]
             out[name] = {"train_samples_per_s": run["train"].get("samples_per_s"),
                          "pretrain_samples_per_s": run["pretrain"].get("samples_per_s"),
                          "seconds": run["seconds"], "accuracy": sc["accuracy"], "ari": sc["ari"], "nmi": sc["nmi"],
-                         "n_frames": sc.get("n_frames"), "final_loss": hist[-1] if hist else None}
+                         "n_frames": sc.get("n_frames"), "final_loss": hist[-1] if hist else None,
+                         "frame_crops_per_s": (run.get("frame_net") or {}).get("crops_per_s"),
+                         "frame_seconds": (run.get("frame_net") or {}).get("seconds")}
     f, b = out["fp32"], out["bf16"]
     out["speedup_train"] = (b["train_samples_per_s"] or 0) / max(f["train_samples_per_s"] or 0, 1e-9)
     out["speedup_pretrain"] = ((b["pretrain_samples_per_s"] / f["pretrain_samples_per_s"])
                                if f["pretrain_samples_per_s"] and b["pretrain_samples_per_s"] else None)
+    out["speedup_frame"] = ((b["frame_crops_per_s"] / f["frame_crops_per_s"])
+                            if f["frame_crops_per_s"] and b["frame_crops_per_s"] else None)
     out["ari_difference"] = b["ari"] - f["ari"]
     return out

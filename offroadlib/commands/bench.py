@@ -111,14 +111,16 @@ def _print_precision(r: dict) -> None:
     print(f"bench train --precision: recipe {r['recipe']['arch']} {r['recipe']['input_size']} px, "
           f"{r['recipe']['pretrain_steps']} pretraining + {r['recipe']['steps']} anchor steps, seed {r['recipe']['seed']}")
     print(_hardware_line(r["hardware"]))
-    print(f"{'':6} {'train samples/s':>16} {'pretrain samples/s':>19} {'seconds':>8} "
+    print(f"{'':6} {'train samples/s':>16} {'pretrain samples/s':>19} {'frame crops/s':>14} {'seconds':>8} "
           f"{r['split'] + ' R':>7} {'ARI':>6} {'NMI':>6}")
     for name in ("fp32", "bf16"):
         s = r[name]
         print(f"{name:6} {_fmt(s['train_samples_per_s']):>16} {_fmt(s['pretrain_samples_per_s']):>19} "
-              f"{s['seconds']:8.1f} {s['accuracy']:7.4f} {s['ari']:6.4f} {s['nmi']:6.4f}")
-    sp = r["speedup_pretrain"]
+              f"{_fmt(s.get('frame_crops_per_s')):>14} {s['seconds']:8.1f} {s['accuracy']:7.4f} {s['ari']:6.4f} "
+              f"{s['nmi']:6.4f}")
+    sp, sf = r["speedup_pretrain"], r.get("speedup_frame")
     print(f"bf16 / fp32: training rate x{r['speedup_train']:.2f}" + (f", pretraining x{sp:.2f}" if sp else "")
+          + (f", frame network x{sf:.2f}" if sf else "")
           + f"; ARI difference {r['ari_difference']:+.4f} (one seed: compare with the seed spread before choosing)")
 
 

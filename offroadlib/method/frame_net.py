@@ -11,11 +11,10 @@ BatchNorm and ReLU (32, 64, 128, 128 channels; the fourth stage's last two dilat
 to stride 4 (64 channels: lateral 1x1 convolutions, nearest upsampling) and a 3x3 + 1x1 head to ``dim``.
 0.79 M parameters at ``dim`` 32; :meth:`FrameNet.macs` counts a frame's multiply-accumulates.
 
-A point's feature is the map read bilinearly there, unit length (:func:`sample_points`). The pair embedding
-(:func:`pair`) of a window model with a frame network is the two unit embeddings side by side, divided by sqrt(2),
-so it is unit length and its cosine is the mean of the two cosines. :class:`FrameEmbed` embeds points of one image
-(its map cached per image); :func:`train_frame_net` trains the network on the anchors with the supervised
-contrastive loss within each frame (:func:`offroadlib.method.losses.frame_supcon`) on kornia crop-and-resize crops.
+A point's feature is the map read bilinearly there, unit length (:func:`sample_points`). The :func:`pair` is the
+window's and the frame's unit embeddings side by side / sqrt(2): unit length, its cosine the mean of the two.
+:class:`FrameEmbed` embeds points of one image (map cached per image); :func:`train_frame_net` trains the network on
+the anchors (:func:`offroadlib.method.losses.frame_supcon` within each frame) on kornia crop-and-resize crops.
 """
 from __future__ import annotations
 
@@ -35,8 +34,7 @@ from .losses import frame_supcon
 from .patches import image_key, to_image_tensor
 
 __all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair",
-           "crop_height",
-           "augment_frames", "train_frame_net"]
+           "crop_height", "augment_frames", "train_frame_net"]
 
 MEAN, STD = 0.45, 0.25  # input standardisation (the frames' grey level, roughly)
 
@@ -86,8 +84,7 @@ class FrameNet(nn.Module):
             nonlocal total
             total += out[0].numel() * mod.in_channels * mod.kernel_size[0] * mod.kernel_size[1] // mod.groups
 
-        hs = [m.register_forward_hook(hook) for m in self.modules() if isinstance(m, nn.Conv2d)]
-        was = self.training
+        hs, was = [m.register_forward_hook(hook) for m in self.modules() if isinstance(m, nn.Conv2d)], self.training
         with torch.no_grad():
             self.eval()(torch.zeros(1, 3, int(height), int(width), device=next(self.parameters()).device))
         self.train(was)
@@ -229,14 +226,15 @@ def augment_frames(gen: torch.Generator, images: torch.Tensor, pts: Sequence[tor
 
 
 def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], cfg: Optional[FrameConfig] = None,
-                    seed: int = 0, device: torch.device | str = "cpu", progress: bool = False
+                    seed: int = 0, device: torch.device | str = "cpu", progress: bool = False, bf16: bool = False
                     ) -> tuple[FrameNet, dict[str, Any]]:
     """Train a :class:`FrameNet` on annotated frames.
 
     Args:
         items: per frame ``(image (H, W, 3) uint8, anchor boxes (N, 4) [x, y, w, h] px, labels (N,) int)``; frames
             may differ in size (each is resized to ``work_width``; crops take the first frame's aspect).
-        cfg: the :class:`~offroadlib.config.FrameConfig`.
+        cfg: the :class:`~offroadlib.config.FrameConfig`. bf16: the network's forward pass under bf16 autocast (its
+            map is read in float32).
     Returns:
         ``(network in eval mode, log)``: each step ``batch_frames`` random frames, each cropped and mirrored
         (:func:`augment_frames`); ``points`` random points in the central half of every anchor box carry its
@@ -276,8 +274,9 @@ def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], 
             pts.append((boxes[i][:, None, :2] + u * boxes[i][:, None, 2:]).reshape(-1, 2))
             labs.append(labels[i].repeat_interleave(cfg.points))
         x, kept, keep = augment_frames(gen, torch.cat([images[i] for i in pick]).to(dev), pts, cfg, out_hw)
-        fmap = net(x)
-        losses = []
+        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=bool(bf16)):
+            fmap = net(x)
+        fmap, losses = fmap.float(), []
         for j in range(len(pick)):  # the loss within each frame, then the mean over frames
             lab = labs[j][keep[j]].to(dev)
             if len(lab) > 1 and len(torch.unique(lab)) > 1:
@@ -293,7 +292,9 @@ def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], 
         sched.step()
         history.append(float(loss.detach()))
     net.eval()
-    return net, {"seconds": time.perf_counter() - t0, "steps": int(cfg.steps), "frames": len(items),
+    secs = time.perf_counter() - t0
+    return net, {"seconds": secs, "steps": int(cfg.steps), "frames": len(items), "bf16": bool(bf16),
+                 "crops_per_s": cfg.steps * cfg.batch_frames / max(secs, 1e-9),
                  "loss_first": history[0] if history else None,
                  "loss_last": float(np.mean(history[-20:])) if history else None,
                  "macs_per_frame": net.macs(*size), "work_size": list(size), "crop_size": list(out_hw)}

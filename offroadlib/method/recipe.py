@@ -76,6 +76,7 @@ class Recipe(_Config):
     frame_width: int = 512        # the frame's width in the network's input (its crops: 15/16 of it)
     frame_crop_min: float = 0.4   # its training crops: 40-100 % of the frame's area
     frame_vflip: float = 0.0      # upside-down mirroring of its crops (0.5: lower on validation)
+    frame_bf16: str = "off"       # its training under bf16 autocast: auto / on / off (as bf16)
     K: int = 6
     seed: int = 0
     bf16: str = "auto"            # auto: on where the CPU has native bf16 (AMX / AVX512-BF16), else off
@@ -84,8 +85,9 @@ class Recipe(_Config):
 
     def __post_init__(self) -> None:
         self.view_scales = check_view_scales(self.view_scales, "recipe")
-        if self.bf16 not in BF16_SETTINGS:
-            raise OffroadError(f"recipe bf16 must be auto, on or off, got {self.bf16!r}")
+        for key in ("bf16", "frame_bf16"):
+            if getattr(self, key) not in BF16_SETTINGS:
+                raise OffroadError(f"recipe {key} must be auto, on or off, got {getattr(self, key)!r}")
         if int(self.K) < 2 or int(self.steps) < 1 or int(self.pretrain_steps) < 0 or not self.clip_1920 > 0 \
                 or int(self.frame_steps) < 0:
             raise OffroadError(f"recipe needs K >= 2, steps >= 1, pretrain_steps >= 0, clip_1920 > 0, "
@@ -240,7 +242,8 @@ def _attach_frame(res, ms: Sequence[Manifest], split: Optional[str], recipe: Rec
 
     fcfg = recipe.frame_config()
     items = [(m.load_image(f), f.anchor_boxes(), f.anchor_labels()) for m in ms for f in m.frames_with_anchors(split)]
-    frame_net, flog = train_frame_net(items, fcfg, seed=recipe.seed, device=dev, progress=progress)
+    frame_net, flog = train_frame_net(items, fcfg, seed=recipe.seed, device=dev, progress=progress,
+                                      bf16=use_bf16(recipe.frame_bf16, dev))
     cfg = dataclasses.replace(res.config, frame=fcfg)
     res.model.frame_net = frame_net.to(dev).eval()
     res.config = cfg
