@@ -76,7 +76,7 @@ class Recipe(_Config):
     frame_width: int = 512        # the frame's width in the network's input (its crops: 15/16 of it)
     frame_crop_min: float = 0.4   # its training crops: 40-100 % of the frame's area
     frame_vflip: float = 0.0      # upside-down mirroring of its crops (0.5: lower on validation)
-    frame_bf16: str = "off"       # its training under bf16 autocast: auto / on / off (as bf16)
+    frame_bf16: str = "auto"      # its training under bf16 autocast, as bf16 (nine seeds, validation: docs/experiments)
     K: int = 6
     seed: int = 0
     bf16: str = "auto"            # auto: on where the CPU has native bf16 (AMX / AVX512-BF16), else off

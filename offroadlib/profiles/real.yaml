@@ -53,7 +53,7 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   frame_width: 512         # the frame resized to 512 px wide for it
   frame_crop_min: 0.4      # crops of 40-100 % of the frame; 15-100 %: 0.590 vs 0.584 for the network alone (3 seeds)
   frame_vflip: 0.0         # upside-down mirroring p 0.5: 0.543 vs 0.584 (the network alone, 3 seeds)
-  frame_bf16: "off"        # its training in fp32; bf16 autocast (auto / on) under validation (docs/experiments)
+  frame_bf16: auto         # bf16 autocast where the CPU has it: val ARI +0.008 [-0.019, +0.033] vs fp32 (9 seeds), x1.35 training rate
   K: 6
   seed: 0
   bf16: auto
