@@ -120,8 +120,8 @@ def test_training_is_seeded_and_learns(manifest):
 
 
 def test_bf16_training_is_seeded_learns_and_differs(manifest):
-    """bf16 autocast of the network's forward pass: seeded, the loss still falls, other weights than fp32's, and the
-    map the loss reads is float32 (checked through the logged precision)."""
+    """bf16 autocast of the network's forward pass: seeded, the loss still falls, other weights than fp32's, the
+    log says which precision ran, and the weights stay float32."""
     cfg = FrameConfig(dim=8, work_width=64, crop_width=60, steps=20, lr=3e-3)
     net, log = train_frame_net(items_of(manifest), cfg, seed=0, bf16=True)
     again, _ = train_frame_net(items_of(manifest), cfg, seed=0, bf16=True)

@@ -50,12 +50,12 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
             run = train_recipe(m, replace(recipe, bf16=flag, frame_bf16=flag), Path(tmp) / name)
             sc = evaluate_anchors(encoder_embed_fn(run["model"], run["config"]), run["centres"], m, split)
             hist = [h["loss"] for h in run["result"].history]
+            frame = run["frame_net"] or {}  # None without the whole-frame network
             out[name] = {"train_samples_per_s": run["train"].get("samples_per_s"),
                          "pretrain_samples_per_s": run["pretrain"].get("samples_per_s"),
                          "seconds": run["seconds"], "accuracy": sc["accuracy"], "ari": sc["ari"], "nmi": sc["nmi"],
                          "n_frames": sc.get("n_frames"), "final_loss": hist[-1] if hist else None,
-                         "frame_crops_per_s": (run.get("frame_net") or {}).get("crops_per_s"),
-                         "frame_seconds": (run.get("frame_net") or {}).get("seconds")}
+                         "frame_crops_per_s": frame.get("crops_per_s"), "frame_seconds": frame.get("seconds")}
     f, b = out["fp32"], out["bf16"]
     out["speedup_train"] = (b["train_samples_per_s"] or 0) / max(f["train_samples_per_s"] or 0, 1e-9)
     out["speedup_pretrain"] = ((b["pretrain_samples_per_s"] / f["pretrain_samples_per_s"])
