@@ -79,7 +79,9 @@ class FrameConfig(_Config):
     """The whole-frame network (:mod:`offroadlib.method.frame_net`): its output ``dim``, the frame's width in its
     input (``work_width`` px), and its training on the anchors (crops of ``crop_min``-1 of the frame's area resized
     to ``crop_width`` px wide, flip probabilities, ``points`` per anchor box, temperature, steps of
-    ``batch_frames`` frames, Adam ``lr`` on a cosine schedule). Defaults: the rows of ``docs/experiments``."""
+    ``batch_frames`` frames, Adam ``lr`` on a cosine schedule; ``jitter``: kornia's colour jiggle of the crops,
+    brightness / contrast / saturation strength, 0 = none; ``region_points``: points per anchor drawn from its
+    Felzenszwalb region, 0 = none). Defaults: the rows of ``docs/experiments``."""
 
     _what = "frame"
     dim: int = 32
@@ -93,14 +95,17 @@ class FrameConfig(_Config):
     steps: int = 600
     batch_frames: int = 4
     lr: float = 1e-3
+    jitter: float = 0.0
+    region_points: int = 0
 
     def __post_init__(self) -> None:
         small = [k for k in ("dim", "points", "steps", "batch_frames") if int(getattr(self, k)) < 1]
         if small or int(self.work_width) < 32 or int(self.crop_width) < 32 or not 0 < self.crop_min <= 1 \
-                or not (0 <= self.hflip <= 1 and 0 <= self.vflip <= 1) or not self.tau > MIN_TAU or not self.lr > 0:
+                or not (0 <= self.hflip <= 1 and 0 <= self.vflip <= 1) or not self.tau > MIN_TAU or not self.lr > 0 \
+                or not 0 <= self.jitter < 1 or int(self.region_points) < 0:
             raise OffroadError(f"frame config needs dim, points, steps, batch_frames >= 1 (got {small or 'ok'}), "
                                f"work_width, crop_width >= 32, 0 < crop_min <= 1, flip probabilities, tau > {MIN_TAU}, "
-                               f"lr > 0; got {self}")
+                               f"lr > 0, 0 <= jitter < 1, region_points >= 0; got {self}")
 
 
 @dataclass

@@ -6,8 +6,8 @@ import torch
 
 from offroadlib.config import FrameConfig, TrainConfig
 from offroadlib.errors import OffroadError
-from offroadlib.method.frame_net import (FrameEmbed, FrameNet, augment_frames, crop_height, frame_input, frame_of,
-                                        pair, sample_points, train_frame_net)
+from offroadlib.method.frame_net import FrameEmbed, FrameNet, frame_input, frame_of, pair, sample_points
+from offroadlib.method.frame_train import anchor_regions, augment_frames, crop_height, region_draw, train_frame_net
 from tests.test_train import make_texture_manifest
 
 SMALL = FrameConfig(dim=4, work_width=64, crop_width=60, steps=2)
@@ -131,6 +131,44 @@ def test_bf16_training_is_seeded_learns_and_differs(manifest):
     assert not all(torch.equal(sd[k], sd3[k]) for k in sd)
     assert log["bf16"] is True and log32["bf16"] is False and log["loss_last"] < log["loss_first"]
     assert log["crops_per_s"] > 0 and all(v.dtype == torch.float32 for v in sd.values() if v.is_floating_point())
+
+
+def test_anchor_regions_keep_one_label_and_draw_inside():
+    """Two flat halves make two Felzenszwalb regions: the left one under two anchors of one label is kept and drawn
+    from (every drawn pixel in it); the right one under anchors of two labels is dropped, its anchors draw in their
+    boxes."""
+    img = torch.zeros(1, 3, 40, 80)
+    img[:, :, :, 40:] = 1.0
+    boxes = torch.tensor([[5.0, 5, 10, 10], [20, 20, 10, 10], [50, 5, 10, 10], [60, 25, 10, 10]])
+    labels = torch.tensor([0, 0, 1, 2])
+    table = anchor_regions(img, boxes, labels)
+    assert table[2][0] == table[2][1] >= 1400 and table[2][2:].tolist() == [0, 0]  # the half, but its smoothed edge
+    pts = region_draw(torch.Generator().manual_seed(0), table, 80, boxes, 50).view(4, 50, 2)
+    assert (pts[:2, :, 0] < 40).all() and pts[:2, :, 0].max() - pts[:2, :, 0].min() > 20  # the half, not the box
+    lo, hi = boxes[2:, None, :2] + boxes[2:, None, 2:] * 0.25, boxes[2:, None, :2] + boxes[2:, None, 2:] * 0.75
+    assert ((pts[2:] >= lo) & (pts[2:] <= hi)).all()
+
+
+def test_jitter_and_region_points_train_seeded_and_differ(manifest):
+    """Colour jiggle and region points change the training (other weights), stay seeded, the loss falls, and the
+    log counts the anchors with a region."""
+    base = FrameConfig(dim=8, work_width=64, crop_width=60, steps=20, lr=3e-3)
+    ref, _ = train_frame_net(items_of(manifest), base, seed=0)
+    for kw in ({"jitter": 0.3}, {"region_points": 4}):
+        cfg = FrameConfig(**{**base.to_dict(), **kw})
+        net, log = train_frame_net(items_of(manifest), cfg, seed=0)
+        again, _ = train_frame_net(items_of(manifest), cfg, seed=0)
+        sd, sd2 = net.state_dict(), again.state_dict()
+        assert all(torch.equal(sd[k], sd2[k]) for k in sd), kw
+        assert not all(torch.equal(sd[k], ref.state_dict()[k]) for k in sd), kw
+        assert log["loss_last"] < log["loss_first"], kw
+        n = [len(b) for _, b, _ in items_of(manifest)]
+        assert (log["region_anchors"] is None) == ("jitter" in kw)
+        assert "jitter" in kw or all(0 <= r <= k for r, k in zip(log["region_anchors"], n))
+    with pytest.raises(OffroadError, match="jitter"):
+        FrameConfig(jitter=1.5)
+    with pytest.raises(OffroadError, match="region_points"):
+        FrameConfig(region_points=-1)
 
 
 def test_frame_embed_caches_per_image(manifest):

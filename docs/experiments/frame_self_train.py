@@ -7,7 +7,7 @@ unseen frame is left to K-means of features that were never asked to agree betwe
 unlabelled training frames are free. Here the trained pair (teacher) labels a grid of points on all 72 training
 frames with its K = 6 training-anchor centres; the confident half of each cluster's points become pseudo-labels;
 a new network (the library's init for the seed) is trained on both: the library's loss on 4 annotated frames a step
-(``losses.frame_supcon`` within each frame, as ``frame_net.train_frame_net``), plus the cross-entropy of a cosine
+(``losses.frame_supcon`` within each frame, as ``frame_train.train_frame_net``), plus the cross-entropy of a cosine
 classifier (K prototypes, tau 0.1) on the pseudo-labelled points of 4 frames drawn from all 72, the same crops and
 mirroring, 600 steps. The student's frame network replaces the teacher's in the pair; K-means (K = 6) on the YCOR
 training anchors; mean per-frame anchor ARI on YCOR's validation groups and RUGD's validation sequences. The window
@@ -73,7 +73,8 @@ def pseudo_labels(fn, centres, ycor):
 
 def train_student(items, pseudo, cfg, seed, k):
     """The library's ``train_frame_net`` loop with a second batch of pseudo-labelled frames and their cross-entropy."""
-    from offroadlib.method.frame_net import FrameNet, augment_frames, crop_height, frame_input, sample_points
+    from offroadlib.method.frame_net import FrameNet, frame_input, sample_points
+    from offroadlib.method.frame_train import augment_frames, crop_height
     from offroadlib.method.losses import frame_supcon
 
     torch.manual_seed(seed)

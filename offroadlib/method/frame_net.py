@@ -13,16 +13,14 @@ to stride 4 (64 channels: lateral 1x1 convolutions, nearest upsampling) and a 3x
 
 A point's feature is the map read bilinearly there, unit length (:func:`sample_points`). The :func:`pair` is the
 window's and the frame's unit embeddings side by side / sqrt(2): unit length, its cosine the mean of the two.
-:class:`FrameEmbed` embeds points of one image (map cached per image); :func:`train_frame_net` trains the network on
-the anchors (:func:`offroadlib.method.losses.frame_supcon` within each frame) on kornia crop-and-resize crops.
+:class:`FrameEmbed` embeds points of one image (map cached per image); :mod:`.frame_train` trains the network on the
+anchors.
 """
 from __future__ import annotations
 
 import math
-import time
 from typing import Any, Optional, Sequence
 
-import kornia
 import numpy as np
 import torch
 import torch.nn as nn
@@ -30,11 +28,9 @@ import torch.nn.functional as F
 
 from ..config import FrameConfig
 from ..errors import OffroadError
-from .losses import frame_supcon
 from .patches import image_key, to_image_tensor
 
-__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair",
-           "crop_height", "augment_frames", "train_frame_net"]
+__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair"]
 
 MEAN, STD = 0.45, 0.25  # input standardisation (the frames' grey level, roughly)
 
@@ -179,122 +175,3 @@ def pair(window: np.ndarray, frame: np.ndarray) -> np.ndarray:
     a = window / np.maximum(np.linalg.norm(window, axis=1, keepdims=True), 1e-12)
     b = frame / np.maximum(np.linalg.norm(frame, axis=1, keepdims=True), 1e-12)
     return (np.concatenate([a, b], 1) / math.sqrt(2.0)).astype(np.float32)
-
-
-def crop_height(cfg: FrameConfig, height: int, width: int) -> int:
-    """Training crops' height for frames of ``height x width``: ``crop_width`` times the aspect, to a multiple
-    of 16 (at least 32).
-
-    Examples:
-        >>> crop_height(FrameConfig(), 544, 1024)
-        256
-    """
-    return max(32, int(round(cfg.crop_width * height / width / 16)) * 16)
-
-
-def augment_frames(gen: torch.Generator, images: torch.Tensor, pts: Sequence[torch.Tensor], cfg: FrameConfig,
-                   out_hw: tuple[int, int]) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
-    """Random crops of ``crop_min``-1 of each frame's area (its aspect), resized to ``out_hw`` by kornia's
-    crop-and-resize, mirrored with the config's probabilities; the points follow.
-
-    Args:
-        images: ``(B, 3, h, w)`` frames; pts: per frame ``(N_i, 2)`` ``[x, y]`` pixels of them.
-    Returns:
-        ``(B, 3, *out_hw)`` crops; per frame the points inside the crop ``(M_i, 2)`` in crop pixels and the mask
-        ``(N_i,)`` of those kept.
-    """
-    b, (h, w), (oh, ow) = images.shape[0], images.shape[-2:], out_hw
-    s = (cfg.crop_min + (1 - cfg.crop_min) * torch.rand(b, generator=gen)).sqrt()
-    cw, ch = s * w, s * h
-    x0, y0 = torch.rand(b, generator=gen) * (w - cw), torch.rand(b, generator=gen) * (h - ch)
-    corners = torch.stack([torch.stack([x0, y0], 1), torch.stack([x0 + cw, y0], 1),
-                           torch.stack([x0 + cw, y0 + ch], 1), torch.stack([x0, y0 + ch], 1)], 1)  # (B, 4, 2)
-    out = kornia.geometry.transform.crop_and_resize(images, corners.to(images.device), (oh, ow))
-    hf = torch.rand(b, generator=gen) < cfg.hflip
-    vf = torch.rand(b, generator=gen) < cfg.vflip if cfg.vflip > 0 else torch.zeros(b, dtype=torch.bool)  # no draw
-    out = torch.where(hf.to(out.device)[:, None, None, None], out.flip(-1), out)
-    out = torch.where(vf.to(out.device)[:, None, None, None], out.flip(-2), out)
-    kept, masks = [], []
-    for i, p in enumerate(pts):  # one frame at a time: its points in one tensor operation
-        q = torch.stack([(p[:, 0] - x0[i]) * ow / cw[i], (p[:, 1] - y0[i]) * oh / ch[i]], 1)
-        q[:, 0] = torch.where(hf[i], ow - q[:, 0], q[:, 0])
-        q[:, 1] = torch.where(vf[i], oh - q[:, 1], q[:, 1])
-        m = (q[:, 0] > 0) & (q[:, 0] < ow) & (q[:, 1] > 0) & (q[:, 1] < oh)
-        kept.append(q[m])
-        masks.append(m)
-    return out, kept, masks
-
-
-def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], cfg: Optional[FrameConfig] = None,
-                    seed: int = 0, device: torch.device | str = "cpu", progress: bool = False, bf16: bool = False
-                    ) -> tuple[FrameNet, dict[str, Any]]:
-    """Train a :class:`FrameNet` on annotated frames.
-
-    Args:
-        items: per frame ``(image (H, W, 3) uint8, anchor boxes (N, 4) [x, y, w, h] px, labels (N,) int)``; frames
-            may differ in size (each is resized to ``work_width``; crops take the first frame's aspect).
-        cfg: the :class:`~offroadlib.config.FrameConfig`. bf16: the network's forward pass under bf16 autocast (its
-            map is read in float32).
-    Returns:
-        ``(network in eval mode, log)``: each step ``batch_frames`` random frames, each cropped and mirrored
-        (:func:`augment_frames`); ``points`` random points in the central half of every anchor box carry its
-        label; the loss is the mean over frames of the supervised contrastive loss within the frame.
-    Raises:
-        OffroadError: no frame, or no frame with two labels.
-    """
-    cfg = cfg or FrameConfig()
-    items = [it for it in items if len(np.unique(it[2])) >= 2]
-    if not items:
-        raise OffroadError("train_frame_net needs annotated frames with at least two anchor labels")
-    dev = torch.device(device)
-    torch.manual_seed(seed)
-    gen = torch.Generator().manual_seed(seed)
-    images = [frame_input(img, cfg.work_width) for img, _, _ in items]
-    size = images[0].shape[-2:]
-    images = [x if x.shape[-2:] == size else F.interpolate(x, size=size, mode="bilinear", antialias=True)
-              for x in images]  # one size for the batch (only frames of another aspect are resized again)
-    sx = [(cfg.work_width / img.shape[1], size[0] / img.shape[0]) for img, _, _ in items]
-    boxes = [torch.as_tensor(np.asarray(b, np.float32)) * torch.tensor([a, c, a, c]) for (_, b, _), (a, c) in
-             zip(items, sx)]
-    labels = [torch.as_tensor(np.asarray(lab, np.int64)) for _, _, lab in items]
-    out_hw = (crop_height(cfg, *size), int(cfg.crop_width))
-    net = FrameNet(cfg).to(dev)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
-    history: list[float] = []
-    t0 = time.perf_counter()
-    net.train()
-    from tqdm import tqdm
-
-    for _ in tqdm(range(cfg.steps), desc="frame network", disable=not progress, leave=False):
-        pick = torch.randperm(len(items), generator=gen)[:cfg.batch_frames].tolist()
-        pts, labs = [], []
-        for i in pick:  # cfg.points draws in the central half of each box
-            u = torch.rand(len(boxes[i]), cfg.points, 2, generator=gen) * 0.5 + 0.25
-            pts.append((boxes[i][:, None, :2] + u * boxes[i][:, None, 2:]).reshape(-1, 2))
-            labs.append(labels[i].repeat_interleave(cfg.points))
-        x, kept, keep = augment_frames(gen, torch.cat([images[i] for i in pick]).to(dev), pts, cfg, out_hw)
-        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=bool(bf16)):
-            fmap = net(x)
-        fmap, losses = fmap.float(), []
-        for j in range(len(pick)):  # the loss within each frame, then the mean over frames
-            lab = labs[j][keep[j]].to(dev)
-            if len(lab) > 1 and len(torch.unique(lab)) > 1:
-                z = sample_points(fmap[j:j + 1], kept[j].to(dev), out_hw)
-                losses.append(frame_supcon(z, lab, torch.zeros_like(lab), cfg.tau))
-        if not losses:  # every crop missed its frame's anchors of two labels: nothing to learn from this step
-            sched.step()
-            continue
-        loss = torch.stack(losses).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-        history.append(float(loss.detach()))
-    net.eval()
-    secs = time.perf_counter() - t0
-    return net, {"seconds": secs, "steps": int(cfg.steps), "frames": len(items), "bf16": bool(bf16),
-                 "crops_per_s": cfg.steps * cfg.batch_frames / max(secs, 1e-9),
-                 "loss_first": history[0] if history else None,
-                 "loss_last": float(np.mean(history[-20:])) if history else None,
-                 "macs_per_frame": net.macs(*size), "work_size": list(size), "crop_size": list(out_hw)}

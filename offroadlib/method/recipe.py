@@ -76,6 +76,8 @@ class Recipe(_Config):
     frame_width: int = 512        # the frame's width in the network's input (its crops: 15/16 of it)
     frame_crop_min: float = 0.4   # its training crops: 40-100 % of the frame's area
     frame_vflip: float = 0.0      # upside-down mirroring of its crops (0.5: lower on validation)
+    frame_jitter: float = 0.0     # colour jiggle of its crops (FrameConfig.jitter)
+    frame_region_points: int = 0  # points per anchor from its Felzenszwalb region (FrameConfig.region_points)
     frame_bf16: str = "auto"      # its training under bf16 autocast, as bf16 (nine seeds, validation: docs/experiments)
     K: int = 6
     seed: int = 0
@@ -129,7 +131,8 @@ class Recipe(_Config):
         w = int(self.frame_width)
         return FrameConfig(dim=int(self.frame_dim), work_width=w, crop_width=max(32, w * 15 // 16),
                            steps=int(self.frame_steps), crop_min=float(self.frame_crop_min),
-                           vflip=float(self.frame_vflip))
+                           vflip=float(self.frame_vflip), jitter=float(self.frame_jitter),
+                           region_points=int(self.frame_region_points))
 
     def pretrain_config(self):
         from .pretrain import PretrainConfig
@@ -237,7 +240,7 @@ def _attach_frame(res, ms: Sequence[Manifest], split: Optional[str], recipe: Rec
     """Train the frame network on the ``split`` frames' anchors, make it the fine-tuned model's ``frame_net`` and
     save the model again with it; returns ``(config with frame, log)``."""
     from .checkpoint import save_model
-    from .frame_net import train_frame_net
+    from .frame_train import train_frame_net
     from ..io import read_json
 
     fcfg = recipe.frame_config()
