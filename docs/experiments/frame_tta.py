@@ -32,6 +32,13 @@ and widths did not gain (means -0.022 to -0.002). Declared then, before they ran
 rule, the same seeds 0-2 (so the weight has now been read at five values on them: what passes must still pass on
 seeds 3-8).
 
+Twentieth session (declared in the commit that added them, before either was read), on the bf16 default's models
+(``runs/fbf16/runs``, ``--prefix ycor_frame_bf16-True``), whose ``pair`` must reproduce ``frame_bf16_rows_19.jsonl``:
+- ``region``: each point's frame feature replaced by the mean feature (unit) of its Felzenszwalb region (scale 100,
+  sigma 0.8, at the network's 512 px input, the map read bilinearly at every input pixel).
+- ``region_half``: the mean of the point's unit feature and its region's (renormalised).
+Why: a label-free way to keep one surface's points together; ``frame_region_points`` trains on the same regions.
+
 Rule (declared with the variants). Screening on seeds 0-2 (already read for ``pair``): a variant is a candidate
 when its mean paired gain over ``pair`` (mean of the two validation ARIs, per seed) is at least +0.02 and each of the
 three seeds gains. The candidate with the largest mean gain (none: the library stays) is then run on the fresh
@@ -60,7 +67,10 @@ VARIANTS = {  # name: (frame widths, mirrored too, frame weight)
     "fw0.65": ((512,), False, 0.65),
     "fw0.25": ((512,), False, 0.25),  # declared after the rows above were read (below)
     "fw0.2": ((512,), False, 0.2),
+    "region": ((512,), False, 0.5),  # twentieth session: region pooling (RegionViews)
+    "region_half": ((512,), False, 0.5),
 }
+REGION = {"region": 1.0, "region_half": 0.5}  # the region mean's share of a point's frame feature
 
 
 class Cached:
@@ -102,6 +112,38 @@ class FrameViews:
         return z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12)
 
 
+class RegionViews:
+    """The frame network's unit feature at a point blended with the mean unit feature of its Felzenszwalb region:
+    ``(1 - share) point + share region``, renormalised (one map and one segmentation per image, kept)."""
+
+    def __init__(self, net, share):
+        self.net, self.share, self.key, self.cache = net.eval(), share, None, None
+
+    @torch.no_grad()
+    def __call__(self, image, centers):
+        import torch.nn.functional as F
+
+        from offroadlib.inference.refine import superpixels
+        from offroadlib.method.frame_net import frame_input, sample_points
+        from offroadlib.method.patches import image_key
+
+        x = frame_input(image, self.net.cfg.work_width)
+        h, w = x.shape[-2:]
+        if self.key != image_key(image):
+            fmap = self.net(x).float()
+            dense = F.normalize(F.interpolate(fmap, size=(h, w), mode="bilinear", align_corners=False)[0], dim=0)
+            rgb = (x[0].permute(1, 2, 0).clamp(0, 1) * 255).round().to(torch.uint8).numpy()
+            seg = torch.as_tensor(superpixels(rgb, "felzenszwalb", scale=100.0)).reshape(-1)
+            sums = torch.zeros(int(seg.max()) + 1, dense.shape[0]).index_add_(0, seg, dense.reshape(len(dense), -1).T)
+            self.key, self.cache = image_key(image), (fmap, seg, F.normalize(sums, dim=1))
+        fmap, seg, means = self.cache
+        c = torch.as_tensor(np.asarray(centers, np.float32).reshape(-1, 2) * (w / image.shape[1]))
+        z = sample_points(fmap, c, (h, w))
+        cx, cy = c[:, 0].long().clamp(0, w - 1), c[:, 1].long().clamp(0, h - 1)
+        z = F.normalize((1 - self.share) * z + self.share * means[seg[cy * w + cx]], dim=1)
+        return z.numpy()
+
+
 class Pair:
     def __init__(self, window, frame, weight):
         self.window, self.frame, self.weight, self.fg_size = window, frame, weight, window.fg_size
@@ -119,7 +161,7 @@ class Pair:
         return z.astype(np.float32)
 
 
-def rows(runs: Path, data: Path, out: Path, seeds, variants=None) -> None:
+def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix: str = "ycor_default") -> None:
     from offroadlib.data.manifest import load_manifest
     from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
     from offroadlib.method.checkpoint import load_model
@@ -129,7 +171,7 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None) -> None:
     ycor, rugd = (load_manifest(data / "grouped" / n / "manifest.yaml") for n in ("ycor", "rugd"))
     out.mkdir(parents=True, exist_ok=True)
     for seed in seeds:
-        model, cfg = load_model(runs / f"ycor_default_s{seed}" / "model")
+        model, cfg = load_model(runs / f"{prefix}_s{seed}" / "model")
         net = frame_of(model)
         windows = {}
         for name, m in (("ycor", ycor), ("rugd", rugd)):
@@ -139,7 +181,9 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None) -> None:
         for variant, (widths, flip, weight) in VARIANTS.items():
             if variants and variant not in variants:
                 continue
-            fns = {k: Pair(w, FrameViews(net, widths, flip), weight) for k, w in windows.items()}
+            views = (lambda: RegionViews(net, REGION[variant])) if variant in REGION else \
+                (lambda: FrameViews(net, widths, flip))
+            fns = {k: Pair(w, views(), weight) for k, w in windows.items()}
             centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
             sc = {}
             for name, m in (("ycor", ycor), ("rugd", rugd)):
@@ -182,6 +226,10 @@ if __name__ == "__main__":
         table(Path(sys.argv[2]))
     else:
         args = sys.argv[1:]
+        prefix = "ycor_default"
+        if "--prefix" in args:
+            i = args.index("--prefix")
+            prefix, args = args[i + 1], args[:i] + args[i + 2:]
         only = args[args.index("--variants") + 1:] if "--variants" in args else None
         args = args[:args.index("--variants")] if only else args
-        rows(Path(args[0]), Path(args[1]), Path(args[2]), [int(s) for s in args[3:]] or [0, 1, 2], only)
+        rows(Path(args[0]), Path(args[1]), Path(args[2]), [int(s) for s in args[3:]] or [0, 1, 2], only, prefix)
