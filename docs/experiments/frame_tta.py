@@ -39,6 +39,16 @@ Twentieth session (declared in the commit that added them, before either was rea
 - ``region_half``: the mean of the point's unit feature and its region's (renormalised).
 Why: a label-free way to keep one surface's points together; ``frame_region_points`` trains on the same regions.
 
+Twentieth session, declared in a later commit (before either was read; the two above had not been read either):
+BatchNorm statistics of the frame network re-estimated on unlabelled whole frames (AdaBN, Li et al. 2016; the
+thirteenth session's ``bn_adapt.py`` did it for the windows, not for this network). The network's running statistics
+are those of its last training steps: crops of the 12 annotated frames. Each variant passes whole frames (at 512 px,
+as read) through a copy in training mode, cumulative averages (momentum None), no gradients, no labels:
+- ``bn_drive``: the statistics of all 72 YCOR training frames (labelled or not), for every split.
+- ``bn_target``: ``bn_drive`` for the training anchors and the centres; each scored split's own frames (YCOR's
+  validation groups, RUGD's validation sequences; the drive being segmented, images only) for its anchors.
+The window half is the library's. Same rule as the two above.
+
 Rule (declared with the variants). Screening on seeds 0-2 (already read for ``pair``): a variant is a candidate
 when its mean paired gain over ``pair`` (mean of the two validation ARIs, per seed) is at least +0.02 and each of the
 three seeds gains. The candidate with the largest mean gain (none: the library stays) is then run on the fresh
@@ -69,6 +79,8 @@ VARIANTS = {  # name: (frame widths, mirrored too, frame weight)
     "fw0.2": ((512,), False, 0.2),
     "region": ((512,), False, 0.5),  # twentieth session: region pooling (RegionViews)
     "region_half": ((512,), False, 0.5),
+    "bn_drive": ((512,), False, 0.5),  # twentieth session: AdaBN of the frame network (bn_estimate)
+    "bn_target": ((512,), False, 0.5),
 }
 REGION = {"region": 1.0, "region_half": 0.5}  # the region mean's share of a point's frame feature
 
@@ -144,6 +156,24 @@ class RegionViews:
         return z.numpy()
 
 
+@torch.no_grad()
+def bn_estimate(net, images):
+    """A copy of ``net`` whose BatchNorm statistics are the cumulative average over ``images`` (whole frames)."""
+    import copy
+
+    from offroadlib.method.frame_net import frame_input
+
+    m = copy.deepcopy(net).eval()
+    for b in m.modules():
+        if isinstance(b, torch.nn.modules.batchnorm._BatchNorm):
+            b.reset_running_stats()
+            b.momentum = None
+            b.train()
+    for im in images:
+        m(frame_input(im, m.cfg.work_width))
+    return m.eval()
+
+
 class Pair:
     def __init__(self, window, frame, weight):
         self.window, self.frame, self.weight, self.fg_size = window, frame, weight, window.fg_size
@@ -173,6 +203,10 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix: str = 
     for seed in seeds:
         model, cfg = load_model(runs / f"{prefix}_s{seed}" / "model")
         net = frame_of(model)
+        if variants is None or {"bn_drive", "bn_target"} & set(variants):
+            drive = bn_estimate(net, [ycor.load_image(f) for f in ycor.frames if f.split == "train"])
+            target = {n: bn_estimate(net, [m.load_image(f) for f in m.frames if f.split == "val"])
+                      for n, m in (("ycor", ycor), ("rugd", rugd))}
         windows = {}
         for name, m in (("ycor", ycor), ("rugd", rugd)):
             fn = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
@@ -183,8 +217,15 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix: str = 
                 continue
             views = (lambda: RegionViews(net, REGION[variant])) if variant in REGION else \
                 (lambda: FrameViews(net, widths, flip))
-            fns = {k: Pair(w, views(), weight) for k, w in windows.items()}
-            centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
+            if variant in ("bn_drive", "bn_target"):
+                nets = {"train": drive, "ycor": drive, "rugd": drive} if variant == "bn_drive" else \
+                    {"train": drive, **target}
+                fns = {k: Pair(w, FrameViews(nets[k], widths, flip), weight) for k, w in windows.items()}
+                centres, _ = train_centres(Pair(windows["ycor"], FrameViews(drive, widths, flip), weight), ycor, 6,
+                                           seed)
+            else:
+                fns = {k: Pair(w, views(), weight) for k, w in windows.items()}
+                centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
             sc = {}
             for name, m in (("ycor", ycor), ("rugd", rugd)):
                 s = anchor_scores(embed_anchors(fns[name], m, "val"), centres)
