@@ -149,6 +149,23 @@ def test_anchor_regions_keep_one_label_and_draw_inside():
     assert ((pts[2:] >= lo) & (pts[2:] <= hi)).all()
 
 
+def test_anchor_regions_are_the_refine_stages_felzenszwalb():
+    """The training regions are the superpixels ``inference.refine`` segments with (frame_train may not import it):
+    on a textured photograph, every anchor's region is exactly the pixels of its superpixel there."""
+    from skimage import data
+
+    from offroadlib.inference.refine import superpixels
+
+    rgb = data.astronaut()[::4, ::4].copy()  # 128 x 128
+    seg = superpixels(rgb, "felzenszwalb", scale=100.0).reshape(-1)
+    img = torch.as_tensor(rgb).permute(2, 0, 1)[None].float() / 255
+    boxes = torch.tensor([[10.0, 10, 8, 8], [60, 70, 8, 8], [100, 30, 8, 8]])
+    order, start, count = anchor_regions(img, boxes, torch.tensor([0, 1, 2]))
+    for i, (x, y) in enumerate(((14, 14), (64, 74), (104, 34))):
+        got = np.sort(order[start[i]:start[i] + count[i]].numpy())
+        assert count[i] > 0 and np.array_equal(got, np.flatnonzero(seg == seg[y * 128 + x]))
+
+
 def test_jitter_and_region_points_train_seeded_and_differ(manifest):
     """Colour jiggle and region points change the training (other weights), stay seeded, the loss falls, and the
     log counts the anchors with a region."""

@@ -68,9 +68,10 @@ def augment_frames(gen: torch.Generator, images: torch.Tensor, pts: Sequence[tor
 
 def anchor_regions(image: torch.Tensor, boxes: torch.Tensor, labels: torch.Tensor, scale: float = 100.0
                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Each anchor's Felzenszwalb region (:func:`offroadlib.inference.refine.superpixels`) in a pixel table that
-    :func:`region_draw` samples: the region under the box centre, kept where every anchor centred in it has the
-    anchor's label (a region under anchors of two labels is ambiguous and dropped).
+    """Each anchor's Felzenszwalb region in a pixel table that :func:`region_draw` samples: the region under the box
+    centre, kept where every anchor centred in it has the anchor's label (a region under anchors of two labels is
+    ambiguous and dropped). The regions are scikit-image's with the parameters of ``inference.refine.superpixels``
+    (a later stage, so not imported here; a test keeps the two equal).
 
     Args:
         image: ``(1, 3, h, w)`` in [0, 1]; boxes: ``(N, 4)`` ``[x, y, w, h]`` px of it; labels: ``(N,)``.
@@ -78,11 +79,12 @@ def anchor_regions(image: torch.Tensor, boxes: torch.Tensor, labels: torch.Tenso
         ``order (h * w,)`` flat pixel indices grouped by region; per anchor ``start (N,)`` and ``count (N,)`` of
         its region's run in ``order`` (count 0: no usable region).
     """
-    from ..inference.refine import superpixels
+    from skimage.segmentation import felzenszwalb
 
     h, w = image.shape[-2:]
     rgb = (image[0].permute(1, 2, 0).clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
-    seg = torch.as_tensor(superpixels(rgb, "felzenszwalb", scale=scale)).reshape(-1)
+    seg = torch.as_tensor(np.asarray(felzenszwalb(rgb, scale=float(scale), sigma=0.8, min_size=20), np.int64)
+                          ).reshape(-1)
     c = boxes[:, :2] + boxes[:, 2:] / 2
     cx, cy = c[:, 0].long().clamp(0, w - 1), c[:, 1].long().clamp(0, h - 1)
     reg = seg[cy * w + cx]
