@@ -49,6 +49,12 @@ as read) through a copy in training mode, cumulative averages (momentum None), n
   validation groups, RUGD's validation sequences; the drive being segmented, images only) for its anchors.
 The window half is the library's. Same rule as the two above.
 
+Read (twentieth session): no candidate; ``region_half`` gained on every seed, +0.017 on average (under +0.02).
+Declared after that read, before any of its seeds 3-8 was trained: ``region_half`` on the fresh seeds 3-8 under the
+confirmation rule (``confirm_row.py OUT/region_half.jsonl OUT/pair.jsonl 3 4 5 6 7 8``: mean paired difference
+>= 0.02 and its 95 % bootstrap interval above 0). Chosen after its screen, so only seeds 3-8 count; it is the only
+variant taken there (the frame weight 0.35 came as close, but its neighbours 0.25 and 0.2 showed no trend).
+
 Rule (declared with the variants). Screening on seeds 0-2 (already read for ``pair``): a variant is a candidate
 when its mean paired gain over ``pair`` (mean of the two validation ARIs, per seed) is at least +0.02 and each of the
 three seeds gains. The candidate with the largest mean gain (none: the library stays) is then run on the fresh
