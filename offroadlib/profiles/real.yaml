@@ -50,7 +50,7 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   view_scales: [1.0, 1.5]  # each window embedded at 1x and 1.5x the clip, unit embeddings averaged; 3 seeds, val ARI YCOR 0.469 / RUGD 0.747 vs 0.423 / 0.687 with one view
   frame_steps: 600         # a whole-frame network beside the windows, embeddings side by side: fresh seeds 3-8, val ARI +0.041 [+0.012, +0.069] over windows alone (README); 0 turns it off
   frame_dim: 32
-  frame_width: 512         # the frame resized to 512 px wide for it
+  frame_width: 512         # the frame resized to 512 px wide for it; 384 and 768: -0.016 / -0.024 (3 seeds, twentieth session)
   frame_crop_min: 0.4      # crops of 40-100 % of the frame; 15-100 %: 0.590 vs 0.584 for the network alone (3 seeds)
   frame_vflip: 0.0         # upside-down mirroring p 0.5: 0.543 vs 0.584 (the network alone, 3 seeds)
   frame_bf16: auto         # bf16 autocast where the CPU has it: val ARI +0.008 [-0.019, +0.033] vs fp32 (9 seeds), x1.35 training rate
