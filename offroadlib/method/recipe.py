@@ -76,7 +76,7 @@ class Recipe(_Config):
     frame_width: int = 512        # the frame's width in the network's input (crops: 15/16 of it); 384, 768: lower
     frame_crop_min: float = 0.4   # its training crops: 40-100 % of the frame's area
     frame_vflip: float = 0.0      # upside-down mirroring of its crops (0.5: lower on validation)
-    frame_jitter: float = 0.0     # colour jiggle of its crops (FrameConfig.jitter); 0.2: +0.016, one seed lower
+    frame_jitter: float = 0.0     # colour jiggle of its crops (FrameConfig.jitter); 0.2: +0.019 [-0.020, +0.055]
     frame_region_points: int = 0  # points per anchor from its Felzenszwalb region (FrameConfig.region_points); 8: lower
     frame_bf16: str = "auto"      # its training under bf16 autocast, as bf16 (nine seeds, validation: docs/experiments)
     K: int = 6
