@@ -150,8 +150,8 @@ def test_anchor_regions_keep_one_label_and_draw_inside():
 
 
 def test_anchor_regions_are_the_refine_stages_felzenszwalb():
-    """The training regions are the superpixels ``inference.refine`` segments with (frame_train may not import it):
-    on a textured photograph, every anchor's region is exactly the pixels of its superpixel there."""
+    """The training regions are the superpixels the refinement segments with (``inference.refine`` re-exports the
+    core ``offroadlib.superpixels``): on a textured photograph, every anchor's region is exactly its superpixel."""
     from skimage import data
 
     from offroadlib.inference.refine import superpixels

@@ -16,6 +16,7 @@ import torch.nn.functional as F
 
 from ..config import FrameConfig
 from ..errors import OffroadError
+from ..superpixels import superpixels
 from .frame_net import FrameNet, frame_input, sample_points
 from .losses import frame_supcon
 
@@ -70,8 +71,7 @@ def anchor_regions(image: torch.Tensor, boxes: torch.Tensor, labels: torch.Tenso
                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Each anchor's Felzenszwalb region in a pixel table that :func:`region_draw` samples: the region under the box
     centre, kept where every anchor centred in it has the anchor's label (a region under anchors of two labels is
-    ambiguous and dropped). The regions are scikit-image's with the parameters of ``inference.refine.superpixels``
-    (a later stage, so not imported here; a test keeps the two equal).
+    ambiguous and dropped). The regions are those of :func:`offroadlib.superpixels.superpixels`, as the refinement's.
 
     Args:
         image: ``(1, 3, h, w)`` in [0, 1]; boxes: ``(N, 4)`` ``[x, y, w, h]`` px of it; labels: ``(N,)``.
@@ -79,12 +79,9 @@ def anchor_regions(image: torch.Tensor, boxes: torch.Tensor, labels: torch.Tenso
         ``order (h * w,)`` flat pixel indices grouped by region; per anchor ``start (N,)`` and ``count (N,)`` of
         its region's run in ``order`` (count 0: no usable region).
     """
-    from skimage.segmentation import felzenszwalb
-
     h, w = image.shape[-2:]
     rgb = (image[0].permute(1, 2, 0).clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
-    seg = torch.as_tensor(np.asarray(felzenszwalb(rgb, scale=float(scale), sigma=0.8, min_size=20), np.int64)
-                          ).reshape(-1)
+    seg = torch.as_tensor(superpixels(rgb, "felzenszwalb", scale=scale)).reshape(-1)
     c = boxes[:, :2] + boxes[:, 2:] / 2
     cx, cy = c[:, 0].long().clamp(0, w - 1), c[:, 1].long().clamp(0, h - 1)
     reg = seg[cy * w + cx]
