@@ -89,6 +89,7 @@ VARIANTS = {  # name: (frame widths, mirrored too, frame weight)
     "bn_target": ((512,), False, 0.5),
 }
 REGION = {"region": 1.0, "region_half": 0.5}  # the region mean's share of a point's frame feature
+BN = {"bn_drive", "bn_target"}  # BatchNorm statistics re-estimated (bn_estimate)
 
 
 class Cached:
@@ -209,7 +210,7 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix: str = 
     for seed in seeds:
         model, cfg = load_model(runs / f"{prefix}_s{seed}" / "model")
         net = frame_of(model)
-        if variants is None or {"bn_drive", "bn_target"} & set(variants):
+        if variants is None or BN & set(variants):
             drive = bn_estimate(net, [ycor.load_image(f) for f in ycor.frames if f.split == "train"])
             target = {n: bn_estimate(net, [m.load_image(f) for f in m.frames if f.split == "val"])
                       for n, m in (("ycor", ycor), ("rugd", rugd))}
@@ -221,17 +222,13 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix: str = 
         for variant, (widths, flip, weight) in VARIANTS.items():
             if variants and variant not in variants:
                 continue
-            views = (lambda: RegionViews(net, REGION[variant])) if variant in REGION else \
-                (lambda: FrameViews(net, widths, flip))
-            if variant in ("bn_drive", "bn_target"):
-                nets = {"train": drive, "ycor": drive, "rugd": drive} if variant == "bn_drive" else \
-                    {"train": drive, **target}
-                fns = {k: Pair(w, FrameViews(nets[k], widths, flip), weight) for k, w in windows.items()}
-                centres, _ = train_centres(Pair(windows["ycor"], FrameViews(drive, widths, flip), weight), ycor, 6,
-                                           seed)
-            else:
-                fns = {k: Pair(w, views(), weight) for k, w in windows.items()}
-                centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
+            # the frame network each part reads: "train" fits the centres, "ycor" / "rugd" score their anchors
+            nets = {"bn_drive": {"train": drive, "ycor": drive, "rugd": drive},
+                    "bn_target": {"train": drive, **target}}.get(variant) if variant in BN else {}
+            views = (lambda k: RegionViews(net, REGION[variant])) if variant in REGION else \
+                (lambda k: FrameViews(nets.get(k, net), widths, flip))
+            fns = {k: Pair(w, views(k), weight) for k, w in windows.items()}
+            centres, _ = train_centres(Pair(windows["ycor"], views("train"), weight), ycor, 6, seed)
             sc = {}
             for name, m in (("ycor", ycor), ("rugd", rugd)):
                 s = anchor_scores(embed_anchors(fns[name], m, "val"), centres)
