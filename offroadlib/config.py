@@ -81,7 +81,9 @@ class FrameConfig(_Config):
     to ``crop_width`` px wide, flip probabilities, ``points`` per anchor box, temperature, steps of
     ``batch_frames`` frames, Adam ``lr`` on a cosine schedule; ``jitter``: kornia's colour jiggle of the crops,
     brightness / contrast / saturation strength, 0 = none; ``region_points``: points per anchor drawn from its
-    Felzenszwalb region, 0 = none). Defaults: the rows of ``docs/experiments``."""
+    Felzenszwalb region, 0 = none; ``backbone``: ``scratch`` (the network of :mod:`~offroadlib.method.frame_net`) or
+    ``lite0`` (EfficientNet-Lite0 started from its ImageNet weights, :mod:`~offroadlib.method.lite0`, its BatchNorm
+    statistics kept, its learning rate ``backbone_lr`` times ``lr``). Defaults: the rows of ``docs/experiments``."""
 
     _what = "frame"
     dim: int = 32
@@ -97,15 +99,19 @@ class FrameConfig(_Config):
     lr: float = 1e-3
     jitter: float = 0.0
     region_points: int = 0
+    backbone: str = "scratch"
+    backbone_lr: float = 0.1
 
     def __post_init__(self) -> None:
         small = [k for k in ("dim", "points", "steps", "batch_frames") if int(getattr(self, k)) < 1]
         if small or int(self.work_width) < 32 or int(self.crop_width) < 32 or not 0 < self.crop_min <= 1 \
                 or not (0 <= self.hflip <= 1 and 0 <= self.vflip <= 1) or not self.tau > MIN_TAU or not self.lr > 0 \
-                or not 0 <= self.jitter < 1 or int(self.region_points) < 0:
+                or not 0 <= self.jitter < 1 or int(self.region_points) < 0 \
+                or self.backbone not in ("scratch", "lite0") or not self.backbone_lr >= 0:
             raise OffroadError(f"frame config needs dim, points, steps, batch_frames >= 1 (got {small or 'ok'}), "
                                f"work_width, crop_width >= 32, 0 < crop_min <= 1, flip probabilities, tau > {MIN_TAU}, "
-                               f"lr > 0, 0 <= jitter < 1, region_points >= 0; got {self}")
+                               f"lr > 0, 0 <= jitter < 1, region_points >= 0, backbone scratch or lite0, "
+                               f"backbone_lr >= 0; got {self}")
 
 
 @dataclass

@@ -9,7 +9,9 @@ on fresh seeds (+0.041 [+0.012, +0.069] validation ARI).
 :class:`FrameNet`: the frame resized to ``work_width`` px; four stride-2 stages of two 3x3 convolutions with
 BatchNorm and ReLU (32, 64, 128, 128 channels; the fourth stage's last two dilated 2 and 4), a feature pyramid back
 to stride 4 (64 channels: lateral 1x1 convolutions, nearest upsampling) and a 3x3 + 1x1 head to ``dim``.
-0.79 M parameters at ``dim`` 32; :meth:`FrameNet.macs` counts a frame's multiply-accumulates.
+0.79 M parameters at ``dim`` 32; :meth:`FrameNet.macs` counts a frame's multiply-accumulates. With ``backbone: lite0``
+the four stages are EfficientNet-Lite0's (:mod:`.lite0`, strides 4-32, from ImageNet weights) under the same pyramid
+and head.
 
 A point's feature is the map read bilinearly there, unit length (:func:`sample_points`). The :func:`pair` is the
 window's and the frame's unit embeddings side by side / sqrt(2): unit length, its cosine the mean of the two.
@@ -28,6 +30,7 @@ import torch.nn.functional as F
 
 from ..config import FrameConfig
 from ..errors import OffroadError
+from .lite0 import Lite0
 from .patches import image_key, to_image_tensor
 
 __all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair"]
@@ -54,23 +57,44 @@ class FrameNet(nn.Module):
         super().__init__()
         self.cfg = cfg or FrameConfig()
         self.dim = int(self.cfg.dim)
-        self.s1 = nn.Sequential(_block(3, 32, 2), _block(32, 32))
-        self.s2 = nn.Sequential(_block(32, 64, 2), _block(64, 64))
-        self.s3 = nn.Sequential(_block(64, 128, 2), _block(128, 128))
-        self.s4 = nn.Sequential(_block(128, 128, 2), _block(128, 128, 1, 2), _block(128, 128, 1, 4))
-        self.lat = nn.ModuleList([nn.Conv2d(c, 64, 1) for c in (64, 128, 128)])
+        if self.cfg.backbone == "lite0":  # ImageNet's layers (loaded by the training, kept in the model's weights)
+            self.lite = Lite0(classifier=False)
+            chans: tuple[int, ...] = (24, 40, 112, 320)
+        else:
+            self.s1 = nn.Sequential(_block(3, 32, 2), _block(32, 32))
+            self.s2 = nn.Sequential(_block(32, 64, 2), _block(64, 64))
+            self.s3 = nn.Sequential(_block(64, 128, 2), _block(128, 128))
+            self.s4 = nn.Sequential(_block(128, 128, 2), _block(128, 128, 1, 2), _block(128, 128, 1, 4))
+            chans = (64, 128, 128)
+        self.lat = nn.ModuleList([nn.Conv2d(c, 64, 1) for c in chans])
         self.head = nn.Sequential(_block(64, 64), nn.Conv2d(64, self.dim, 1))
+
+    def pyramid(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """The backbone's maps, finest (stride 4) first."""
+        if hasattr(self, "lite"):
+            return self.lite.features(x)
+        x2 = self.s2(self.s1((x - MEAN) / STD))
+        x3 = self.s3(x2)
+        return [x2, x3, self.s4(x3)]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != 3:
             raise OffroadError(f"FrameNet expects (B, 3, H, W), got {tuple(x.shape)}")
-        x2 = self.s2(self.s1((x - MEAN) / STD))
-        x3 = self.s3(x2)
-        x4 = self.s4(x3)
-        p = self.lat[2](x4)
-        p = self.lat[1](x3) + F.interpolate(p, size=x3.shape[-2:], mode="nearest")
-        p = self.lat[0](x2) + F.interpolate(p, size=x2.shape[-2:], mode="nearest")
+        maps = self.pyramid(x)
+        p = self.lat[-1](maps[-1])
+        for lat, m in zip(self.lat[-2::-1], maps[-2::-1]):  # top-down: lateral + the coarser sum upsampled
+            p = lat(m) + F.interpolate(p, size=m.shape[-2:], mode="nearest")
         return self.head(p)
+
+    def train(self, mode: bool = True) -> "FrameNet":
+        """As ``nn.Module.train``; the ImageNet backbone's BatchNorm statistics stay as loaded (a few frames a
+        batch would overwrite what 1.28 M images estimated)."""
+        super().train(mode)
+        if hasattr(self, "lite"):
+            for m in self.lite.modules():
+                if isinstance(m, nn.BatchNorm2d):
+                    m.eval()
+        return self
 
     def macs(self, height: int, width: int) -> int:
         """Forward multiply-accumulates of one ``height x width`` input (convolutions), by tracing it."""

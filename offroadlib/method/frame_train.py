@@ -18,6 +18,7 @@ from ..config import FrameConfig
 from ..errors import OffroadError
 from ..superpixels import superpixels
 from .frame_net import FrameNet, frame_input, sample_points
+from .lite0 import load_imagenet
 from .losses import frame_supcon
 
 __all__ = ["crop_height", "augment_frames", "anchor_regions", "region_draw", "train_frame_net"]
@@ -141,8 +142,13 @@ def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], 
     out_hw = (crop_height(cfg, *size), int(cfg.crop_width))
     regions = [anchor_regions(x, b, lab) for x, b, lab in zip(images, boxes, labels)] if cfg.region_points else None
     jiggle = kornia.augmentation.ColorJiggle(cfg.jitter, cfg.jitter, cfg.jitter, 0.0, p=0.8) if cfg.jitter else None
-    net = FrameNet(cfg).to(dev)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    net = FrameNet(cfg)
+    weights = load_imagenet(net.lite) if cfg.backbone == "lite0" else None
+    net = net.to(dev)
+    back = [p for n, p in net.named_parameters() if n.startswith("lite.")]
+    rest = [p for n, p in net.named_parameters() if not n.startswith("lite.")]
+    groups = [{"params": rest}] + ([{"params": back, "lr": cfg.lr * cfg.backbone_lr}] if back else [])
+    opt = torch.optim.Adam(groups, lr=cfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
     history: list[float] = []
     t0 = time.perf_counter()
@@ -185,4 +191,5 @@ def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], 
                  "loss_first": history[0] if history else None,
                  "loss_last": float(np.mean(history[-20:])) if history else None,
                  "macs_per_frame": net.macs(*size), "work_size": list(size), "crop_size": list(out_hw),
-                 "region_anchors": None if regions is None else [int((r[2] > 0).sum()) for r in regions]}
+                 "region_anchors": None if regions is None else [int((r[2] > 0).sum()) for r in regions],
+                 "backbone": cfg.backbone, "imagenet_sha256": weights}

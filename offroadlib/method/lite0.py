@@ -74,7 +74,8 @@ class Block(nn.Module):
 
 class Lite0(nn.Module):
     """EfficientNet-Lite0: ``(B, 3, H, W)`` in [0, 1] -> ImageNet logits ``(B, 1000)`` (:meth:`forward`), or the
-    maps of strides 4-32 (:meth:`features`). 4.65 M parameters with the classifier.
+    maps of strides 4-32 (:meth:`features`). 4.65 M parameters with the classifier, 3.37 M without
+    (``classifier=False``: :meth:`features` only).
 
     Examples:
         >>> net = Lite0().eval()
@@ -82,7 +83,7 @@ class Lite0(nn.Module):
         [(24, 16, 24), (40, 8, 12), (112, 4, 6), (320, 2, 3)]
     """
 
-    def __init__(self) -> None:
+    def __init__(self, classifier: bool = True) -> None:
         super().__init__()
         self._conv_stem = SameConv(3, 32, 3, 2, bias=False)
         self._bn0 = nn.BatchNorm2d(32, eps=BN_EPS)
@@ -92,9 +93,10 @@ class Lite0(nn.Module):
                 blocks.append(Block(cin, cout, kernel, stride if i == 0 else 1, expand))
                 cin = cout
         self._blocks = nn.ModuleList(blocks)
-        self._conv_head = nn.Conv2d(320, 1280, 1, bias=False)
-        self._bn1 = nn.BatchNorm2d(1280, eps=BN_EPS)
-        self._fc = nn.Linear(1280, 1000)
+        if classifier:  # the ImageNet head: 1x1 to 1280 channels, global mean, linear to 1000 classes
+            self._conv_head = nn.Conv2d(320, 1280, 1, bias=False)
+            self._bn1 = nn.BatchNorm2d(1280, eps=BN_EPS)
+            self._fc = nn.Linear(1280, 1000)
         self.register_buffer("mean", torch.tensor(MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(STD).view(1, 3, 1, 1), persistent=False)
 
@@ -150,7 +152,11 @@ def load_imagenet(net: Lite0, path: Optional[str | os.PathLike] = None, check: b
         raise OffroadError(f"{p}: SHA-256 {digest[:12]}... is not the lite0 ImageNet file's ({SHA256[:12]}...)")
     try:
         state = torch.load(p, map_location="cpu", weights_only=True)
-        net.load_state_dict(state)
+        own = net.state_dict()  # without the classifier, its weights in the file are not needed
+        net.load_state_dict({k: v for k, v in state.items() if k in own})
+        missing = sorted(set(own) - set(state))
+        if missing:
+            raise RuntimeError(f"missing {missing[:3]}")
     except Exception as exc:  # an unpickling refusal or a layout mismatch: one message naming the file
         raise OffroadError(f"{p}: cannot load as lite0 weights ({type(exc).__name__}: "
                            f"{str(exc).splitlines()[0] if str(exc) else ''})") from None

@@ -78,6 +78,8 @@ class Recipe(_Config):
     frame_vflip: float = 0.0      # upside-down mirroring of its crops (0.5: lower on validation)
     frame_jitter: float = 0.0     # colour jiggle of its crops (FrameConfig.jitter); 0.2: +0.019 [-0.020, +0.055]
     frame_region_points: int = 0  # points per anchor from its Felzenszwalb region (FrameConfig.region_points); 8: lower
+    frame_backbone: str = "scratch"  # its network: scratch, or lite0 from ImageNet weights (FrameConfig.backbone)
+    frame_backbone_lr: float = 0.1   # lite0's learning rate, times the head's
     frame_bf16: str = "auto"      # its training under bf16 autocast, as bf16 (nine seeds, validation: docs/experiments)
     K: int = 6
     seed: int = 0
@@ -132,7 +134,8 @@ class Recipe(_Config):
         return FrameConfig(dim=int(self.frame_dim), work_width=w, crop_width=max(32, w * 15 // 16),
                            steps=int(self.frame_steps), crop_min=float(self.frame_crop_min),
                            vflip=float(self.frame_vflip), jitter=float(self.frame_jitter),
-                           region_points=int(self.frame_region_points))
+                           region_points=int(self.frame_region_points), backbone=str(self.frame_backbone),
+                           backbone_lr=float(self.frame_backbone_lr))
 
     def pretrain_config(self):
         from .pretrain import PretrainConfig
