@@ -11,6 +11,7 @@ validation sequences; rows in ``OUT/<variant>.jsonl`` in ``real_recipe.py row``'
 them). Rule: the screen's (>= +0.02 over the library's pair on seeds 0-2, every seed gaining), then seeds 9-14.
 
     PYTHONPATH=. .venv/bin/python docs/experiments/lite0_triple.py LIB_RUNS LITE_RUNS DATA OUT [SEED ...]
+        [--prefix ycor_frame_backbone-lite0]  (the lite0 models' folder prefix)
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ class Joined:
         return (np.concatenate(zs, 1) / np.sqrt(len(zs))).astype(np.float32)
 
 
-def rows(lib: Path, lite: Path, data: Path, out: Path, seeds) -> None:
+def rows(lib: Path, lite: Path, data: Path, out: Path, seeds, prefix: str = "ycor_frame_backbone-lite0") -> None:
     from offroadlib.data.manifest import load_manifest
     from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
     from offroadlib.method.checkpoint import load_model
@@ -47,7 +48,7 @@ def rows(lib: Path, lite: Path, data: Path, out: Path, seeds) -> None:
     out.mkdir(parents=True, exist_ok=True)
     for seed in seeds:
         model, cfg = load_model(lib / f"ycor_frame_bf16-True_s{seed}" / "model")
-        lmodel, _ = load_model(lite / f"ycor_frame_backbone-lite0_s{seed}" / "model")
+        lmodel, _ = load_model(lite / f"{prefix}_s{seed}" / "model")
         scratch, l0 = FrameViews(frame_of(model), (512,), False), FrameViews(frame_of(lmodel), (512,), False)
         windows = {}
         for name, m in (("ycor", ycor), ("rugd", rugd)):
@@ -56,7 +57,8 @@ def rows(lib: Path, lite: Path, data: Path, out: Path, seeds) -> None:
             windows[name] = Cached(fn)
         fg = windows["ycor"].fg_size
         for variant in ("triple", "frames"):
-            fns = {k: Joined([w, scratch, l0] if variant == "triple" else [scratch, l0], fg) for k, w in windows.items()}
+            fns = {k: Joined([w, scratch, l0] if variant == "triple" else [scratch, l0], fg)
+                   for k, w in windows.items()}
             centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
             sc = {}
             for name, m in (("ycor", ycor), ("rugd", rugd)):
@@ -70,4 +72,8 @@ def rows(lib: Path, lite: Path, data: Path, out: Path, seeds) -> None:
 
 if __name__ == "__main__":
     a = sys.argv[1:]
-    rows(Path(a[0]), Path(a[1]), Path(a[2]), Path(a[3]), [int(s) for s in a[4:]] or [0, 1, 2])
+    kw = {}
+    if "--prefix" in a:
+        i = a.index("--prefix")
+        kw["prefix"], a = a[i + 1], a[:i] + a[i + 2:]
+    rows(Path(a[0]), Path(a[1]), Path(a[2]), Path(a[3]), [int(s) for s in a[4:]] or [0, 1, 2], **kw)
