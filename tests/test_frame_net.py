@@ -266,3 +266,40 @@ def test_fast_path_scores_the_pair(manifest, pair_run, tmp_path):
         assert np.array_equal(segment_dense(model, cfg, img, centres, stride=4).labels, fast.labels)
     finally:
         attach_student(model, None)
+
+
+def test_frame_weight_one_is_the_frame_alone(manifest, pair_run, tmp_path):
+    """``FrameConfig.weight`` 1: every path's embedding is the frame network's alone (the window part zero), the
+    fast path labels as the exact one, and K-means centres of it are the frame part's; 0.5 stays the library's pair."""
+    import copy
+    import dataclasses
+
+    from offroadlib.inference.dense import dense_embed_fn, segment_fast
+    from offroadlib.inference.distill import DistillConfig, train_student
+    from offroadlib.inference.segment import segment_exact
+    from offroadlib.method.embed import EncoderEmbed
+
+    _, run = pair_run
+    model, cfg = copy.deepcopy(run["model"]), run["config"]
+    img = manifest.load_image(manifest.frames[0])
+    f = manifest.frames_with_anchors("train")[0]
+    c = f.anchor_boxes()[:, :2] + f.anchor_boxes()[:, 2:] / 2
+    half = EncoderEmbed(model, cfg)(img, c)
+    net = frame_of(model)
+    net.cfg = dataclasses.replace(net.cfg, weight=1.0)
+    z = EncoderEmbed(model, cfg)(img, c)
+    alone = FrameEmbed(net)(img, c)
+    assert np.all(z[:, :cfg.dim] == 0) and np.allclose(z[:, cfg.dim:], alone, atol=1e-6)
+    assert np.abs(half[:, :cfg.dim]).max() > 0.1 and np.allclose(half[:, cfg.dim:] * np.sqrt(2), alone, atol=1e-5)
+    with pytest.raises(OffroadError, match="weight"):
+        FrameConfig(weight=0.0)
+    centres = run["centres"].copy()
+    centres[:, :cfg.dim] = 0
+    res = train_student(model, manifest, DistillConfig(steps=2, targets_per_frame=32), tmp_path, teacher_cfg=cfg,
+                        centres=centres, progress=False)
+    fast = segment_fast(res.student, img, centres, stride=4, frame=net)
+    ref = segment_exact(dense_embed_fn(res.student, frame=net), img, centres, stride=4)
+    frame_only = segment_exact(FrameEmbed(net), img, centres[:, cfg.dim:], stride=4, fg_size=cfg.fg_size)
+    both = fast.valid & ref.valid & frame_only.valid
+    assert both.any() and np.array_equal(fast.labels[both], ref.labels[both])
+    assert np.array_equal(ref.labels[both], frame_only.labels[both])

@@ -33,7 +33,8 @@ from ..errors import OffroadError
 from .lite0 import Lite0
 from .patches import image_key, to_image_tensor
 
-__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair"]
+__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair",
+           "part_scales"]
 
 MEAN, STD = 0.45, 0.25  # input standardisation (the frames' grey level, roughly)
 
@@ -183,19 +184,31 @@ def frame_embed(frame: Any) -> Optional[FrameEmbed]:
 
 def with_frame(frame: Optional[FrameEmbed], window: np.ndarray, image, centers: np.ndarray) -> np.ndarray:
     """The embedding of an embed function whose model may carry a frame network: ``window (N, D1)`` as it is when
-    ``frame`` is None, else its :func:`pair` with ``frame(image, centers)``."""
-    return window if frame is None else pair(window, frame(image, centers))
+    ``frame`` is None, else its :func:`pair` with ``frame(image, centers)`` at the network's ``cfg.weight``."""
+    return window if frame is None else pair(window, frame(image, centers), frame.net.cfg.weight)
 
 
-def pair(window: np.ndarray, frame: np.ndarray) -> np.ndarray:
+def part_scales(weight: float = 0.5) -> tuple[float, float]:
+    """The factors of the pair's two unit parts: ``(sqrt(1 - weight), sqrt(weight))``; 1 / sqrt(2) each at 0.5."""
+    w = float(weight)
+    return (1 / math.sqrt(2.0),) * 2 if w == 0.5 else (math.sqrt(1 - w), math.sqrt(w))
+
+
+def pair(window: np.ndarray, frame: np.ndarray, weight: float = 0.5) -> np.ndarray:
     """Two embeddings of the same points side by side: ``(N, D1)``, ``(N, D2)`` -> ``(N, D1 + D2)`` unit length
-    (each part normalised, then both divided by sqrt(2)).
+    (each part normalised, then scaled by :func:`part_scales`): its cosine is ``(1 - weight)`` times the window's
+    plus ``weight`` times the frame's (the mean at 0.5; the frame's alone at 1, the window part then zero).
 
     Examples:
         >>> z = pair(np.array([[3.0, 4.0]]), np.array([[0.0, 2.0]]))
         >>> [round(float(v), 4) for v in z[0]], round(float(np.linalg.norm(z)), 4)
         ([0.4243, 0.5657, 0.0, 0.7071], 1.0)
+        >>> [float(v) for v in pair(np.array([[3.0, 4.0]]), np.array([[0.0, 2.0]]), 1.0)[0]]
+        [0.0, 0.0, 0.0, 1.0]
     """
     a = window / np.maximum(np.linalg.norm(window, axis=1, keepdims=True), 1e-12)
     b = frame / np.maximum(np.linalg.norm(frame, axis=1, keepdims=True), 1e-12)
-    return (np.concatenate([a, b], 1) / math.sqrt(2.0)).astype(np.float32)
+    if float(weight) == 0.5:
+        return (np.concatenate([a, b], 1) / math.sqrt(2.0)).astype(np.float32)
+    sa, sb = part_scales(weight)
+    return np.concatenate([a * sa, b * sb], 1).astype(np.float32)

@@ -80,6 +80,7 @@ class Recipe(_Config):
     frame_region_points: int = 0  # points per anchor from its Felzenszwalb region (FrameConfig.region_points); 8: lower
     frame_backbone: str = "scratch"  # its network: scratch, or lite0 from ImageNet weights (FrameConfig.backbone)
     frame_backbone_lr: float = 0.1   # lite0's learning rate, times the head's
+    frame_weight: float = 0.5        # the frame network's share of the pair's cosine (1: its embedding alone)
     frame_bf16: str = "auto"      # its training under bf16 autocast, as bf16 (nine seeds, validation: docs/experiments)
     K: int = 6
     seed: int = 0
@@ -135,7 +136,7 @@ class Recipe(_Config):
                            steps=int(self.frame_steps), crop_min=float(self.frame_crop_min),
                            vflip=float(self.frame_vflip), jitter=float(self.frame_jitter),
                            region_points=int(self.frame_region_points), backbone=str(self.frame_backbone),
-                           backbone_lr=float(self.frame_backbone_lr))
+                           backbone_lr=float(self.frame_backbone_lr), weight=float(self.frame_weight))
 
     def pretrain_config(self):
         from .pretrain import PretrainConfig
