@@ -203,8 +203,8 @@ def pair_run(manifest, tmp_path_factory):
     from offroadlib.method.recipe import Recipe, train_recipe
     from tests.test_recipe import TINY
 
-    out = tmp_path_factory.mktemp("pair_run")
-    return out, train_recipe(manifest, Recipe(**TINY), out)
+    out = tmp_path_factory.mktemp("pair_run")  # the pair: the scratch network beside the windows
+    return out, train_recipe(manifest, Recipe(**TINY, frame_backbone="scratch", frame_weight=0.5), out)
 
 
 def test_model_saves_and_loads_with_its_frame_network(pair_run):

@@ -108,3 +108,24 @@ def test_bench_train_precision_prints_both_rates_and_scores(manifest, tmp_path, 
     capsys.readouterr()
     assert main(["bench", "train", "--precision", "--work", str(tmp_path)]) == 1
     assert "needs --manifest" in capsys.readouterr().err
+
+
+def test_default_recipe_embeds_with_the_imagenet_frame_network_alone(manifest, tmp_path):
+    """The real recipe's default: the frame network on lite0 from ImageNet weights, its embedding alone (the window
+    part of every anchor embedding and centre is zero), saved and loaded with the model."""
+    from offroadlib.method.checkpoint import load_model
+    from offroadlib.method.embed import EncoderEmbed
+    from offroadlib.method.frame_net import FrameEmbed, frame_of
+    from offroadlib.method.lite0 import SHA256
+
+    assert Recipe().frame_backbone == "lite0" and Recipe().frame_weight == 1.0
+    run = train_recipe(manifest, Recipe(**TINY), tmp_path / "run")
+    model, cfg = load_model(tmp_path / "run" / "model")
+    net = frame_of(model)
+    assert cfg.frame.backbone == "lite0" and cfg.frame.weight == 1.0 and hasattr(net, "lite")
+    assert run["frame_net"]["imagenet_sha256"] == SHA256
+    assert np.allclose(run["centres"][:, :cfg.dim], 0) and np.allclose(np.linalg.norm(run["centres"], axis=1), 1)
+    f = manifest.frames_with_anchors("train")[0]
+    img, c = manifest.load_image(f), f.anchor_boxes()[:, :2] + f.anchor_boxes()[:, 2:] / 2
+    z = EncoderEmbed(model, cfg)(img, c)
+    assert np.all(z[:, :cfg.dim] == 0) and np.allclose(z[:, cfg.dim:], FrameEmbed(net)(img, c), atol=1e-6)

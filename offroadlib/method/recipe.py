@@ -78,9 +78,9 @@ class Recipe(_Config):
     frame_vflip: float = 0.0      # upside-down mirroring of its crops (0.5: lower on validation)
     frame_jitter: float = 0.0     # colour jiggle of its crops (FrameConfig.jitter); 0.2: +0.019 [-0.020, +0.055]
     frame_region_points: int = 0  # points per anchor from its Felzenszwalb region (FrameConfig.region_points); 8: lower
-    frame_backbone: str = "scratch"  # its network: scratch, or lite0 from ImageNet weights (FrameConfig.backbone)
+    frame_backbone: str = "lite0"    # its network: lite0 from ImageNet weights (FrameConfig.backbone), or scratch
     frame_backbone_lr: float = 0.1   # lite0's learning rate, times the head's
-    frame_weight: float = 0.5        # the frame network's share of the pair's cosine (1: its embedding alone)
+    frame_weight: float = 1.0        # the frame network's share of the pair's cosine (1: its embedding alone)
     frame_bf16: str = "auto"      # its training under bf16 autocast, as bf16 (nine seeds, validation: docs/experiments)
     K: int = 6
     seed: int = 0

@@ -3,14 +3,14 @@
 # Simulated annotator (20 clicks, class-groups table) on ~10 % of the YCOR frames, all of them in the
 # train groups; the other train frames are unlabelled (used by the self-supervised pretraining).
 # Notebook 02 trains the `recipe` below for each seed (what `train --profile real` runs), then the
-# same seeds without its whole-frame network (`recipe_ablation`); 03 scores
+# same seeds as the previous recipe (`recipe_ablation`: the scratch network beside the windows); 03 scores
 # YCOR's and RUGD's validation and test frames against K-means on the YCOR training anchors; 04
 # segments YCOR test frames (with and without superpixels); 05 and 06 are skipped (no calibration,
 # no LiDAR); 07 trains the paper's base and BG256 variants on each dataset and tests on the other;
 # 08 trains the recipe on RUGD and tests it on RUGD, RELLIS and YCOR (the cross-dataset part).
 # `recipe` is the training vocabulary of offroadlib.method.recipe.Recipe (train --profile real reads it).
 name: real
-description: "real camera-only frames: YCOR (train / val / test by near-duplicate group, 10 % of frames annotated), RUGD beside it (by sequence); recipe training per seed (anchor InfoNCE, no colour jitter, 160 px clips at 1920 px, a whole-frame network beside the windows), the same seeds again with the windows alone, K = 6; cross-dataset variants and RUGD-trained recipe."
+description: "real camera-only frames: YCOR (train / val / test by near-duplicate group, 10 % of frames annotated), RUGD beside it (by sequence); recipe training per seed (anchor InfoNCE, no colour jitter, 160 px clips at 1920 px, then a whole-frame network from ImageNet weights whose features are the embedding), the same seeds again as the previous recipe (the scratch network beside the windows), K = 6; cross-dataset variants and RUGD-trained recipe."
 data:
   source: real
   real_data_dir: ../shared/data
@@ -54,6 +54,9 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   frame_crop_min: 0.4      # crops of 40-100 % of the frame; 15-100 %: 0.590 vs 0.584 for the network alone (3 seeds)
   frame_vflip: 0.0         # upside-down mirroring p 0.5: 0.543 vs 0.584 (the network alone, 3 seeds)
   frame_bf16: auto         # bf16 autocast where the CPU has it: val ARI +0.008 [-0.019, +0.033] vs fp32 (9 seeds), x1.35 training rate
+  frame_backbone: lite0    # the network's stages from EfficientNet-Lite0's ImageNet weights (scratch: the eighteenth session's network)
+  frame_backbone_lr: 0.1   # lite0's learning rate, times the head's
+  frame_weight: 1.0        # the embedding is the network's alone (0.5: beside the windows); lite0 + 1.0 vs the scratch pair: fresh seeds 9-14, YCOR val + RUGD's 12 non-test frames (README)
   K: 6
   seed: 0
   bf16: auto
@@ -66,7 +69,7 @@ parameters:                 # plain values handed to the notebooks (names and de
   bf16: "off"
   recipe: real              # notebooks 02 and 08 train the recipe above (the sizes below are then for 07's variants)
   recipe_overrides: {}
-  recipe_ablation: {frame_steps: 0}   # 02 trains every seed again without the whole-frame network (the windows alone); 03 scores both (val, then test). {pretrain_steps: 300}: the pretraining's worth instead
+  recipe_ablation: {frame_backbone: scratch, frame_weight: 0.5}   # 02 trains every seed again as the twentieth session's recipe (the scratch network beside the windows); 03 scores both (val, then test). {frame_steps: 0}: the windows alone; {pretrain_steps: 300}: the pretraining's worth
   variant: BG256
   fg_size_1920: 96
   input_size: 32
