@@ -134,12 +134,12 @@ def train_student(items, pseudo, cfg, seed, k):
 
 
 def rows(runs: Path, data: Path, out: Path, seeds) -> None:
-    from frame_tta import Cached, FrameViews, Pair
+    from frame_tta import FrameViews, Pair, window_halves
 
     from offroadlib.data.manifest import load_manifest
-    from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
+    from offroadlib.evaluation.evaluate import anchor_scores
     from offroadlib.method.checkpoint import load_model
-    from offroadlib.method.embed import EncoderEmbed, embed_anchors, train_centres
+    from offroadlib.method.embed import embed_anchors, train_centres
     from offroadlib.method.frame_net import frame_of
 
     ycor, rugd = (load_manifest(data / "grouped" / n / "manifest.yaml") for n in ("ycor", "rugd"))
@@ -149,11 +149,7 @@ def rows(runs: Path, data: Path, out: Path, seeds) -> None:
         t0 = time.perf_counter()
         model, cfg = load_model(runs / f"ycor_default_s{seed}" / "model")
         teacher = frame_of(model)
-        windows = {}
-        for name, m in (("ycor", ycor), ("rugd", rugd)):
-            fn = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
-            fn.frame = None
-            windows[name] = Cached(fn)
+        windows = window_halves(model, cfg, ycor, rugd)
         tfn = Pair(windows["ycor"], FrameViews(teacher, (teacher.cfg.work_width,), False), 0.5)
         centres, _ = train_centres(tfn, ycor, 6, seed)
         pseudo, plog = pseudo_labels(tfn, centres, ycor)

@@ -198,11 +198,40 @@ class Pair:
         return z.astype(np.float32)
 
 
+def window_halves(model, cfg, ycor, rugd):
+    """The window half of a pair model for each dataset (its frame network left out), computed once per anchor."""
+    from offroadlib.evaluation.evaluate import embed_at_width
+    from offroadlib.method.embed import EncoderEmbed
+
+    windows = {}
+    for name, m in (("ycor", ycor), ("rugd", rugd)):
+        fn = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
+        fn.frame = None  # the window half alone; the frame half is formed by the caller
+        windows[name] = Cached(fn)
+    return windows
+
+
+def score_row(fns, fit, ycor, rugd, seed, variant, out, **extra):
+    """K-means (K = 6) on ``fit``'s YCOR training anchors; ``fns[name]``'s validation anchors scored; one JSON line
+    in ``out / <variant>.jsonl`` (``real_recipe.py row``'s shape, ``extra`` keys added)."""
+    from offroadlib.evaluation.evaluate import anchor_scores
+    from offroadlib.method.embed import embed_anchors, train_centres
+
+    centres, _ = train_centres(fit, ycor, 6, seed)
+    sc = {}
+    for name, m in (("ycor", ycor), ("rugd", rugd)):
+        s = anchor_scores(embed_anchors(fns[name], m, "val"), centres)
+        sc[name] = {"accuracy": s["accuracy"], "ari": s["ari"], "n_frames": s["n_frames"]}
+    line = {"data": "ycor", "split": "val", "seed": seed, "variant": variant, **extra, "scores": {"ours": sc}}
+    print(json.dumps(line), flush=True)
+    with open(out / f"{variant}.jsonl", "a") as f:
+        f.write(json.dumps(line) + "\n")
+    return line
+
+
 def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix: str = "ycor_default") -> None:
     from offroadlib.data.manifest import load_manifest
-    from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
     from offroadlib.method.checkpoint import load_model
-    from offroadlib.method.embed import EncoderEmbed, embed_anchors, train_centres
     from offroadlib.method.frame_net import frame_of
 
     ycor, rugd = (load_manifest(data / "grouped" / n / "manifest.yaml") for n in ("ycor", "rugd"))
@@ -214,11 +243,7 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix: str = 
             drive = bn_estimate(net, [ycor.load_image(f) for f in ycor.frames if f.split == "train"])
             target = {n: bn_estimate(net, [m.load_image(f) for f in m.frames if f.split == "val"])
                       for n, m in (("ycor", ycor), ("rugd", rugd))}
-        windows = {}
-        for name, m in (("ycor", ycor), ("rugd", rugd)):
-            fn = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
-            fn.frame = None  # the window half alone; the frame half is formed below
-            windows[name] = Cached(fn)
+        windows = window_halves(model, cfg, ycor, rugd)
         for variant, (widths, flip, weight) in VARIANTS.items():
             if variants and variant not in variants:
                 continue
@@ -228,15 +253,7 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix: str = 
             views = (lambda k: RegionViews(net, REGION[variant])) if variant in REGION else \
                 (lambda k: FrameViews(nets.get(k, net), widths, flip))
             fns = {k: Pair(w, views(k), weight) for k, w in windows.items()}
-            centres, _ = train_centres(Pair(windows["ycor"], views("train"), weight), ycor, 6, seed)
-            sc = {}
-            for name, m in (("ycor", ycor), ("rugd", rugd)):
-                s = anchor_scores(embed_anchors(fns[name], m, "val"), centres)
-                sc[name] = {"accuracy": s["accuracy"], "ari": s["ari"], "n_frames": s["n_frames"]}
-            line = {"data": "ycor", "split": "val", "seed": seed, "variant": variant, "scores": {"ours": sc}}
-            print(json.dumps(line), flush=True)
-            with open(out / f"{variant}.jsonl", "a") as f:
-                f.write(json.dumps(line) + "\n")
+            score_row(fns, Pair(windows["ycor"], views("train"), weight), ycor, rugd, seed, variant, out)
 
 
 def table(out: Path) -> None:

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from frame_tta import Cached, FrameViews, Pair  # noqa: E402
+from frame_tta import FrameViews, Pair, score_row, window_halves  # noqa: E402
 
 VARIANTS = {"s8": ((1,), 512), "s16": ((2,), 512), "cat": ((0, 1, 2, 3), 512), "cat768": ((0, 1, 2, 3), 768),
             "pair": None, "pair_cat": ((0, 1, 2, 3), 512)}
@@ -55,9 +55,7 @@ class LiteViews:
 
 def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix="ycor_frame_bf16-True") -> None:
     from offroadlib.data.manifest import load_manifest
-    from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
     from offroadlib.method.checkpoint import load_model
-    from offroadlib.method.embed import EncoderEmbed, embed_anchors, train_centres
     from offroadlib.method.frame_net import frame_of
     from offroadlib.method.lite0 import Lite0, load_imagenet
 
@@ -68,11 +66,7 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix="ycor_f
     for seed in seeds:
         model, cfg = load_model(runs / f"{prefix}_s{seed}" / "model")
         net = frame_of(model)
-        windows = {}
-        for name, m in (("ycor", ycor), ("rugd", rugd)):
-            fn = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
-            fn.frame = None
-            windows[name] = Cached(fn)
+        windows = window_halves(model, cfg, ycor, rugd)
         for variant, spec in VARIANTS.items():
             if variants and variant not in variants:
                 continue
@@ -87,16 +81,7 @@ def rows(runs: Path, data: Path, out: Path, seeds, variants=None, prefix="ycor_f
                 fit = LiteViews(lite, *spec)
             for f in (fit, *fns.values()):
                 f.fg_size = windows["ycor"].fg_size
-            centres, _ = train_centres(fit, ycor, 6, seed)
-            sc = {}
-            for name, m in (("ycor", ycor), ("rugd", rugd)):
-                s = anchor_scores(embed_anchors(fns[name], m, "val"), centres)
-                sc[name] = {"accuracy": s["accuracy"], "ari": s["ari"], "n_frames": s["n_frames"]}
-            line = {"data": "ycor", "split": "val", "seed": seed, "variant": variant, "weights": digest,
-                    "scores": {"ours": sc}}
-            print(json.dumps(line), flush=True)
-            with open(out / f"{variant}.jsonl", "a") as f:
-                f.write(json.dumps(line) + "\n")
+            score_row(fns, fit, ycor, rugd, seed, variant, out, weights=digest)
 
 
 if __name__ == "__main__":

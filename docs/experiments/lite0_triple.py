@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from frame_tta import Cached, FrameViews  # noqa: E402
+from frame_tta import FrameViews, score_row, window_halves  # noqa: E402
 
 
 class Joined:
@@ -39,9 +39,7 @@ class Joined:
 
 def rows(lib: Path, lite: Path, data: Path, out: Path, seeds, prefix: str = "ycor_frame_backbone-lite0") -> None:
     from offroadlib.data.manifest import load_manifest
-    from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
     from offroadlib.method.checkpoint import load_model
-    from offroadlib.method.embed import EncoderEmbed, embed_anchors, train_centres
     from offroadlib.method.frame_net import frame_of
 
     ycor, rugd = (load_manifest(data / "grouped" / n / "manifest.yaml") for n in ("ycor", "rugd"))
@@ -50,24 +48,12 @@ def rows(lib: Path, lite: Path, data: Path, out: Path, seeds, prefix: str = "yco
         model, cfg = load_model(lib / f"ycor_frame_bf16-True_s{seed}" / "model")
         lmodel, _ = load_model(lite / f"{prefix}_s{seed}" / "model")
         scratch, l0 = FrameViews(frame_of(model), (512,), False), FrameViews(frame_of(lmodel), (512,), False)
-        windows = {}
-        for name, m in (("ycor", ycor), ("rugd", rugd)):
-            fn = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
-            fn.frame = None
-            windows[name] = Cached(fn)
+        windows = window_halves(model, cfg, ycor, rugd)
         fg = windows["ycor"].fg_size
         for variant in ("triple", "frames"):
             fns = {k: Joined([w, scratch, l0] if variant == "triple" else [scratch, l0], fg)
                    for k, w in windows.items()}
-            centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
-            sc = {}
-            for name, m in (("ycor", ycor), ("rugd", rugd)):
-                s = anchor_scores(embed_anchors(fns[name], m, "val"), centres)
-                sc[name] = {"accuracy": s["accuracy"], "ari": s["ari"], "n_frames": s["n_frames"]}
-            line = {"data": "ycor", "split": "val", "seed": seed, "variant": variant, "scores": {"ours": sc}}
-            print(json.dumps(line), flush=True)
-            with open(out / f"{variant}.jsonl", "a") as f:
-                f.write(json.dumps(line) + "\n")
+            score_row(fns, fns["ycor"], ycor, rugd, seed, variant, out)
 
 
 if __name__ == "__main__":
