@@ -31,7 +31,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from frame_tta import Cached, FrameViews  # noqa: E402
+from frame_tta import FrameViews, window_halves  # noqa: E402
 from lite0_triple import Joined  # noqa: E402
 
 
@@ -61,23 +61,22 @@ def main() -> int:
         lib = a.lite if a.variant.startswith("lite_") else a.lib
         prefix = a.lite_prefix if a.variant.startswith("lite_") else a.lib_prefix
         model, cfg = load_model(Path(lib) / f"{prefix}_s{seed}" / "model")
+        frame = FrameViews(frame_of(model), (512,), False)
+        if a.variant in ("triple", "frames"):
+            lmodel, _ = load_model(Path(a.lite) / f"{a.lite_prefix}_s{seed}" / "model")
+            lframe = FrameViews(frame_of(lmodel), (512,), False)
+        windows = window_halves(model, cfg, ycor, rugd)
         fns = {}
         for name, m in (("ycor", ycor), ("rugd", rugd)):
-            full = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
-            win = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
-            win.frame = None
-            frame = FrameViews(frame_of(model), (512,), False)
+            win = windows[name]
             if a.variant in ("pair", "lite_pair"):
-                fns[name] = full
+                fns[name] = embed_at_width(EncoderEmbed(model, cfg), m.calibration.width, ycor.calibration.width)
             elif a.variant == "window":
                 fns[name] = win
             elif a.variant in ("frame", "lite_frame"):
                 fns[name] = Joined([frame], win.fg_size)
             else:
-                lmodel, _ = load_model(Path(a.lite) / f"{a.lite_prefix}_s{seed}" / "model")
-                lframe = FrameViews(frame_of(lmodel), (512,), False)
-                parts = [Cached(win), frame, lframe] if a.variant == "triple" else [frame, lframe]
-                fns[name] = Joined(parts, win.fg_size)
+                fns[name] = Joined([win, frame, lframe] if a.variant == "triple" else [frame, lframe], win.fg_size)
         centres, _ = train_centres(fns["ycor"], ycor, 6, seed)
         sc = {}
         for key, m, frames in (("ycor", ycor, None), ("rugd", rugd, r12), ("rugd_val4", rugd, r4)):

@@ -227,7 +227,7 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
     image = np.asarray(image)
     check_shape(image, ("H", "W", 3), "image")
     centres = np.asarray(centres, np.float32)
-    from ..method.frame_net import frame_embed, part_scales
+    from ..method.frame_net import frame_embed, scale_parts
 
     frame = frame_embed(frame)
     check_shape(centres, ("K", student.dim + (0 if frame is None else frame.net.dim)), "centres")
@@ -249,11 +249,10 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
                 c = torch.nn.functional.normalize(c.float(), dim=1)
                 dots, norm = grid_cosines(fmap[0], grid.xs - ox, grid.ys - oy, in_hw, c[:, :student.dim])
                 fcos = frame_grid_cosines(frame, image, grid.xs, grid.ys, c[:, student.dim:])
-                if float(frame.net.cfg.weight) == 0.5:
+                if float(frame.net.cfg.weight) == 0.5:  # the sum first: the former pair's cosine bit for bit
                     cos = (dots / norm + fcos) / 2 ** 0.5
                 else:
-                    sa, sb = part_scales(frame.net.cfg.weight)
-                    cos = sa * dots / norm + sb * fcos
+                    cos = sum(scale_parts(dots / norm, fcos, frame.net.cfg.weight))
                 lab_t, sim_t, mar_t = top2(cos, torch.ones(cos.shape[1], device=cos.device))
         lab, sim, mar = lab_t.cpu().numpy(), sim_t.cpu().numpy(), mar_t.cpu().numpy()
     return Segmentation(labels=grid.fill(lab, -1), similarity=grid.fill(sim, 0.0), margin=grid.fill(mar, 0.0),

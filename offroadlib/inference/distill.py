@@ -38,7 +38,7 @@ from ..checks import check_config_keys
 from ..errors import OffroadError, fail
 from ..io import atomic_path, read_json, write_json
 from ..data.manifest import Manifest
-from ..method.frame_net import frame_embed, part_scales
+from ..method.frame_net import frame_embed, scale_parts
 from ..method.patches import to_image_tensor
 from .segment import resolve_roi
 from ..schedule import adam, cosine_decay
@@ -196,11 +196,7 @@ def train_student(teacher, manifests: Manifest | Sequence[Manifest], cfg: Option
     def paired(z: torch.Tensor, idx=None) -> torch.Tensor:  # as frame_net.pair (its weight: frame.net.cfg.weight)
         if ZF is None:
             return z
-        zf = ZF if idx is None else ZF[idx]
-        if float(frame.net.cfg.weight) == 0.5:
-            return torch.cat([z, zf], -1) / math.sqrt(2.0)
-        sa, sb = part_scales(frame.net.cfg.weight)
-        return torch.cat([z * sa, zf * sb], -1)
+        return torch.cat(scale_parts(z, ZF if idx is None else ZF[idx], frame.net.cfg.weight), -1)
 
     tgt_lab = None if C is None else (paired(ZT) @ C.T).argmax(-1)  # (F, N) teacher labels
     if init is not None:

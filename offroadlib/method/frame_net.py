@@ -34,7 +34,7 @@ from .lite0 import Lite0
 from .patches import image_key, to_image_tensor
 
 __all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair",
-           "part_scales"]
+           "scale_parts"]
 
 MEAN, STD = 0.45, 0.25  # input standardisation (the frames' grey level, roughly)
 
@@ -188,15 +188,19 @@ def with_frame(frame: Optional[FrameEmbed], window: np.ndarray, image, centers: 
     return window if frame is None else pair(window, frame(image, centers), frame.net.cfg.weight)
 
 
-def part_scales(weight: float = 0.5) -> tuple[float, float]:
-    """The factors of the pair's two unit parts: ``(sqrt(1 - weight), sqrt(weight))``; 1 / sqrt(2) each at 0.5."""
+def scale_parts(window, frame, weight: float = 0.5):
+    """The pair's two unit parts (arrays or tensors; or their cosines with a centre's parts) scaled so that their
+    cosine is ``(1 - weight)`` times the window's plus ``weight`` times the frame's: ``sqrt(1 - weight)`` and
+    ``sqrt(weight)``, both divided by sqrt(2) at 0.5 (bit for bit the pair as it has always been formed)."""
     w = float(weight)
-    return (1 / math.sqrt(2.0),) * 2 if w == 0.5 else (math.sqrt(1 - w), math.sqrt(w))
+    if w == 0.5:
+        return window / math.sqrt(2.0), frame / math.sqrt(2.0)
+    return window * math.sqrt(1 - w), frame * math.sqrt(w)
 
 
 def pair(window: np.ndarray, frame: np.ndarray, weight: float = 0.5) -> np.ndarray:
     """Two embeddings of the same points side by side: ``(N, D1)``, ``(N, D2)`` -> ``(N, D1 + D2)`` unit length
-    (each part normalised, then scaled by :func:`part_scales`): its cosine is ``(1 - weight)`` times the window's
+    (each part normalised, then scaled by :func:`scale_parts`): its cosine is ``(1 - weight)`` times the window's
     plus ``weight`` times the frame's (the mean at 0.5; the frame's alone at 1, the window part then zero).
 
     Examples:
@@ -208,7 +212,4 @@ def pair(window: np.ndarray, frame: np.ndarray, weight: float = 0.5) -> np.ndarr
     """
     a = window / np.maximum(np.linalg.norm(window, axis=1, keepdims=True), 1e-12)
     b = frame / np.maximum(np.linalg.norm(frame, axis=1, keepdims=True), 1e-12)
-    if float(weight) == 0.5:
-        return (np.concatenate([a, b], 1) / math.sqrt(2.0)).astype(np.float32)
-    sa, sb = part_scales(weight)
-    return np.concatenate([a * sa, b * sb], 1).astype(np.float32)
+    return np.concatenate(scale_parts(a, b, weight), 1).astype(np.float32)
