@@ -64,7 +64,8 @@ present.settings(cfg, "Training configuration (sizes in pixels of the source fra
 results = seed_runs.train_seeds(main, seeds, run_dir, variant, recipe=recipe, recipe_overrides=recipe_overrides, **hyper)
 result = results[seeds[0]]
 present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)}) of {len(result.history)} steps each "
-             f"in {sum(r.log['total_s'] for r in results.values()):.1f} s on {result.log['device']}, from "
+             + ("" if result.history else "(the windows are not trained: the frame network alone is the embedding) ")
+             + f"in {sum(seed_runs.train_seconds(r) for r in results.values()):.1f} s on {result.log['device']}, from "
              f"{result.log['n_anchors']} anchors on {result.log['n_frames']} training frames."
              + (f" Their whole-frame networks: {result.log['frame_net']['steps']} steps each, "
                 f"{sum(r.log['frame_net']['seconds'] for r in results.values()):.1f} s in all."
@@ -83,21 +84,25 @@ if recipe and recipe_ablation:
     ablated = seed_runs.train_seeds(main, seeds, f"{run_dir}/ablation", variant, recipe=recipe,
                                     recipe_overrides={**recipe_overrides, **recipe_ablation})
     present.note(f"Trained {len(ablated)} seeds with {recipe_ablation} in "
-                 f"{sum(r.log['total_s'] for r in ablated.values()):.1f} s.")
+                 f"{sum(seed_runs.train_seconds(r) for r in ablated.values()):.1f} s.")
 else:
     present.note("No ablation asked for (`recipe_ablation` is empty, or no recipe is trained).")
 
 # %% [markdown]
 # ## Loss curve
 # log(1 + n) is the loss of an encoder that cannot tell the positive from the n negatives (all
-# similarities equal); training must bring the loss below it.
+# similarities equal); training must bring the loss below it. When the frame network alone is the
+# embedding (`frame_weight: 1`), the curve is that network's (a supervised contrastive loss over the
+# anchors' points within each frame), as the windows are not trained.
 
 # %%
-loss = np.array([h["loss"] for h in result.history])
-fig = plots.loss_figure({f"{recipe or variant} seed {s}": [h["loss"] for h in r.history] for s, r in results.items()})
-present.figure(fig, run_dir, "02_loss", f"InfoNCE loss per step. Chance level log(1 + n) = "
-               f"{np.log(1 + n_neg):.3f}; the mean of the last 10 % of steps is "
-               f"{loss[-max(1, len(loss) // 10):].mean():.3f}. A curve still falling at the end means more steps would help.")
+curves, kind = seed_runs.loss_curves(results)
+loss = np.array(curves[seeds[0]])
+fig = plots.loss_figure({f"{recipe or variant} seed {s}": c for s, c in curves.items()})
+present.figure(fig, run_dir, "02_loss", (f"InfoNCE loss per step. Chance level log(1 + n) = {np.log(1 + n_neg):.3f}"
+               if kind == "windows" else "The whole-frame network's loss per step") + "; the mean of the last 10 % of "
+               f"steps is {loss[-max(1, len(loss) // 10):].mean():.3f}. A curve still falling at the end means more "
+               "steps would help.")
 
 # %% [markdown]
 # ## Similarity of a query anchor to the other anchors (paper Fig. 6)
@@ -116,12 +121,12 @@ present.figure(fig, run_dir, "02_similarity", f"Cosine similarity of every ancho
 tail = max(1, len(loss) // 10)
 write_metrics(run_dir, "02_training", {
     "first_loss": float(loss[:tail].mean()), "final_loss": float(loss[-tail:].mean()), "steps": len(loss),
-    "train_seconds": float(sum(r.log["total_s"] for r in results.values())), "query_pos_sim": sim["same_mean"],
+    "train_seconds": float(sum(seed_runs.train_seconds(r) for r in results.values())), "query_pos_sim": sim["same_mean"],
     "query_neg_sim": sim["diff_mean"], "chance_loss": float(np.log(1 + n_neg)),
     "variant": f"recipe {recipe}" if recipe else variant,
     "seeds": list(seeds), "similarity_split": sim["split"],
-    "final_loss_per_seed": {str(s): float(np.mean([h["loss"] for h in r.history][-tail:])) for s, r in results.items()},
-    "train_seconds_per_seed": {str(s): float(r.log["total_s"]) for s, r in results.items()}});
+    "final_loss_per_seed": {str(s): float(np.mean(c[-max(1, len(c) // 10):])) for s, c in curves.items()},
+    "train_seconds_per_seed": {str(s): seed_runs.train_seconds(r) for s, r in results.items()}, "loss_of": kind});
 
 # %% [markdown]
 # ## Try this

@@ -35,6 +35,7 @@ from offroadlib import plots
 from offroadlib.colors import cluster_palette, colorize
 from offroadlib.method.checkpoint import load_model
 from offroadlib.method.cluster import load_centres
+from offroadlib.method.frame_net import frame_only
 from offroadlib.inference.segment import label_agreement
 from offroadlib.data.splits import drive_kind
 from offroadlib.study import pipeline, present, seeds as seed_runs, RunDir, write_metrics
@@ -55,7 +56,9 @@ methods = {"ours": (evaluate.encoder_embed_fn(model, cfg), centres), **evaluate.
 # %%
 student, distill_s = (pipeline.distil_student(model, cfg, main, centres, distill_steps, seed, RunDir(run_dir).student)
                       if segmentation_path == "fast" else (None, 0.0))
-present.note("Student: " + ("none; the fast path is the batched exact encoder." if student is None else
+alone = frame_only(model)  # the frame network alone is the embedding: its map is read at every window, no student
+present.note("Student: " + ("none needed: the whole-frame network alone is the embedding." if alone else
+                             "none; the fast path is the batched exact encoder." if student is None else
                              f"{distill_steps} distillation steps in {distill_s:.0f} s."))
 
 # %% [markdown]
@@ -66,7 +69,7 @@ present.note("Student: " + ("none; the fast path is the batched exact encoder." 
 # %%
 segs = {name: evaluate.segment_frames(fn, main, frames, c, stride, segmentation_path,
                                       student=student if name == "ours" else None) for name, (fn, c) in methods.items()}
-exact = segs["ours"] if student is None else evaluate.segment_frames(methods["ours"][0], main, frames, centres, stride, "exact")
+exact = segs["ours"] if student is None and not alone else evaluate.segment_frames(methods["ours"][0], main, frames, centres, stride, "exact")
 agreement = label_agreement(segs["ours"], exact)
 pipeline.save_segmentations(RunDir(run_dir).segmentation, frames, segs["ours"])
 present.table({**{name: {"s per frame": sum(x.seconds for x in s) / len(s), "windows per frame": s[0].n_windows}
@@ -134,7 +137,7 @@ present.table({f"{n}, {es}": {"mIoU": v["miou"]["mean"], "mIoU sd": v["miou"]["s
 write_metrics(run_dir, "04_segmentation", dict(
     scores["ours"], miou_random_init=scores["random_init"]["miou"], miou_handcrafted=scores["handcrafted"]["miou"],
     methods=scores, n_frames=len(frames), seconds_per_frame={n: float(np.mean([x.seconds for x in s])) for n, s in segs.items()},
-    path="student" if student is not None else "batched_exact", distill_steps=distill_steps if student is not None else 0,
+    path="frame" if alone else "student" if student is not None else "batched_exact", distill_steps=distill_steps if student is not None else 0,
     distill_seconds=distill_s, exact=exact_scores, exact_seconds_per_frame=float(np.mean([x.seconds for x in exact])),
     fast_exact_agreement=agreement, frames_drive=drive, seeds=list(seeds), subsets=px["subsets"],
     **({"superpixels": superpixels, "miou_superpixel": refined[f"ours + {superpixels}"]["miou"],

@@ -69,8 +69,9 @@ def test_train_recipe_writes_run_folder(manifest, tmp_path):
 
 
 def test_pretraining_changes_the_start(manifest, tmp_path):
-    a = train_recipe(manifest, Recipe(**TINY), tmp_path / "a")["model"].state_dict()
-    b = train_recipe(manifest, Recipe(**{**TINY, "pretrain_steps": 0}), tmp_path / "b")["model"].state_dict()
+    pair = {**TINY, "frame_backbone": "scratch", "frame_weight": 0.5}  # (the frame network alone trains no window)
+    a = train_recipe(manifest, Recipe(**pair), tmp_path / "a")["model"].state_dict()
+    b = train_recipe(manifest, Recipe(**{**pair, "pretrain_steps": 0}), tmp_path / "b")["model"].state_dict()
     assert not torch.equal(a["head.weight"], b["head.weight"])
 
 
@@ -92,20 +93,25 @@ def test_bench_train_precision_prints_both_rates_and_scores(manifest, tmp_path, 
     and both models' scores on the manifest's held-out anchors."""
     from offroadlib.cli import main
 
-    sets = [f"--set={k}={v}" for k, v in TINY.items() if k != "bf16"]
+    sets = [f"--set={k}={v}" for k, v in {**TINY, "frame_backbone": "scratch", "frame_weight": 0.5}.items() if k != "bf16"]
     rc = main(["bench", "train", "--precision", "--manifest", str(manifest.path), "--work", str(tmp_path),
                "--json", "--out", str(tmp_path / "r.json"), *sets])
     assert rc == 0
     r = json.loads((tmp_path / "r.json").read_text())
     assert r["split"] == "test" and r["recipe"]["steps"] == TINY["steps"]
     for name in ("fp32", "bf16"):
-        assert r[name]["train_samples_per_s"] > 0 and r[name]["pretrain_samples_per_s"] > 0
+        assert r[name]["train_samples_per_s"] > 0 and r[name]["pretrain_samples_per_s"] > 0  # (the pair: windows too)
         assert 0.0 <= r[name]["accuracy"] <= 1.0 and -1.0 <= r[name]["ari"] <= 1.0
         assert r[name]["frame_crops_per_s"] > 0 and r[name]["frame_seconds"] > 0  # the whole-frame network too
     assert r["speedup_frame"] == pytest.approx(r["bf16"]["frame_crops_per_s"] / r["fp32"]["frame_crops_per_s"])
     assert r["speedup_train"] == pytest.approx(r["bf16"]["train_samples_per_s"] / r["fp32"]["train_samples_per_s"])
     assert list(tmp_path.glob("tmp*")) == []  # the two trainings' folders are removed
     capsys.readouterr()
+    rc = main(["bench", "train", "--precision", "--manifest", str(manifest.path), "--work", str(tmp_path),
+               "--out", str(tmp_path / "alone.json"), *[f"--set={k}={v}" for k, v in TINY.items() if k != "bf16"]])
+    alone = json.loads((tmp_path / "alone.json").read_text())  # the default: the frame network alone, no window
+    assert rc == 0 and alone["speedup_train"] is None and alone["fp32"]["train_samples_per_s"] is None
+    assert alone["speedup_frame"] > 0 and "the windows are not trained" in capsys.readouterr().out
     assert main(["bench", "train", "--precision", "--work", str(tmp_path)]) == 1
     assert "needs --manifest" in capsys.readouterr().err
 

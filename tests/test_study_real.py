@@ -85,7 +85,8 @@ def test_real_profile_runs_every_notebook_it_can(real_run):
         assert state[n]["status"] == "skipped" and "no camera intrinsics" in state[n]["error"], state[n]
     assert "data real: ycor" in log and "no RUGD sample folder" in log
     m = json.loads(run.metrics.read_text())
-    assert m["02_training"]["variant"] == "recipe real" and m["02_training"]["steps"] == 4
+    assert m["02_training"]["variant"] == "recipe real" and m["02_training"]["loss_of"] == "frame"
+    assert m["02_training"]["steps"] == 2  # the frame network alone (frame_weight 1): its 2 steps, no window trained
     pre = json.loads((base / "run" / "recipe" / "seed0" / "pretrain.json").read_text())
     assert pre["config"]["steps"] == 0 and pre["loss_first"] is None  # the real recipe: no pretraining
     ab = m["03_clustering"]["ablation"]  # the same seed without the whole-frame network, scored beside
@@ -98,6 +99,7 @@ def test_real_profile_runs_every_notebook_it_can(real_run):
     assert ycor["val"]["ari"]["n"] == 1 and ycor["new_drive"]["accuracy"]["n"] == 1  # held-out groups scored
     seg = m["04_segmentation"]
     assert seg["superpixels"] == "slic" and 0.0 <= seg["miou_superpixel"] <= 1.0
+    assert seg["path"] == "frame" and seg["distill_steps"] == 0 and not (base / "run" / "student").exists()
     assert set(seg["superpixel_methods"]) == {"ours", "random_init", "handcrafted"}
     assert m["08_real_data"]["available"] == 0  # no RUGD folder: recorded, not a failure
 

@@ -31,8 +31,8 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
 
     Returns:
         ``{"split", "n_frames", "fp32": {...}, "bf16": {...}, "speedup_train", "speedup_pretrain",
-        "speedup_frame", "ari_difference"}``; each precision: ``train_samples_per_s``, ``pretrain_samples_per_s``
-        (None without pretraining), ``frame_crops_per_s`` and ``frame_seconds`` (None without the whole-frame
+        "speedup_frame", "ari_difference"}``; each precision: ``train_samples_per_s`` (None when the windows are
+        not trained: frame weight 1), ``pretrain_samples_per_s`` (None without pretraining), ``frame_crops_per_s`` and ``frame_seconds`` (None without the whole-frame
         network), ``seconds``, ``accuracy`` (anchor R), ``ari``, ``nmi``, ``final_loss``.
     Raises:
         OffroadError: no validation or test anchors to score on.
@@ -51,13 +51,15 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
             sc = evaluate_anchors(encoder_embed_fn(run["model"], run["config"]), run["centres"], m, split)
             hist = [h["loss"] for h in run["result"].history]
             frame = run["frame_net"] or {}  # None without the whole-frame network
-            out[name] = {"train_samples_per_s": run["train"].get("samples_per_s"),
+            trained = run["train"].get("windows_trained", True)  # not at frame_weight 1 (the frame network alone)
+            out[name] = {"train_samples_per_s": run["train"].get("samples_per_s") if trained else None,
                          "pretrain_samples_per_s": run["pretrain"].get("samples_per_s"),
                          "seconds": run["seconds"], "accuracy": sc["accuracy"], "ari": sc["ari"], "nmi": sc["nmi"],
                          "n_frames": sc.get("n_frames"), "final_loss": hist[-1] if hist else None,
                          "frame_crops_per_s": frame.get("crops_per_s"), "frame_seconds": frame.get("seconds")}
     f, b = out["fp32"], out["bf16"]
-    out["speedup_train"] = (b["train_samples_per_s"] or 0) / max(f["train_samples_per_s"] or 0, 1e-9)
+    out["speedup_train"] = ((b["train_samples_per_s"] / f["train_samples_per_s"])
+                            if f["train_samples_per_s"] and b["train_samples_per_s"] else None)
     out["speedup_pretrain"] = ((b["pretrain_samples_per_s"] / f["pretrain_samples_per_s"])
                                if f["pretrain_samples_per_s"] and b["pretrain_samples_per_s"] else None)
     out["speedup_frame"] = ((b["frame_crops_per_s"] / f["frame_crops_per_s"])

@@ -118,9 +118,9 @@ def _print_precision(r: dict) -> None:
         print(f"{name:6} {_fmt(s['train_samples_per_s']):>16} {_fmt(s['pretrain_samples_per_s']):>19} "
               f"{_fmt(s.get('frame_crops_per_s')):>14} {s['seconds']:8.1f} {s['accuracy']:7.4f} {s['ari']:6.4f} "
               f"{s['nmi']:6.4f}")
-    sp, sf = r["speedup_pretrain"], r.get("speedup_frame")
-    print(f"bf16 / fp32: training rate x{r['speedup_train']:.2f}" + (f", pretraining x{sp:.2f}" if sp else "")
-          + (f", frame network x{sf:.2f}" if sf else "")
+    st, sp, sf = r["speedup_train"], r["speedup_pretrain"], r.get("speedup_frame")
+    rates = [f"{n} x{v:.2f}" for n, v in (("training rate", st), ("pretraining", sp), ("frame network", sf)) if v]
+    print(f"bf16 / fp32: {', '.join(rates) or 'no rate'}" + ("" if st else " (the windows are not trained)")
           + f"; ARI difference {r['ari_difference']:+.4f} (one seed: compare with the seed spread before choosing)")
 
 

@@ -62,7 +62,11 @@ def _run_recipe(args: argparse.Namespace, sets: dict) -> int:
     rec = recipe_from_profile(args.profile, sets)
     ms = [load_manifest(p) for p in args.manifest]
     run = train_recipe(ms, rec, args.out, progress=not args.no_progress)
-    print(f"pretrained {rec.pretrain_steps} steps on {run['pretrain']['n_frames']} frames, fine-tuned {rec.steps} "
-          f"steps on {run['train']['n_frames']} annotated frames in {run['seconds']:.1f} s on {run['train']['device']}; "
-          f"wrote {run['paths']['model']} and {run['paths']['centres']} (K = {rec.K})")
+    fl = run["frame_net"]
+    what = (f"pretrained {rec.pretrain_steps} steps on {run['pretrain']['n_frames']} frames, fine-tuned "
+            f"{rec.steps} steps" if run["train"]["windows_trained"]
+            else "the windows untrained (frame_weight 1: not in the embedding)")
+    what += f", the frame network {fl['steps']} steps ({fl['backbone']})" if fl else ""
+    print(f"{what} on {run['train']['n_frames']} annotated frames in {run['seconds']:.1f} s on "
+          f"{run['train']['device']}; wrote {run['paths']['model']} and {run['paths']['centres']} (K = {rec.K})")
     return 0

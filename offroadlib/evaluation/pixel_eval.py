@@ -30,25 +30,27 @@ def segment_frames(embed_fn: EmbedFn, m: Manifest, frames: Sequence[Frame], cent
     ``path="fast"``: with a distilled ``student``, :func:`offroadlib.inference.dense.segment_fast` (one pass per
     image); without one, for an encoder's embed function, the batched exact path
     :func:`offroadlib.inference.exact.exact_embed_fn` (same labels as exact, faster); other embed functions
-    (hand-made features) always run exact. ``fg_size`` (the window) defaults to ``embed_fn.fg_size`` (32).
+    (hand-made features) always run exact; a model whose frame network alone is its embedding
+    (:func:`~offroadlib.method.frame_net.frame_only`) takes the fast path without a student. ``fg_size`` (the window) defaults to ``embed_fn.fg_size`` (32).
     """
     from ..inference.segment import segment_exact
 
     if path not in ("fast", "exact"):
         raise fail(f"segmentation_path must be 'fast' or 'exact', got '{path}'")
     fg_size = int(fg_size if fg_size is not None else getattr(embed_fn, "fg_size", 32))
+    from ..method.frame_net import frame_of, frame_only
+
+    frame = frame_of(getattr(embed_fn, "model", None))  # a pair model's frame network joins the student's windows
+    dense = path == "fast" and (student is not None or frame_only(frame))  # the frame network alone needs none
     fn = embed_fn
-    if path == "fast" and student is None and hasattr(embed_fn, "model"):
+    if path == "fast" and not dense and hasattr(embed_fn, "model"):
         from ..inference.exact import exact_embed_fn
 
         fn = exact_embed_fn(embed_fn.model, embed_fn.cfg)
-    from ..method.frame_net import frame_of
-
-    frame = frame_of(getattr(embed_fn, "model", None))  # a pair model's frame network joins the student's windows
     out = []
     for f in frames:  # one segmentation per frame
         img = m.load_image(f)
-        if path == "fast" and student is not None:
+        if dense:
             from ..inference.dense import segment_fast
 
             out.append(segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=fg_size, frame=frame))

@@ -38,8 +38,7 @@ from .grid_scores import assign_grid, grid_cosines, top2
 from .segment import Roi, Segmentation, resolve_roi, window_centers
 
 __all__ = ["reflect_index", "region_input", "dense_map", "DenseEmbed", "dense_embed_fn", "frame_grid_cosines",
-           "segment_fast",
-           "attach_student", "segment_dense"]
+           "segment_fast", "attach_student", "segment_dense"]
 
 
 def reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
@@ -159,13 +158,15 @@ class DenseEmbed:
     def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
         image = np.asarray(image)
         centers = np.asarray(centers, np.float32).reshape(-1, 2)
-        fmap, (ox, oy), in_hw, _ = self._region(image, centers)
-        uv = torch.from_numpy(centers - np.array([ox, oy], np.float32)).to(fmap.device)[None]
-        with torch.inference_mode():
-            z = sample_map(fmap, uv, in_hw)[0].cpu().numpy().astype(np.float32, copy=False)
         from ..method.frame_net import with_frame
 
-        return with_frame(self.frame, z, image, centers)
+        def window() -> np.ndarray:
+            fmap, (ox, oy), in_hw, _ = self._region(image, centers)
+            uv = torch.from_numpy(centers - np.array([ox, oy], np.float32)).to(fmap.device)[None]
+            with torch.inference_mode():
+                return sample_map(fmap, uv, in_hw)[0].cpu().numpy().astype(np.float32, copy=False)
+
+        return with_frame(self.frame, window, image, centers, self.student.dim)
 
 
 def dense_embed_fn(student: DenseStudent, roi: Roi = "bottom_half", bf16: bool = False, jit: bool = True,
@@ -204,22 +205,22 @@ def frame_grid_cosines(frame, image: np.ndarray, xs: np.ndarray, ys: np.ndarray,
         return centres.to(fmap.device) @ sample_points(fmap, pts, size).T
 
 
-def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
+def segment_fast(student: Optional[DenseStudent], image: np.ndarray, centres: np.ndarray, roi: Roi = "bottom_half",
                  stride: int = 3, fg_size: Optional[int] = None, border: str = "clamp",
                  bf16: bool = False, jit: bool = True, frame=None) -> Segmentation:
     """Segment one image with one student pass over the ROI (same windows and blocks as ``segment_exact``).
 
     Args:
-        student: a trained :class:`~offroadlib.inference.dense_encoder.DenseStudent` (any device).
+        student: a trained :class:`~offroadlib.inference.dense_encoder.DenseStudent` (any device); None for a
+            ``frame`` that is the embedding alone (weight 1, :func:`~offroadlib.method.frame_net.frame_only`).
         image: ``(H, W, 3)`` uint8.
         centres: ``(K, D)`` cluster centres (the teacher's, for a distilled student).
         roi, stride, border: see :func:`offroadlib.inference.segment.window_centers`.
-        fg_size: window side for border clamping (default the student's ``fg_size``).
-        bf16: bf16 autocast of the student pass.
-        jit: use the frozen TorchScript copy (:func:`frozen`).
+        fg_size: window side for border clamping (default the student's ``fg_size``; needed without one).
+        bf16, jit: bf16 autocast of the student pass; its frozen TorchScript copy (:func:`frozen`).
         frame: the teacher's frame network (``FrameNet`` or ``FrameEmbed``, :mod:`offroadlib.method.frame_net`), for
             a teacher with one: each window's label is then the pair's (window cosine from the student's map and
-            frame cosine, averaged), and ``centres`` are the pair's ``(K, D + frame dim)``.
+            frame cosine, weighed), and ``centres`` are the pair's ``(K, D + frame dim)``.
     Returns:
         :class:`~offroadlib.inference.segment.Segmentation` (``n_windows`` = windows read from the map).
     """
@@ -227,10 +228,14 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
     image = np.asarray(image)
     check_shape(image, ("H", "W", 3), "image")
     centres = np.asarray(centres, np.float32)
-    from ..method.frame_net import frame_embed, scale_parts
+    from ..method.frame_net import frame_embed, frame_only, scale_parts
 
     frame = frame_embed(frame)
-    check_shape(centres, ("K", student.dim + (0 if frame is None else frame.net.dim)), "centres")
+    if student is None and (frame is None or not frame_only(frame.net) or fg_size is None):
+        raise fail("segment_fast needs a student, unless the frame network alone is the embedding (frame weight 1) "
+                   "and fg_size is given")
+    dim = centres.shape[-1] - frame.net.dim if student is None else student.dim
+    check_shape(centres, ("K", dim + (0 if frame is None else frame.net.dim)), "centres")
     h, w = image.shape[:2]
     fg_size = int(round(student.cfg.fg_size)) if fg_size is None else int(fg_size)
     grid = _grid(h, w, roi if isinstance(roi, str) else tuple(int(v) for v in roi), int(stride), fg_size, border)
@@ -240,19 +245,21 @@ def segment_fast(student: DenseStudent, image: np.ndarray, centres: np.ndarray, 
                       RuntimeWarning, stacklevel=2)
         lab, sim, mar = np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)
     else:
-        fmap, (ox, oy), in_hw = dense_map(student, image, grid.roi, bf16, jit)
         with torch.inference_mode():
-            c = torch.as_tensor(centres, device=fmap.device)
+            on = student is not None
+            fmap, (ox, oy), in_hw = dense_map(student, image, grid.roi, bf16, jit) if on else (None, (0, 0), 0)
+            c = torch.as_tensor(centres, device=fmap.device if on else "cpu")
             if frame is None:
                 lab_t, sim_t, mar_t = assign_grid(fmap[0], grid.xs - ox, grid.ys - oy, in_hw, c)
             else:  # the pair: the window's and the frame's cosine to each unit centre's two parts, weighed
                 c = torch.nn.functional.normalize(c.float(), dim=1)
-                dots, norm = grid_cosines(fmap[0], grid.xs - ox, grid.ys - oy, in_hw, c[:, :student.dim])
-                fcos = frame_grid_cosines(frame, image, grid.xs, grid.ys, c[:, student.dim:])
-                if float(frame.net.cfg.weight) == 0.5:  # the sum first: the former pair's cosine bit for bit
-                    cos = (dots / norm + fcos) / 2 ** 0.5
-                else:
-                    cos = sum(scale_parts(dots / norm, fcos, frame.net.cfg.weight))
+                cos = fcos = frame_grid_cosines(frame, image, grid.xs, grid.ys, c[:, dim:])
+                if on:  # (without a student, the frame network alone: the centres' window part is 0)
+                    dots, norm = grid_cosines(fmap[0], grid.xs - ox, grid.ys - oy, in_hw, c[:, :dim])
+                    if float(frame.net.cfg.weight) == 0.5:  # the sum first: the former pair's cosine bit for bit
+                        cos = (dots / norm + fcos) / 2 ** 0.5
+                    else:
+                        cos = sum(scale_parts(dots / norm, fcos, frame.net.cfg.weight))
                 lab_t, sim_t, mar_t = top2(cos, torch.ones(cos.shape[1], device=cos.device))
         lab, sim, mar = lab_t.cpu().numpy(), sim_t.cpu().numpy(), mar_t.cpu().numpy()
     return Segmentation(labels=grid.fill(lab, -1), similarity=grid.fill(sim, 0.0), margin=grid.fill(mar, 0.0),
@@ -273,13 +280,16 @@ def segment_dense(model: torch.nn.Module, cfg, image: np.ndarray, centres: np.nd
     """Segment with a teacher ``model`` (its ``TrainConfig`` ``cfg``): the fast path through its student
     (``student=`` or the one :func:`attach_student` attached), the exact batched path when
     ``path="exact"`` or when the model has no student (with a warning: distil one with
-    :func:`offroadlib.inference.distill.train_student`)."""
+    :func:`offroadlib.inference.distill.train_student`); a model whose frame network alone is its embedding
+    (:func:`~offroadlib.method.frame_net.frame_only`) takes the fast path without one."""
     if path not in ("fast", "exact"):
         raise fail(f"path must be 'fast' or 'exact', got '{path}'")
     student = student if student is not None else model.__dict__.get("_offroad_student")
-    if path == "fast" and student is not None:
-        from ..method.frame_net import frame_of
+    from ..method.frame_net import frame_of, frame_only
 
+    if path == "fast" and (student is not None or frame_only(model)):  # the frame network alone needs no student
+        if student is None:
+            kw.setdefault("fg_size", int(round(cfg.fg_size)))
         return segment_fast(student, image, centres, roi=roi, stride=stride, frame=frame_of(model), **kw)
     if path == "fast":
         warnings.warn("segment_dense: this model has no distilled student; using the exact batched path",

@@ -102,7 +102,7 @@ class ExactEmbed:
 
         from ..method.frame_net import with_frame
 
-        return with_frame(self.frame, embed_views(one, self.cfg.view_scales), image, centers)
+        return with_frame(self.frame, lambda: embed_views(one, self.cfg.view_scales), image, centers, self.model.dim)
 
 
 def exact_embed_fn(model: torch.nn.Module, cfg, batch: int = 1024, bf16: bool = False, jit: bool = True,

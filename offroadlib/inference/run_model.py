@@ -196,6 +196,13 @@ def build_segmenter(run, m, frames, exact: bool, stride, roi: str, distill_steps
         fn = exact_embed_fn(run.model, cfg)
         return (lambda img: segment_exact(fn, img, centres, roi=roi, stride=stride, fg_size=window, batch=4096)), settings
 
+    from ..method.frame_net import frame_of, frame_only
+
+    frame = frame_of(run.model)
+    if frame_only(run.model):  # the frame network alone is the embedding: its map at every window, no student
+        settings["path"] = "frame"
+        return (lambda img: segment_fast(None, img, centres, roi=roi, stride=stride, fg_size=window, frame=frame)), \
+            settings
     pool = [f for f in m.frames if f.split != "test"]
     src = m if pool else m.model_copy(update={"frames": [f.model_copy(update={"split": None}) for f in m.frames]})
     if not pool:
@@ -204,8 +211,5 @@ def build_segmenter(run, m, frames, exact: bool, stride, roi: str, distill_steps
               "(no label is used)", file=sys.stderr)
     student, folder, _ = student_for(run, src, width, steps=distill_steps, seed=seed, progress=progress)
     settings["student"] = sha256_file(folder / "student.safetensors")
-    from ..method.frame_net import frame_of
-
-    frame = frame_of(run.model)
     return (lambda img: segment_fast(student, img, centres, roi=roi, stride=stride, fg_size=window, frame=frame)), \
         settings

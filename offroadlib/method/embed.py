@@ -87,7 +87,8 @@ class EncoderEmbed:
     def __call__(self, image: np.ndarray, centers: np.ndarray) -> np.ndarray:
         from .frame_net import with_frame
 
-        return with_frame(self.frame, embed_boxes(self.model, image, centers, self.cfg, self.batch), image, centers)
+        win = lambda: embed_boxes(self.model, image, centers, self.cfg, self.batch)  # noqa: E731
+        return with_frame(self.frame, win, image, centers, self.model.dim)
 
 
 def encoder_embed_fn(model, cfg, batch: int = 4096) -> EncoderEmbed:

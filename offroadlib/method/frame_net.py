@@ -21,7 +21,7 @@ anchors.
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 import torch
@@ -33,8 +33,8 @@ from ..errors import OffroadError
 from .lite0 import Lite0
 from .patches import image_key, to_image_tensor
 
-__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "with_frame", "pair",
-           "scale_parts"]
+__all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "frame_only",
+           "with_frame", "pair", "scale_parts"]
 
 MEAN, STD = 0.45, 0.25  # input standardisation (the frames' grey level, roughly)
 
@@ -182,10 +182,23 @@ def frame_embed(frame: Any) -> Optional[FrameEmbed]:
     return FrameEmbed(net) if net is not None else None
 
 
-def with_frame(frame: Optional[FrameEmbed], window: np.ndarray, image, centers: np.ndarray) -> np.ndarray:
-    """The embedding of an embed function whose model may carry a frame network: ``window (N, D1)`` as it is when
-    ``frame`` is None, else its :func:`pair` with ``frame(image, centers)`` at the network's ``cfg.weight``."""
-    return window if frame is None else pair(window, frame(image, centers), frame.net.cfg.weight)
+def frame_only(model: Any) -> bool:
+    """True when ``model``'s embedding is its frame network's alone (a ``frame_net`` of ``cfg.weight`` 1): the window
+    part of its pair is then zero, so the windows need no training, no embedding and no distilled student."""
+    net = model if isinstance(model, FrameNet) else frame_of(model)
+    return net is not None and float(net.cfg.weight) == 1.0
+
+
+def with_frame(frame: Optional[FrameEmbed], window: Callable[[], np.ndarray], image, centers: np.ndarray,
+               dim: int) -> np.ndarray:
+    """The embedding of an embed function whose model may carry a frame network: ``window() (N, D1 = dim)`` as it
+    is when ``frame`` is None, else its :func:`pair` with ``frame(image, centers)`` at the network's ``cfg.weight``;
+    at weight 1 ``window`` is not called (its part of the pair is zero whatever it holds)."""
+    if frame is None:
+        return window()
+    w = float(frame.net.cfg.weight)
+    win = np.zeros((len(np.asarray(centers).reshape(-1, 2)), int(dim)), np.float32) if w == 1.0 else window()
+    return pair(win, frame(image, centers), w)
 
 
 def scale_parts(window, frame, weight: float = 0.5):

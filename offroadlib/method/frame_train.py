@@ -192,4 +192,4 @@ def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], 
                  "loss_last": float(np.mean(history[-20:])) if history else None,
                  "macs_per_frame": net.macs(*size), "work_size": list(size), "crop_size": list(out_hw),
                  "region_anchors": None if regions is None else [int((r[2] > 0).sum()) for r in regions],
-                 "backbone": cfg.backbone, "imagenet_sha256": weights}
+                 "backbone": cfg.backbone, "imagenet_sha256": weights, "history": history}

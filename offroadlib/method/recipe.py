@@ -182,7 +182,9 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
     """Pretrain (all frames of the ``train`` split, labelled or not; every frame of a manifest without
     splits), fine-tune on the training anchors, train the whole-frame network on them (``frame_steps``;
     :mod:`offroadlib.method.frame_net`) and save it in the model as its ``frame_net``, fit K-means centres on the
-    training anchors' (pair) embeddings; write the run folder.
+    training anchors' (pair) embeddings; write the run folder. With ``frame_weight`` 1 the frame network alone is
+    the embedding: the windows are then neither pretrained nor fine-tuned (saved at their seeded start, the log's
+    ``windows_trained`` False), since their part of the pair is zero whatever they hold.
 
     Returns:
         ``{"model", "config" (TrainConfig), "centres" (K, D), "paths", "pretrain" (log), "train" (log),
@@ -211,16 +213,21 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
     cfg = recipe.train_config(ms[0].calibration.width, dev)
     torch.manual_seed(cfg.seed)
     model = build_model(cfg).to(dev)
+    fcfg = recipe.frame_config()
+    alone = fcfg is not None and float(fcfg.weight) == 1.0  # the frame network alone: the windows' part is zero
     pcfg = recipe.pretrain_config()
+    pcfg = dataclasses.replace(pcfg, steps=0) if alone else pcfg
     frames = pretrain_frames(ms, ("train", None), pcfg.max_frames, recipe.seed)
     plog = pretrain(model, frames, cfg, pcfg, seed=recipe.seed, progress=progress)
     state = {k: v.detach().clone() for k, v in model.state_dict().items()} if pcfg.steps else None
     split = "train" if any(f.split for m in ms for f in m.frames) else None
     mdir = Path(model_dir) if model_dir is not None else out / "model"
-    res = train(ms, cfg, mdir, split=split or "train", progress=progress, init_state=state)
+    res = train(ms, cfg, mdir, split=split or "train", progress=progress, init_state=state,
+                **({"stop_after_epoch": 0, "checkpoints": False} if alone else {}))  # alone: saved untrained
     res.log["pretrain"] = {k: v for k, v in plog.items() if k != "history"}
+    res.log["windows_trained"] = not alone
     flog = None
-    if recipe.frame_config() is not None:  # the whole-frame network, saved in the model beside the windows
+    if fcfg is not None:  # the whole-frame network, saved in the model beside the windows
         cfg, flog = _attach_frame(res, ms, split, recipe, dev, mdir, progress)
     anchors = embed_anchors(encoder_embed_fn(res.model, cfg), ms, split)
     centres = fit_centres(anchors.features, k=recipe.K, seed=recipe.seed)
@@ -234,7 +241,8 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
                 "loss_last": float(np.mean(plog["history"][-20:])) if plog["history"] else None})
     secs = time.perf_counter() - t0
     write_json(paths["recipe"], {"recipe": recipe.to_dict(), "train_config": cfg.to_dict(), "seconds": secs,
-                                 "pretrain_frames": len(frames), "frame_net": flog,
+                                 "pretrain_frames": len(frames),
+                                 "frame_net": flog and {k: v for k, v in flog.items() if k != "history"},
                                  "train_frames": int(len(np.unique(anchors.frame_index)))})
     return {"model": res.model, "config": cfg, "centres": centres, "paths": paths, "pretrain": plog,
             "train": res.log, "result": res, "seconds": secs, "frame_net": flog}

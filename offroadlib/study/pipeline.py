@@ -197,7 +197,8 @@ def fit_and_score(model, cfg, train: Manifest, evals: Sequence[Manifest], K: int
 def distil_student(model, cfg, m: Manifest, centres: np.ndarray, steps: int, seed: int, out_dir: str | Path,
                    device: str = "auto"):
     """Distil the encoder into a dense student for the fast path (issue 7): ``(student, seconds)``, or
-    ``(None, 0.0)`` when ``steps`` is 0 (the fast path is then the batched exact encoder).
+    ``(None, 0.0)`` when ``steps`` is 0 (the fast path is then the batched exact encoder) or when the model's frame
+    network alone is its embedding (:func:`~offroadlib.method.frame_net.frame_only`: no window to distil).
 
     The student learns the encoder's embeddings at random windows of every frame of ``m`` except the
     test frames (no labels used; see :mod:`offroadlib.inference.distill`) and is saved in ``out_dir``.
@@ -206,7 +207,9 @@ def distil_student(model, cfg, m: Manifest, centres: np.ndarray, steps: int, see
 
     from ..inference.distill import DistillConfig, train_student
 
-    if int(steps) <= 0:
+    from ..method.frame_net import frame_only
+
+    if int(steps) <= 0 or frame_only(model):
         return None, 0.0
     t0 = time.perf_counter()
     res = train_student(model, m, DistillConfig(steps=int(steps), seed=int(seed), device=device), out_dir,

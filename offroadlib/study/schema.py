@@ -47,7 +47,7 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("final_loss", N, "nats", "InfoNCE loss, mean of the last 10 % of steps"),
         ("chance_loss", N, "nats", "log(1 + n_neg): the loss of an encoder that tells nothing apart"),
         ("steps", I, "steps", "training steps run"),
-        ("train_seconds", N, "s", "wall time of the training"),
+        ("train_seconds", N, "s", "wall time of the training (windows, and a recipe's frame network)"),
         ("query_pos_sim", N, "cosine", "mean similarity of a held-out query anchor to anchors of its label"),
         ("query_neg_sim", N, "cosine", "mean similarity of the query to anchors of other labels"),
         ("variant", S, "", "the main model's variant (base, base_DA, BG192, BG256, BG320), or \"recipe <profile>\" (parameter recipe)"),
@@ -55,6 +55,8 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("similarity_split", S, "", "split of the frame the similarity figure and query_*_sim use (val)"),
         ("final_loss_per_seed", O, "nats", "{seed: final_loss}"),
         ("train_seconds_per_seed", O, "s", "{seed: wall time of that seed's training}"),
+        ("loss_of", S, "", "whose loss the *_loss and steps fields are: windows (InfoNCE) or frame (the frame network's, "
+                           "frame_weight 1: the windows untrained)"),
     ],
     "03_clustering": [
         ("K", I, "clusters", "number of K-means clusters"),
@@ -84,7 +86,7 @@ FIELDS: dict[str, list[tuple[str, str, str, str]]] = {
         ("methods", O, FRAC, "{ours | random_init | handcrafted: {miou, pixel_accuracy, ari, nmi}}"),
         ("n_frames", I, "frames", "held-out frames segmented and scored"),
         ("seconds_per_frame", O, "s", "{method: mean segmentation time per frame}"),
-        ("path", S, "", "fast path used: student (distilled) or batched_exact"),
+        ("path", S, "", "fast path used: student (distilled), frame (the frame network alone) or batched_exact"),
         ("distill_steps", I, "steps", "distillation steps of the dense student (0: none)"),
         ("distill_seconds", N, "s", "wall time of the distillation"),
         ("exact", O, FRAC, "ours through the exact sliding window: {miou, pixel_accuracy, ari, nmi}"),

@@ -21,8 +21,8 @@ import numpy as np
 from ..data.manifest import Manifest
 from . import pipeline
 
-__all__ = ["EVAL_SETS", "model_dir", "centres_file", "train_seeds", "load_seed_models", "load_seed_centres",
-           "eval_sets", "score_seeds", "pixel_seeds", "summarize", "world_seeds"]
+__all__ = ["EVAL_SETS", "model_dir", "centres_file", "train_seeds", "loss_curves", "train_seconds", "load_seed_models",
+           "load_seed_centres", "eval_sets", "score_seeds", "pixel_seeds", "summarize", "world_seeds"]
 
 EVAL_SETS = ("val", "same_drive", "new_drive")
 
@@ -61,6 +61,19 @@ def train_seeds(m: Manifest, seeds: Sequence[int], run_dir: str | Path, variant:
         c = pipeline.train_config(variant, m.calibration.width, seed=int(s), **cfg)
         out[int(s)] = train(m, c, model_dir(run_dir, s, seeds), progress=False)
     return out
+
+
+def loss_curves(results: dict[int, Any]) -> tuple[dict[int, list[float]], str]:
+    """``({seed: per-step losses}, kind)`` of :func:`train_seeds`' results: the windows' InfoNCE (``"windows"``),
+    or the whole-frame network's loss (``"frame"``) for a recipe whose windows are not trained (frame weight 1)."""
+    if next(iter(results.values())).history:
+        return {s: [h["loss"] for h in r.history] for s, r in results.items()}, "windows"
+    return {s: list(r.log["frame_net"]["history"]) for s, r in results.items()}, "frame"
+
+
+def train_seconds(result: Any) -> float:
+    """Wall time of one seed's training: the windows' and, with a recipe's, the whole-frame network's."""
+    return float(result.log["total_s"]) + float((result.log.get("frame_net") or {}).get("seconds", 0.0))
 
 
 def load_seed_models(run_dir: str | Path, seeds: Sequence[int]) -> dict[int, tuple[Any, Any]]:
