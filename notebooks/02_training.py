@@ -63,8 +63,9 @@ present.settings(cfg, "Training configuration (sizes in pixels of the source fra
 # %%
 results = seed_runs.train_seeds(main, seeds, run_dir, variant, recipe=recipe, recipe_overrides=recipe_overrides, **hyper)
 result = results[seeds[0]]
-present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)}) of {len(result.history)} steps each "
-             + ("" if result.history else "(the windows are not trained: the frame network alone is the embedding) ")
+present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)}), "
+             + (f"windows {len(result.history)} steps each, " if result.history else
+                "no window (the frame network alone is the embedding), ")
              + f"in {sum(seed_runs.train_seconds(r) for r in results.values()):.1f} s on {result.log['device']}, from "
              f"{result.log['n_anchors']} anchors on {result.log['n_frames']} training frames."
              + (f" Their whole-frame networks: {result.log['frame_net']['steps']} steps each, "

@@ -42,7 +42,7 @@ from IPython.display import Markdown, display
 from offroadlib import plots
 from offroadlib.colors import cluster_palette, colorize
 from offroadlib.method.checkpoint import load_model
-from offroadlib.study import pipeline, present, real_data, RunDir, write_metrics
+from offroadlib.study import pipeline, present, real_data, seeds as seed_runs, RunDir, write_metrics
 
 have = real_data.available(real_data_dir)
 present.note("Real sample folders: " + ", ".join(f"{k} {'found' if v else 'absent'}" for k, v in have.items())
@@ -75,9 +75,11 @@ if ms:
         cfg = pipeline.train_config(variant, rugd.calibration.width, fg_size_1920, input_size, n_neg, batch_size,
                                     real_steps, lr, tau, dim, seed, device, bf16=bf16)
         result = train(rugd, cfg, RunDir(run_dir).real / "model", progress=False)
-    fig = plots.loss_figure({"RUGD": [h["loss"] for h in result.history]})
-    present.figure(fig, None, None, f"Loss of the RUGD encoder: {len(result.history)} steps in "
-                   f"{result.log['total_s']:.0f} s. A curve still falling means the real-data model is under-trained.")
+    curves, kind = seed_runs.loss_curves({seed: result})  # the frame network's when it alone is the embedding
+    fig = plots.loss_figure({"RUGD": curves[seed]})
+    present.figure(fig, None, None, f"Loss of the RUGD {'encoder' if kind == 'windows' else 'whole-frame network'}: "
+                   f"{len(curves[seed])} steps in {seed_runs.train_seconds(result):.0f} s. A curve still falling means "
+                   "the real-data model is under-trained.")
 else:
     display(Markdown(f"**No real data found under `{real_data_dir}`: this notebook records that and stops here.**"))
 

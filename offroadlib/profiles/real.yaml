@@ -56,7 +56,7 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   frame_bf16: auto         # bf16 autocast where the CPU has it: val ARI +0.008 [-0.019, +0.033] vs fp32 (9 seeds), x1.35 training rate
   frame_backbone: lite0    # the network's stages from EfficientNet-Lite0's ImageNet weights (scratch: the eighteenth session's network)
   frame_backbone_lr: 0.1   # lite0's learning rate, times the head's
-  frame_weight: 1.0        # the embedding is the network's alone (0.5: beside the windows); lite0 + 1.0 vs the scratch pair: fresh seeds 9-14, YCOR val + RUGD's 12 non-test frames (README)
+  frame_weight: 1.0        # the embedding is the network's alone (0.5: beside the windows), so no window is trained or distilled; lite0 + 1.0 vs the scratch pair: fresh seeds 9-14, YCOR val + RUGD's 12 non-test frames (README)
   K: 6
   seed: 0
   bf16: auto
@@ -69,7 +69,7 @@ parameters:                 # plain values handed to the notebooks (names and de
   bf16: "off"
   recipe: real              # notebooks 02 and 08 train the recipe above (the sizes below are then for 07's variants)
   recipe_overrides: {}
-  recipe_ablation: {frame_backbone: scratch, frame_weight: 0.5}   # 02 trains every seed again as the twentieth session's recipe (the scratch network beside the windows); 03 scores both (val, then test). {frame_steps: 0}: the windows alone; {pretrain_steps: 300}: the pretraining's worth
+  recipe_ablation: {frame_backbone: scratch, frame_weight: 0.5}   # 02 trains every seed again as the twentieth session's recipe (the scratch network beside the windows); 03 scores both (val, then test). {frame_steps: 0}: the windows alone; {pretrain_steps: 300}: the pretraining's worth (for windows that are trained: frame_weight < 1)
   variant: BG256
   fg_size_1920: 96
   input_size: 32
