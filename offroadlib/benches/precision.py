@@ -32,8 +32,9 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
     Returns:
         ``{"split", "n_frames", "fp32": {...}, "bf16": {...}, "speedup_train", "speedup_pretrain",
         "speedup_frame", "ari_difference"}``; each precision: ``train_samples_per_s`` (None when the windows are
-        not trained: frame weight 1), ``pretrain_samples_per_s`` (None without pretraining), ``frame_crops_per_s`` and ``frame_seconds`` (None without the whole-frame
-        network), ``seconds``, ``accuracy`` (anchor R), ``ari``, ``nmi``, ``final_loss``.
+        not trained: frame weight 1), ``pretrain_samples_per_s`` (None without pretraining), ``frame_crops_per_s``
+        and ``frame_seconds`` (None without the whole-frame network), ``seconds``, ``accuracy`` (anchor R),
+        ``ari``, ``nmi``, ``final_loss``.
     Raises:
         OffroadError: no validation or test anchors to score on.
     """
@@ -51,7 +52,7 @@ def bench_precision(m: Manifest, recipe, work: Optional[str | Path] = None) -> d
             sc = evaluate_anchors(encoder_embed_fn(run["model"], run["config"]), run["centres"], m, split)
             hist = [h["loss"] for h in run["result"].history]
             frame = run["frame_net"] or {}  # None without the whole-frame network
-            trained = run["train"].get("windows_trained", True)  # not at frame_weight 1 (the frame network alone)
+            trained = run["train"]["windows_trained"]  # not at frame_weight 1 (the frame network alone)
             out[name] = {"train_samples_per_s": run["train"].get("samples_per_s") if trained else None,
                          "pretrain_samples_per_s": run["pretrain"].get("samples_per_s"),
                          "seconds": run["seconds"], "accuracy": sc["accuracy"], "ari": sc["ari"], "nmi": sc["nmi"],

@@ -31,7 +31,8 @@ def segment_frames(embed_fn: EmbedFn, m: Manifest, frames: Sequence[Frame], cent
     image); without one, for an encoder's embed function, the batched exact path
     :func:`offroadlib.inference.exact.exact_embed_fn` (same labels as exact, faster); other embed functions
     (hand-made features) always run exact; a model whose frame network alone is its embedding
-    (:func:`~offroadlib.method.frame_net.frame_only`) takes the fast path without a student. ``fg_size`` (the window) defaults to ``embed_fn.fg_size`` (32).
+    (:func:`~offroadlib.method.frame_net.frame_only`) takes the fast path without a student. ``fg_size`` (the
+    window) defaults to ``embed_fn.fg_size`` (32).
     """
     from ..inference.segment import segment_exact
 
