@@ -83,9 +83,9 @@ class FrameConfig(_Config):
     brightness / contrast / saturation strength, 0 = none; ``region_points``: points per anchor drawn from its
     Felzenszwalb region, 0 = none; ``backbone``: ``scratch`` (the network of :mod:`~offroadlib.method.frame_net`) or
     ``lite0`` (EfficientNet-Lite0 started from its ImageNet weights, :mod:`~offroadlib.method.lite0`, its BatchNorm
-    statistics kept, its learning rate ``backbone_lr`` times ``lr``); ``weight``: the frame's share of the pair's
-    cosine (:func:`~offroadlib.method.frame_net.pair`; 0.5 the mean, 1 the frame's alone). Defaults: the rows of
-    ``docs/experiments``."""
+    statistics kept, its learning rate ``backbone_lr`` times ``lr``; ``lite1``, ``lite2``: its larger siblings);
+    ``weight``: the frame's share of the pair's cosine (:func:`~offroadlib.method.frame_net.pair`; 0.5 the mean,
+    1 the frame's alone). Defaults: the rows of ``docs/experiments``."""
 
     _what = "frame"
     dim: int = 32
@@ -110,11 +110,11 @@ class FrameConfig(_Config):
         if small or int(self.work_width) < 32 or int(self.crop_width) < 32 or not 0 < self.crop_min <= 1 \
                 or not (0 <= self.hflip <= 1 and 0 <= self.vflip <= 1) or not self.tau > MIN_TAU or not self.lr > 0 \
                 or not 0 <= self.jitter < 1 or int(self.region_points) < 0 \
-                or self.backbone not in ("scratch", "lite0") or not self.backbone_lr >= 0 \
+                or self.backbone not in ("scratch", "lite0", "lite1", "lite2") or not self.backbone_lr >= 0 \
                 or not 0 < self.weight <= 1:
             raise OffroadError(f"frame config needs dim, points, steps, batch_frames >= 1 (got {small or 'ok'}), "
                                f"work_width, crop_width >= 32, 0 < crop_min <= 1, flip probabilities, tau > {MIN_TAU}, "
-                               f"lr > 0, 0 <= jitter < 1, region_points >= 0, backbone scratch or lite0, "
+                               f"lr > 0, 0 <= jitter < 1, region_points >= 0, backbone scratch or lite0-2, "
                                f"backbone_lr >= 0, 0 < weight <= 1; got {self}")
 
 

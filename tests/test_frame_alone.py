@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from offroadlib.errors import OffroadError
-from offroadlib.method.frame_net import FrameEmbed, frame_of, frame_only
+from offroadlib.method.frame_net import FrameEmbed, fast_path_ready, frame_of, frame_only
 from tests.test_recipe import TINY
 from tests.test_train import make_texture_manifest
 
@@ -52,6 +52,8 @@ def test_the_recipe_trains_no_window_and_the_same_frame_network(runs):
     assert np.all(alone["centres"][:, :cfg.dim] == 0) and np.abs(half["centres"][:, :cfg.dim]).max() > 0.01
     model, _ = load_model(out / "model")
     assert frame_only(model) and not frame_only(half["model"]) and not frame_only(None)
+    assert fast_path_ready(None, model) and not fast_path_ready(None, half["model"])
+    assert fast_path_ready(object(), half["model"]) and not fast_path_ready(None, None)
     assert (out / "model" / "loss.csv").read_text().strip() == "step,epoch,loss,lr"
     assert not (out / "model" / "checkpoint.pt").exists()
 

@@ -63,7 +63,7 @@ def test_weights_are_checked_and_never_unpickled(tmp_path, monkeypatch):
     monkeypatch.setenv("OFFROADLIB_LITE0_WEIGHTS", str(tmp_path / "missing.pth"))
     with pytest.raises(OffroadError, match="missing.pth: lite0 ImageNet weights not found"):
         imagenet_weights()
-    with pytest.raises(OffroadError, match="backbone scratch or lite0"):
+    with pytest.raises(OffroadError, match="backbone scratch or lite0-2"):
         FrameConfig(backbone="resnet")
 
 
@@ -83,3 +83,31 @@ def test_frame_network_on_lite0_starts_from_imagenet_and_keeps_its_statistics(ma
     net.train()
     assert net.lite._bn0.training is False and net.head.training is True
     assert FrameNet(cfg).state_dict().keys() == sd.keys()
+
+
+@pytest.mark.parametrize("variant,size", [("lite1", 240), ("lite2", 260)])
+def test_larger_siblings_load_their_weights_and_name_the_photographs(variant, size):
+    """Lite1 and Lite2 (``VARIANTS``): the layout loads the published file as it is (hash checked), the cat and the
+    coffee come first at the variant's own input size, and the frame network takes the variant's four maps."""
+    from offroadlib.method.lite0 import VARIANTS
+
+    try:
+        imagenet_weights(variant=variant)
+    except OffroadError as exc:
+        pytest.skip(str(exc))
+    net = Lite0(variant=variant).eval()
+    assert load_imagenet(net) == VARIANTS[variant].sha256 and len(net._blocks) == 21
+    top = {}
+    for name in ("chelsea", "coffee"):
+        x = torch.as_tensor(getattr(data, name)()).permute(2, 0, 1)[None].float() / 255
+        with torch.no_grad():
+            top[name] = int(net(F.interpolate(x, size=(size, size), mode="bilinear", antialias=True)).argmax())
+    assert 281 <= top["chelsea"] <= 285 and top["coffee"] in (967, 968, 504), top
+    frame = FrameNet(FrameConfig(dim=8, backbone=variant)).eval()
+    maps = frame.pyramid(torch.rand(1, 3, 64, 96))
+    assert tuple(m.shape[1] for m in maps) == VARIANTS[variant].channels
+    assert tuple(frame(torch.rand(1, 3, 64, 96)).shape) == (1, 8, 16, 24)
+    with pytest.raises(OffroadError, match="cannot load as"):
+        load_imagenet(Lite0(variant=variant), imagenet_weights(variant="lite0"), check=False)  # another layout
+    with pytest.raises(OffroadError, match="not one of"):
+        Lite0(variant="lite9")

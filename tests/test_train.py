@@ -112,6 +112,25 @@ def test_without_checkpoints_same_weights_no_file(manifest, tmp_path):
         train(manifest, cfg, tmp_path / "ref", resume=True, progress=False, checkpoints=False)
 
 
+def test_untrained_saves_the_start(manifest, tmp_path):
+    """``untrained=True`` takes no step: the saved model is the seeded start (or ``init_state``), no checkpoint."""
+    from offroadlib.method.checkpoint import load_model
+    from offroadlib.method.encoder import build_model
+
+    cfg = TrainConfig(**TINY)
+    torch.manual_seed(cfg.seed)
+    start = build_model(cfg).state_dict()
+    res = train(manifest, cfg, tmp_path / "u", progress=False, untrained=True)
+    assert not res.history and not (tmp_path / "u" / "checkpoint.pt").exists()
+    saved = load_model(tmp_path / "u")[0].state_dict()
+    assert all(torch.equal(start[k], saved[k]) for k in start)
+    trained = train(manifest, cfg, tmp_path / "t", progress=False).model.state_dict()
+    assert not all(torch.equal(start[k], trained[k]) for k in start)  # the check could fail
+    given = {k: v + 1 if v.is_floating_point() else v for k, v in start.items()}
+    again = train(manifest, cfg, tmp_path / "g", progress=False, untrained=True, init_state=given)
+    assert all(torch.equal(given[k], again.model.state_dict()[k]) for k in given)
+
+
 def test_resume_with_more_steps_continues(manifest, tmp_path):
     """Extending a finished run (more steps) continues from its checkpoint and step count."""
     cfg = {**TINY, "steps": 3}

@@ -39,10 +39,10 @@ def segment_frames(embed_fn: EmbedFn, m: Manifest, frames: Sequence[Frame], cent
     if path not in ("fast", "exact"):
         raise fail(f"segmentation_path must be 'fast' or 'exact', got '{path}'")
     fg_size = int(fg_size if fg_size is not None else getattr(embed_fn, "fg_size", 32))
-    from ..method.frame_net import frame_of, frame_only
+    from ..method.frame_net import fast_path_ready, frame_of
 
     frame = frame_of(getattr(embed_fn, "model", None))  # a pair model's frame network joins the student's windows
-    dense = path == "fast" and (student is not None or frame_only(frame))  # the frame network alone needs none
+    dense = path == "fast" and fast_path_ready(student, frame)  # the frame network alone needs no student
     fn = embed_fn
     if path == "fast" and not dense and hasattr(embed_fn, "model"):
         from ..inference.exact import exact_embed_fn

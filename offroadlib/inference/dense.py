@@ -285,9 +285,9 @@ def segment_dense(model: torch.nn.Module, cfg, image: np.ndarray, centres: np.nd
     if path not in ("fast", "exact"):
         raise fail(f"path must be 'fast' or 'exact', got '{path}'")
     student = student if student is not None else model.__dict__.get("_offroad_student")
-    from ..method.frame_net import frame_of, frame_only
+    from ..method.frame_net import fast_path_ready, frame_of
 
-    if path == "fast" and (student is not None or frame_only(model)):  # the frame network alone needs no student
+    if path == "fast" and fast_path_ready(student, model):  # a student, or the frame network alone
         if student is None:
             kw.setdefault("fg_size", int(round(cfg.fg_size)))
         return segment_fast(student, image, centres, roi=roi, stride=stride, frame=frame_of(model), **kw)

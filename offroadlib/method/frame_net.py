@@ -11,7 +11,7 @@ BatchNorm and ReLU (32, 64, 128, 128 channels; the fourth stage's last two dilat
 to stride 4 (64 channels: lateral 1x1 convolutions, nearest upsampling) and a 3x3 + 1x1 head to ``dim``.
 0.79 M parameters at ``dim`` 32; :meth:`FrameNet.macs` counts a frame's multiply-accumulates. With ``backbone: lite0``
 the four stages are EfficientNet-Lite0's (:mod:`.lite0`, strides 4-32, from ImageNet weights) under the same pyramid
-and head.
+and head (``lite1``, ``lite2``: its larger siblings').
 
 A point's feature is the map read bilinearly there, unit length (:func:`sample_points`). The :func:`pair` is the
 window's and the frame's unit embeddings side by side / sqrt(2): unit length, its cosine the mean of the two.
@@ -30,11 +30,11 @@ import torch.nn.functional as F
 
 from ..config import FrameConfig
 from ..errors import OffroadError
-from .lite0 import Lite0
+from .lite0 import VARIANTS, Lite0
 from .patches import image_key, to_image_tensor
 
 __all__ = ["FrameNet", "frame_input", "sample_points", "FrameEmbed", "frame_of", "frame_embed", "frame_only",
-           "with_frame", "pair", "scale_parts"]
+           "fast_path_ready", "with_frame", "pair", "scale_parts"]
 
 MEAN, STD = 0.45, 0.25  # input standardisation (the frames' grey level, roughly)
 
@@ -58,9 +58,9 @@ class FrameNet(nn.Module):
         super().__init__()
         self.cfg = cfg or FrameConfig()
         self.dim = int(self.cfg.dim)
-        if self.cfg.backbone == "lite0":  # ImageNet's layers (loaded by the training, kept in the model's weights)
-            self.lite = Lite0(classifier=False)
-            chans: tuple[int, ...] = (24, 40, 112, 320)
+        if self.cfg.backbone in VARIANTS:  # ImageNet's layers (loaded by the training, kept in the model's weights)
+            self.lite = Lite0(classifier=False, variant=self.cfg.backbone)
+            chans: tuple[int, ...] = VARIANTS[self.cfg.backbone].channels
         else:
             self.s1 = nn.Sequential(_block(3, 32, 2), _block(32, 32))
             self.s2 = nn.Sequential(_block(32, 64, 2), _block(64, 64))
@@ -187,6 +187,12 @@ def frame_only(model: Any) -> bool:
     part of its pair is then zero, so the windows need no training, no embedding and no distilled student."""
     net = model if isinstance(model, FrameNet) else frame_of(model)
     return net is not None and float(net.cfg.weight) == 1.0
+
+
+def fast_path_ready(student: Any, model: Any) -> bool:
+    """True when the fast (dense) path can segment with ``model``: it has a distilled ``student``, or its frame
+    network alone is its embedding (:func:`frame_only`), whose map the path reads at every window without one."""
+    return student is not None or frame_only(model)
 
 
 def with_frame(frame: Optional[FrameEmbed], window: Callable[[], np.ndarray], image, centers: np.ndarray,

@@ -143,7 +143,7 @@ def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], 
     regions = [anchor_regions(x, b, lab) for x, b, lab in zip(images, boxes, labels)] if cfg.region_points else None
     jiggle = kornia.augmentation.ColorJiggle(cfg.jitter, cfg.jitter, cfg.jitter, 0.0, p=0.8) if cfg.jitter else None
     net = FrameNet(cfg)
-    weights = load_imagenet(net.lite) if cfg.backbone == "lite0" else None
+    weights = load_imagenet(net.lite) if hasattr(net, "lite") else None
     net = net.to(dev)
     back = [p for n, p in net.named_parameters() if n.startswith("lite.")]
     rest = [p for n, p in net.named_parameters() if not n.startswith("lite.")]

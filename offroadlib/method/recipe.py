@@ -222,8 +222,7 @@ def train_recipe(manifests: Manifest | Sequence[Manifest], recipe: Recipe, out_d
     state = {k: v.detach().clone() for k, v in model.state_dict().items()} if pcfg.steps else None
     split = "train" if any(f.split for m in ms for f in m.frames) else None
     mdir = Path(model_dir) if model_dir is not None else out / "model"
-    res = train(ms, cfg, mdir, split=split or "train", progress=progress, init_state=state,
-                **({"stop_after_epoch": 0, "checkpoints": False} if alone else {}))  # alone: saved untrained
+    res = train(ms, cfg, mdir, split=split or "train", progress=progress, init_state=state, untrained=alone)
     res.log["pretrain"] = {k: v for k, v in plog.items() if k != "history"}
     res.log["windows_trained"] = not alone
     flog = None

@@ -94,7 +94,8 @@ def _setup(cfg: TrainConfig) -> tuple[torch.device, UnitEncoder, torch.optim.Opt
 
 def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
           split: str = "train", progress: bool = True, stop_after_epoch: Optional[int] = None,
-          init_state: Optional[dict[str, torch.Tensor]] = None, checkpoints: bool = True) -> TrainResult:
+          init_state: Optional[dict[str, torch.Tensor]] = None, checkpoints: bool = True,
+          untrained: bool = False) -> TrainResult:
     """Train an encoder; write ``checkpoint.pt`` (every epoch, unless ``checkpoints=False``),
     ``model.safetensors``/``.json``, ``loss.csv``, ``loss.png``, ``train_log.json`` in ``out_dir``.
 
@@ -110,6 +111,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
         checkpoints: write ``checkpoint.pt`` every interval (``False``: none, for a short run that is
             never resumed, such as a cross-scene variant; the weights are the same either way, and an older
             ``checkpoint.pt`` in ``out_dir``, which would no longer match its model, is removed).
+        untrained: take no step: save the start (the seeded weights, or ``init_state``) as the model, with its
+            log and no checkpoint (the real recipe's windows when its frame network alone is the embedding).
     Returns:
         :class:`TrainResult` (model in eval mode, per-step history, paths, config, log).
     Raises:
@@ -120,6 +123,7 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OffroadError(f"{out}: field '--out': exists and is not a folder")
+    checkpoints = checkpoints and not untrained
     if resume and not checkpoints:
         raise OffroadError(f"{out}: cannot resume a run trained without checkpoints")
     device, model, opt, rng, gen = _setup(cfg)
@@ -163,6 +167,7 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     spe = cfg.steps_per_epoch
     start_step = step
     end_step = cfg.steps if stop_after_epoch is None else max(step, min(cfg.steps, int(stop_after_epoch) * spe))
+    end_step = step if untrained else end_step
     while step < end_step:  # one checkpoint interval ("epoch") per pass; the last one may be shorter
         epoch = step // spe
         model.train()
