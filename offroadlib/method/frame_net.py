@@ -11,7 +11,7 @@ BatchNorm and ReLU (32, 64, 128, 128 channels; the fourth stage's last two dilat
 to stride 4 (64 channels: lateral 1x1 convolutions, nearest upsampling) and a 3x3 + 1x1 head to ``dim``.
 0.79 M parameters at ``dim`` 32; :meth:`FrameNet.macs` counts a frame's multiply-accumulates. With ``backbone: lite0``
 the four stages are EfficientNet-Lite0's (:mod:`.lite0`, strides 4-32, from ImageNet weights) under the same pyramid
-and head (``lite1``, ``lite2``: its larger siblings').
+and head (``lite1``, ``lite2``: its larger siblings, the same way).
 
 A point's feature is the map read bilinearly there, unit length (:func:`sample_points`). The :func:`pair` is the
 window's and the frame's unit embeddings side by side / sqrt(2): unit length, its cosine the mean of the two.

@@ -41,13 +41,17 @@ STD = (0.229, 0.224, 0.225)
 # (repeats, kernel, stride, expansion, output channels) of the seven stages; the stem gives 32 channels at stride 2
 STAGES = ((1, 3, 1, 1, 16), (2, 3, 2, 6, 24), (2, 5, 2, 6, 40), (3, 3, 2, 6, 80), (3, 5, 1, 6, 112),
           (4, 5, 2, 6, 192), (1, 3, 1, 6, 320))
-TAPS = (2, 4, 10, 15)  # the last block at strides 4, 8, 16, 32
 BN_EPS = 1e-3
 
 
 class Variant(NamedTuple):
     """One member of the family: its seven stages (as :data:`STAGES`), the weights file's SHA-256, and the PyPI
-    package (and its module) that installs the file."""
+    package that installs the file (its module: the name with underscores).
+
+    Examples:
+        >>> VARIANTS["lite0"].taps, VARIANTS["lite1"].taps
+        ((2, 4, 10, 15), (3, 6, 14, 20))
+    """
 
     stages: tuple[tuple[int, int, int, int, int], ...]
     sha256: str
