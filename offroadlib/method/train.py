@@ -166,8 +166,8 @@ def train(manifests: Manifest | Sequence[Manifest], cfg: TrainConfig, out_dir: s
     t_run = time.perf_counter()
     spe = cfg.steps_per_epoch
     start_step = step
-    end_step = cfg.steps if stop_after_epoch is None else max(step, min(cfg.steps, int(stop_after_epoch) * spe))
-    end_step = step if untrained else end_step
+    end_step = step if untrained else cfg.steps if stop_after_epoch is None else \
+        max(step, min(cfg.steps, int(stop_after_epoch) * spe))
     while step < end_step:  # one checkpoint interval ("epoch") per pass; the last one may be shorter
         epoch = step // spe
         model.train()

@@ -168,8 +168,8 @@ def pixel_seeds(models: dict[int, tuple[Any, Any]], centres: dict[int, np.ndarra
     """Hungarian mIoU / pixel accuracy per seed on ``n_seg`` frames of each subset's ``sets``, by the
     batched exact path (the same for every seed; for a model whose frame network alone is its embedding, that
     network's map read at every window, :func:`~offroadlib.method.frame_net.frame_only`). ``stride`` is in pixels
-    of the first subset's width and scales with each subset's (as clip and background do). Returns ``per_seed`` and ``subsets``
-    (:func:`summarize`)."""
+    of the first subset's width and scales with each subset's (as clip and background do). Returns ``per_seed``
+    and ``subsets`` (:func:`summarize`)."""
     from ..evaluation import evaluate as ev
 
     per_seed = {}
