@@ -84,6 +84,8 @@ class FrameConfig(_Config):
     Felzenszwalb region, 0 = none; ``backbone``: ``scratch`` (the network of :mod:`~offroadlib.method.frame_net`) or
     ``lite0`` (EfficientNet-Lite0 started from its ImageNet weights, :mod:`~offroadlib.method.lite0`, its BatchNorm
     statistics kept, its learning rate ``backbone_lr`` times ``lr``; ``lite1``, ``lite2``: its larger siblings);
+    ``freeze``: how many of the ImageNet backbone's four stages, from the stem on, keep their loaded weights (not
+    trained; 0 none, 4 all);
     ``weight``: the frame's share of the pair's cosine (:func:`~offroadlib.method.frame_net.pair`; 0.5 the mean,
     1 the frame's alone). Defaults: the rows of ``docs/experiments``."""
 
@@ -103,6 +105,7 @@ class FrameConfig(_Config):
     region_points: int = 0
     backbone: str = "scratch"
     backbone_lr: float = 0.1
+    freeze: int = 0
     weight: float = 0.5
 
     def __post_init__(self) -> None:
@@ -111,11 +114,13 @@ class FrameConfig(_Config):
                 or not (0 <= self.hflip <= 1 and 0 <= self.vflip <= 1) or not self.tau > MIN_TAU or not self.lr > 0 \
                 or not 0 <= self.jitter < 1 or int(self.region_points) < 0 \
                 or self.backbone not in ("scratch", "lite0", "lite1", "lite2") or not self.backbone_lr >= 0 \
-                or not 0 < self.weight <= 1:
+                or not 0 < self.weight <= 1 or not 0 <= int(self.freeze) <= 4 \
+                or (int(self.freeze) and self.backbone == "scratch"):
             raise OffroadError(f"frame config needs dim, points, steps, batch_frames >= 1 (got {small or 'ok'}), "
                                f"work_width, crop_width >= 32, 0 < crop_min <= 1, flip probabilities, tau > {MIN_TAU}, "
                                f"lr > 0, 0 <= jitter < 1, region_points >= 0, backbone scratch or lite0-2, "
-                               f"backbone_lr >= 0, 0 < weight <= 1; got {self}")
+                               f"backbone_lr >= 0, 0 < weight <= 1, freeze 0-4 (an ImageNet backbone's stages); "
+                               f"got {self}")
 
 
 @dataclass

@@ -85,6 +85,28 @@ def test_frame_network_on_lite0_starts_from_imagenet_and_keeps_its_statistics(ma
     assert FrameNet(cfg).state_dict().keys() == sd.keys()
 
 
+def test_frozen_stages_keep_their_imagenet_weights(manifest, imagenet):  # noqa: F811
+    """``freeze`` 2: the stem and the stride-4 and stride-8 stages end training as loaded, the later stages and the
+    head move; 0 and 4 freeze nothing and everything; a scratch network has no weights to keep."""
+    cfg = FrameConfig(dim=8, work_width=64, crop_width=60, steps=10, lr=3e-3, backbone="lite0", freeze=2)
+    net, log = train_frame_net(items_of(manifest), cfg, seed=0)
+    ref, sd = imagenet.state_dict(), net.state_dict()
+    last = net.lite.taps[1]  # the block that ends the stride-8 stage
+    kept = [k for k in ref if k.startswith(("_conv_stem", "_bn0")) or
+            (k.startswith("_blocks.") and int(k.split(".")[1]) <= last)]
+    later = [k for k in ref if k.startswith("_blocks.") and int(k.split(".")[1]) > last and "running" not in k
+             and f"lite.{k}" in sd and "num_batches" not in k]
+    assert kept and later and all(torch.equal(sd[f"lite.{k}"], ref[k]) for k in kept)
+    assert any(not torch.equal(sd[f"lite.{k}"], ref[k]) for k in later)
+    assert log["loss_last"] < log["loss_first"]
+    assert all(p.requires_grad for p in FrameNet(FrameConfig(backbone="lite0")).parameters())
+    assert not any(p.requires_grad for p in FrameNet(FrameConfig(backbone="lite0", freeze=4)).lite.parameters())
+    with pytest.raises(OffroadError, match="freeze 0-4"):
+        FrameConfig(freeze=1)  # scratch
+    with pytest.raises(OffroadError, match="freeze 0-4"):
+        FrameConfig(backbone="lite0", freeze=5)
+
+
 @pytest.mark.parametrize("variant,size", [("lite1", 240), ("lite2", 260)])
 def test_larger_siblings_load_their_weights_and_name_the_photographs(variant, size):
     """Lite1 and Lite2 (``VARIANTS``): the layout loads the published file as it is (hash checked), the cat and the

@@ -60,6 +60,7 @@ class FrameNet(nn.Module):
         self.dim = int(self.cfg.dim)
         if self.cfg.backbone in VARIANTS:  # ImageNet's layers (loaded by the training, kept in the model's weights)
             self.lite = Lite0(classifier=False, variant=self.cfg.backbone)
+            self.lite.freeze(int(self.cfg.freeze))  # its leading stages stay at the loaded weights
             chans: tuple[int, ...] = VARIANTS[self.cfg.backbone].channels
         else:
             self.s1 = nn.Sequential(_block(3, 32, 2), _block(32, 32))

@@ -145,7 +145,7 @@ def train_frame_net(items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], 
     net = FrameNet(cfg)
     weights = load_imagenet(net.lite) if hasattr(net, "lite") else None
     net = net.to(dev)
-    back = [p for n, p in net.named_parameters() if n.startswith("lite.")]
+    back = [p for n, p in net.named_parameters() if n.startswith("lite.") and p.requires_grad]  # not frozen
     rest = [p for n, p in net.named_parameters() if not n.startswith("lite.")]
     groups = [{"params": rest}] + ([{"params": back, "lr": cfg.lr * cfg.backbone_lr}] if back else [])
     opt = torch.optim.Adam(groups, lr=cfg.lr)

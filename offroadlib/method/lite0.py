@@ -157,6 +157,27 @@ class Lite0(nn.Module):
         self.register_buffer("mean", torch.tensor(MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(STD).view(1, 3, 1, 1), persistent=False)
 
+    def freeze(self, stages: int) -> int:
+        """Keep the stem and the first ``stages`` of the four tapped stages (0-4) as they are: their parameters
+        stop requiring gradients, so training neither updates them nor runs their backward pass. Returns how many
+        parameter tensors it froze.
+
+        Examples:
+            >>> Lite0(False).freeze(1)  # the stem (convolution, BatchNorm) and blocks 0-2, the stride-4 stage
+            27
+            >>> net = Lite0(False); net.freeze(4) == len(list(net.parameters()))  # all of it
+            True
+        """
+        if not 0 <= int(stages) <= len(self.taps):
+            raise OffroadError(f"Lite0.freeze takes 0-{len(self.taps)} stages, got {stages}")
+        if not stages:
+            return 0
+        mods = [self._conv_stem, self._bn0, *self._blocks[:self.taps[int(stages) - 1] + 1]]
+        params = [p for m in mods for p in m.parameters()]
+        for p in params:
+            p.requires_grad_(False)
+        return len(params)
+
     def features(self, x: torch.Tensor) -> list[torch.Tensor]:
         """``(B, 3, H, W)`` in [0, 1] -> the maps after the blocks ``taps`` (strides 4, 8, 16, 32)."""
         if x.ndim != 4 or x.shape[1] != 3:

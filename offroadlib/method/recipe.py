@@ -80,6 +80,7 @@ class Recipe(_Config):
     frame_region_points: int = 0  # points per anchor from its Felzenszwalb region (FrameConfig.region_points); 8: lower
     frame_backbone: str = "lite0"    # its network: lite0 from ImageNet weights (FrameConfig.backbone), or scratch
     frame_backbone_lr: float = 0.1   # lite0's learning rate, times the head's
+    frame_freeze: int = 0            # lite0's leading stages kept at their ImageNet weights (FrameConfig.freeze)
     frame_weight: float = 1.0        # the frame network's share of the pair's cosine (1: its embedding alone)
     frame_bf16: str = "auto"      # its training under bf16 autocast, as bf16 (nine seeds, validation: docs/experiments)
     K: int = 6
@@ -136,7 +137,8 @@ class Recipe(_Config):
                            steps=int(self.frame_steps), crop_min=float(self.frame_crop_min),
                            vflip=float(self.frame_vflip), jitter=float(self.frame_jitter),
                            region_points=int(self.frame_region_points), backbone=str(self.frame_backbone),
-                           backbone_lr=float(self.frame_backbone_lr), weight=float(self.frame_weight))
+                           backbone_lr=float(self.frame_backbone_lr), freeze=int(self.frame_freeze),
+                           weight=float(self.frame_weight))
 
     def pretrain_config(self):
         from .pretrain import PretrainConfig
