@@ -36,6 +36,7 @@ AUGMENT_IMPLS, ENCODER_ARCHS = ("fused", "kornia"), ("alexnet", "alexnet_s2", "r
 LR_SCHEDULES, LOSSES = ("constant", "cosine"), ("info_nce", "supcon")
 MIN_TAU = 1e-3  # smallest InfoNCE temperature accepted (below it the logits overflow float32)
 REFERENCE_WIDTH = 1920  # ``*_1920`` sizes are pixels at this image width (the paper's frames)
+FRAME_BACKBONES = ("scratch", "lite0", "lite1", "lite2")  # FrameConfig.backbone: scratch and lite0.VARIANTS' keys
 
 
 def at_width(size_1920: float, width: int) -> float:
@@ -113,7 +114,7 @@ class FrameConfig(_Config):
         if small or int(self.work_width) < 32 or int(self.crop_width) < 32 or not 0 < self.crop_min <= 1 \
                 or not (0 <= self.hflip <= 1 and 0 <= self.vflip <= 1) or not self.tau > MIN_TAU or not self.lr > 0 \
                 or not 0 <= self.jitter < 1 or int(self.region_points) < 0 \
-                or self.backbone not in ("scratch", "lite0", "lite1", "lite2") or not self.backbone_lr >= 0 \
+                or self.backbone not in FRAME_BACKBONES or not self.backbone_lr >= 0 \
                 or not 0 < self.weight <= 1 or not 0 <= int(self.freeze) <= 4 \
                 or (int(self.freeze) and self.backbone == "scratch"):
             raise OffroadError(f"frame config needs dim, points, steps, batch_frames >= 1 (got {small or 'ok'}), "

@@ -5,11 +5,11 @@ import torch
 import torch.nn.functional as F
 from skimage import data
 
-from offroadlib.config import FrameConfig
+from offroadlib.config import FRAME_BACKBONES, FrameConfig
 from offroadlib.errors import OffroadError
 from offroadlib.method.frame_net import FrameNet
 from offroadlib.method.frame_train import train_frame_net
-from offroadlib.method.lite0 import SHA256, Lite0, SameConv, imagenet_weights, load_imagenet
+from offroadlib.method.lite0 import SHA256, VARIANTS, Lite0, SameConv, imagenet_weights, load_imagenet
 from tests.test_frame_net import items_of, manifest  # noqa: F401  (the fixture)
 
 
@@ -65,6 +65,7 @@ def test_weights_are_checked_and_never_unpickled(tmp_path, monkeypatch):
         imagenet_weights()
     with pytest.raises(OffroadError, match="backbone scratch or lite0-2"):
         FrameConfig(backbone="resnet")
+    assert set(FRAME_BACKBONES) == {"scratch", *VARIANTS}  # the config's list is the variants the library builds
 
 
 def test_frame_network_on_lite0_starts_from_imagenet_and_keeps_its_statistics(manifest, imagenet):  # noqa: F811
