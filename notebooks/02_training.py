@@ -74,11 +74,11 @@ present.note(f"Trained {len(results)} seeds ({', '.join(str(s) for s in results)
 
 # %% [markdown]
 # ## The same seeds with one part of the recipe changed
-# With `recipe_ablation` (the real profile: the whole-frame network switched off, `frame_steps: 0`, so
-# the windows alone; `{pretrain_steps: 300}` measures the self-supervised pretraining instead), every
-# seed is trained a second time with those recipe values changed, into `run_dir/ablation/`; notebook
-# 03 scores both on the validation and then the test frames, so the part's worth is measured on the
-# same seeds.
+# With `recipe_ablation` set (empty by default; e.g. `{frame_backbone: scratch, frame_weight: 0.5}`, the previous
+# recipe: the scratch network beside the windows; `{frame_steps: 0}`, the windows alone; `{pretrain_steps: 300}`,
+# the self-supervised pretraining, for a recipe whose windows are trained), every seed is trained a second time
+# with those recipe values changed, into `run_dir/ablation/`; notebook 03 scores both on the validation and then
+# the test frames, so the part's worth is measured on the same seeds.
 
 # %%
 if recipe and recipe_ablation:

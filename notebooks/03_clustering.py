@@ -66,10 +66,10 @@ present.figure(fig, run_dir, "03_k_sweep", "Validation anchor accuracy R against
 
 # %% [markdown]
 # ## The recipe with one part changed (same seeds)
-# When notebook 02 also trained every seed with `recipe_ablation` changed (the real profile: the
-# self-supervised pretraining switched on or off), both are clustered and scored the same way:
-# validation first (the split every choice reads), then the test groups. A difference counts only
-# where it is larger than the spread over seeds.
+# When notebook 02 also trained every seed with `recipe_ablation` changed (empty by default; the README's real
+# profile run set the previous recipe), both are clustered and scored the same way: validation first (the split
+# every choice reads), then the test groups. A difference counts only where it is larger than the spread over
+# seeds.
 
 # %%
 ablation = {}

@@ -2,15 +2,15 @@
 # test by near-duplicate group), RUGD beside it (by sequence), both from data.real_data_dir.
 # Simulated annotator (20 clicks, class-groups table) on ~10 % of the YCOR frames, all of them in the
 # train groups; the other train frames are unlabelled (used by the self-supervised pretraining).
-# Notebook 02 trains the `recipe` below for each seed (what `train --profile real` runs), then the
-# same seeds as the previous recipe (`recipe_ablation`: the scratch network beside the windows); 03 scores
+# Notebook 02 trains the `recipe` below for each seed (what `train --profile real` runs; with
+# `recipe_ablation` set, the same seeds again with those values changed); 03 scores
 # YCOR's and RUGD's validation and test frames against K-means on the YCOR training anchors; 04
 # segments YCOR test frames (with and without superpixels); 05 and 06 are skipped (no calibration,
 # no LiDAR); 07 trains the paper's base and BG256 variants on each dataset and tests on the other;
 # 08 trains the recipe on RUGD and tests it on RUGD, RELLIS and YCOR (the cross-dataset part).
 # `recipe` is the training vocabulary of offroadlib.method.recipe.Recipe (train --profile real reads it).
 name: real
-description: "real camera-only frames: YCOR (train / val / test by near-duplicate group, 10 % of frames annotated), RUGD beside it (by sequence); recipe training per seed (anchor InfoNCE, no colour jitter, 160 px clips at 1920 px, then a whole-frame network from ImageNet weights whose features are the embedding), the same seeds again as the previous recipe (the scratch network beside the windows), K = 6; cross-dataset variants and RUGD-trained recipe."
+description: "real camera-only frames: YCOR (train / val / test by near-duplicate group, 10 % of frames annotated), RUGD beside it (by sequence); recipe training per seed (anchor InfoNCE, no colour jitter, 160 px clips at 1920 px, then a whole-frame network from ImageNet weights whose features are the embedding), K = 6; cross-dataset variants and RUGD-trained recipe."
 data:
   source: real
   real_data_dir: ../shared/data
@@ -69,7 +69,7 @@ parameters:                 # plain values handed to the notebooks (names and de
   bf16: "off"
   recipe: real              # notebooks 02 and 08 train the recipe above (the sizes below are then for 07's variants)
   recipe_overrides: {}
-  recipe_ablation: {frame_backbone: scratch, frame_weight: 0.5}   # 02 trains every seed again as the twentieth session's recipe (the scratch network beside the windows); 03 scores both (val, then test). {frame_steps: 0}: the windows alone; {pretrain_steps: 300}: the pretraining's worth (for windows that are trained: frame_weight < 1)
+  recipe_ablation: {}       # none by default (it cost 9 of runs/real5's 49 min). {frame_backbone: scratch, frame_weight: 0.5}: 02 trains every seed again as the twentieth session's recipe (the scratch network beside the windows), 03 scores both (README: runs/real5); {frame_steps: 0}: the windows alone; {pretrain_steps: 300}: the pretraining's worth (for windows that are trained: frame_weight < 1)
   variant: BG256
   fg_size_1920: 96
   input_size: 32
