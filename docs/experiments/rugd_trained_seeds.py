@@ -41,10 +41,10 @@ def main() -> int:
     a = p.parse_args()
     run, out = Path(a.run), Path(a.out)
     par = load_profile("real")["parameters"]
-    rugd = load_manifest(run / "real" / "rugd" / "manifest.yaml")
+    rugd = load_manifest(run / "real" / "rugd" / "grouped" / "manifest.yaml")
     evals = {"rugd_test": (rugd, "test")}
-    if (run / "real" / "rellis" / "manifest.yaml").exists():
-        evals["rellis"] = (load_manifest(run / "real" / "rellis" / "manifest.yaml"), None)
+    if (run / "real" / "rellis" / "grouped" / "manifest.yaml").exists():
+        evals["rellis"] = (load_manifest(run / "real" / "rellis" / "grouped" / "manifest.yaml"), None)
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     main = next(v for k, v in _walk(cfg) if k == "manifests")[0]  # the study's main manifest (YCOR)
     evals["ycor_test"] = (load_manifest(main), "test")
