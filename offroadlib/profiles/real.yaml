@@ -56,6 +56,7 @@ recipe:                     # chosen on validation only (YCOR val groups + RUGD 
   frame_bf16: auto         # bf16 autocast where the CPU has it: val ARI +0.008 [-0.019, +0.033] vs fp32 (9 seeds), x1.35 training rate
   frame_backbone: lite0    # the network's stages from EfficientNet-Lite0's ImageNet weights (scratch: the eighteenth session's network)
   frame_backbone_lr: 0.1   # lite0's learning rate, times the head's
+  frame_freeze: 0          # lite0's first stages kept at their ImageNet weights; 1 / 2 / 3: -0.044 / -0.033 / -0.026 on validation (seeds 0-2)
   frame_weight: 1.0        # the embedding is the network's alone (0.5: beside the windows), so no window is trained or distilled; lite0 + 1.0 vs the scratch pair: fresh seeds 9-14, YCOR val + RUGD's 12 non-test frames (README)
   K: 6
   seed: 0
