@@ -53,6 +53,24 @@ def adapt(c0: np.ndarray, z: np.ndarray, lam: float, iters: int) -> np.ndarray:
     return c
 
 
+def adapted(f, m, s, c0: np.ndarray, lams=(5, 20, 200)) -> dict[int, float]:
+    """Per prior ``lam``: the per-frame ARI of anchors ``s`` when ``c0`` is adapted to each frame's own 32 x 17 grid
+    of points embedded by ``f`` (no labels; 3 Lloyd steps, :func:`adapt`)."""
+    w, h = m.calibration.image_size
+    xs, ys = np.arange(w / 64, w, w / 32), np.arange(w / 64, h, w / 32)
+    grid = np.stack([g.ravel() for g in np.meshgrid(xs, ys)], 1).astype(np.float32)
+    dense = [normalize_rows(np.asarray(f(m.load_image(fr), grid), np.float32)) for fr in s.frames]
+    z = normalize_rows(s.features)
+    out = {}
+    for lam in lams:
+        cl = np.empty(len(z), np.int64)
+        for j in range(len(s.frames)):  # one adaptation per frame
+            sel = s.frame_index == j
+            cl[sel] = np.argmax(z[sel] @ adapt(c0, dense[j], lam, 3).T, 1)
+        out[lam] = per_frame(s, cl)
+    return out
+
+
 def main(runs: str, data: str) -> int:
     yc = load_manifest(f"{data}/grouped/ycor/manifest.yaml")
     ru = load_manifest(f"{data}/grouped/rugd/manifest.yaml")
@@ -72,17 +90,8 @@ def main(runs: str, data: str) -> int:
                 rows.setdefault(f"{name} {dn} val oracle", []).append(oracle(s))
                 if name != "recipe":
                     continue
-                w, h = m.calibration.image_size
-                xs, ys = np.arange(w / 64, w, w / 32), np.arange(w / 64, h, w / 32)
-                grid = np.stack([g.ravel() for g in np.meshgrid(xs, ys)], 1).astype(np.float32)
-                dense = [normalize_rows(np.asarray(f(m.load_image(fr), grid), np.float32)) for fr in s.frames]
-                z = normalize_rows(s.features)
-                for lam in (5, 20, 200):
-                    cl = np.empty(len(z), np.int64)
-                    for j in range(len(s.frames)):  # one adaptation per frame
-                        sel = s.frame_index == j
-                        cl[sel] = np.argmax(z[sel] @ adapt(c0, dense[j], lam, 3).T, 1)
-                    rows.setdefault(f"{name} {dn} val adapted lam={lam}", []).append(per_frame(s, cl))
+                for lam, ari in adapted(f, m, s, c0).items():
+                    rows.setdefault(f"{name} {dn} val adapted lam={lam}", []).append(ari)
         print(f"seed {seed} done", flush=True)
     print_rows(rows, 36)
     return 0

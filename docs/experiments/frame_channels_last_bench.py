@@ -39,6 +39,12 @@ def step_time(channels_last: bool, steps: int, bf16: bool, backbone: str) -> flo
     x = torch.rand(4, 3, 256, 480, generator=torch.Generator().manual_seed(1))
     if channels_last:
         x = x.contiguous(memory_format=torch.channels_last)
+    return timed_steps(net, opt, x, steps, bf16)
+
+
+def timed_steps(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, steps: int, bf16: bool) -> float:
+    """Seconds of ``steps`` training steps of ``net`` on ``x`` (a loss on its map, backward, ``opt``), after one
+    warm-up step."""
     for i in range(steps + 1):  # 1 warm-up step
         if i == 1:
             t0 = time.perf_counter()

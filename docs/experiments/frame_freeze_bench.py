@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import torch
+from frame_channels_last_bench import timed_steps
 
 from offroadlib.config import FrameConfig
 from offroadlib.device import bf16_supported
@@ -30,16 +30,7 @@ def step_time(freeze: int, steps: int, bf16: bool) -> float:
     opt = torch.optim.Adam([{"params": rest}] + ([{"params": back, "lr": 1e-4}] if back else []), lr=1e-3)
     net.train()
     x = torch.rand(4, 3, 256, 480, generator=torch.Generator().manual_seed(1))
-    for i in range(steps + 1):  # 1 warm-up step
-        if i == 1:
-            t0 = time.perf_counter()
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            fmap = net(x)
-        loss = fmap.float().square().mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    return time.perf_counter() - t0
+    return timed_steps(net, opt, x, steps, bf16)
 
 
 def main() -> int:

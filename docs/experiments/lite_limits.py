@@ -20,7 +20,7 @@ import sys
 import numpy as np
 from sklearn.cluster import KMeans
 
-from feature_limits import adapt, per_frame, print_rows
+from feature_limits import adapted, per_frame, print_rows
 from offroadlib.data.manifest import load_manifest
 from offroadlib.evaluation.evaluate import anchor_scores, embed_at_width
 from offroadlib.method.checkpoint import load_model
@@ -58,17 +58,8 @@ def main() -> int:
             rows.setdefault(f"{dn} global", []).append(anchor_scores(s, c0)["ari"])
             rows.setdefault(f"{dn} oracle", []).append(per_frame_kmeans(s, lambda lab: len(np.unique(lab))))
             rows.setdefault(f"{dn} oracle6", []).append(per_frame_kmeans(s, lambda lab: 6))
-            w, h = m.calibration.image_size
-            xs, ys = np.arange(w / 64, w, w / 32), np.arange(w / 64, h, w / 32)
-            grid = np.stack([g.ravel() for g in np.meshgrid(xs, ys)], 1).astype(np.float32)
-            dense = [normalize_rows(np.asarray(f(m.load_image(fr), grid), np.float32)) for fr in s.frames]
-            z = normalize_rows(s.features)
-            for lam in (5, 20, 200):
-                cl = np.empty(len(z), np.int64)
-                for j in range(len(s.frames)):  # one adaptation per frame
-                    sel = s.frame_index == j
-                    cl[sel] = np.argmax(z[sel] @ adapt(c0, dense[j], lam, 3).T, 1)
-                rows.setdefault(f"{dn} adapted lam={lam}", []).append(per_frame(s, cl))
+            for lam, ari in adapted(f, m, s, c0).items():
+                rows.setdefault(f"{dn} adapted lam={lam}", []).append(ari)
         print(f"seed {seed} done", flush=True)
     print_rows(rows, 28)
     return 0
